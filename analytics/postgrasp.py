@@ -52,6 +52,7 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
 from analytics.stats import wilson_interval
 from grasplog.errors import DataError
+from grasplog.inhand import action_error, wrap_axis
 
 MIN_SAMPLES = 5
 """Fewest training samples any model here accepts."""
@@ -179,8 +180,14 @@ class StateGrid:
         return self._scaled_features(x - np.asarray(self.lower))
 
     def error_features(self, errors: np.ndarray) -> np.ndarray:
-        """GP input features of state errors ``e = x - p`` (same scaling as :meth:`features`)."""
-        return self._scaled_features(errors)
+        """GP input features of action errors: each wrapped error divided by the grid width.
+
+        Unlike :meth:`features`, a periodic dimension is *not* embedded as ``(cos, sin)``:
+        an error of half a period is the largest possible error, not one close to zero
+        again, and a trial set that only covers small errors must not let ``phi`` learn
+        that a half-period error looks like none (``sin`` of twice the tilt does).
+        """
+        return self.wrap_errors(errors) / self.width
 
     def _scaled_features(self, offsets: np.ndarray) -> np.ndarray:
         """Offsets divided by the grid width; periodic ones mapped to ``(cos, sin) / 2 pi``."""
@@ -500,13 +507,37 @@ class TaskRequirement:
     max_gp_samples : int or None
         At most this many trials train the GP.
     seed : int
+    error_model : {"difference", "planar"}
+        How the error of action ``p`` for state ``x`` is formed in Eq. 3: the
+        coordinate difference ``x - p`` (the paper's), or, for the planar in-hand state
+        ``(x_palm, y_palm, theta)``, the true marker seen from the believed one
+        (:func:`grasplog.inhand.action_error`). The trials' ``errors`` must be formed
+        the same way.
     """
 
     grid: StateGrid
     max_gp_samples: int | None = 1000
     seed: int = 0
+    error_model: str = "difference"
     _gp: GaussianProcessRegressor | None = field(default=None, init=False, repr=False)
     _matrices: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.error_model not in ERROR_MODELS:
+            raise DataError(
+                f"error_model must be one of {', '.join(ERROR_MODELS)}, got {self.error_model!r}"
+            )
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_matrices"] = {}  # (G, G) caches are large and cheap to rebuild
+        return state
+
+    def errors(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Errors of actions ``p`` for true states ``x`` under :attr:`error_model`."""
+        if self.error_model == "planar":
+            return action_error(x, p)
+        return self.grid.wrap_errors(np.asarray(x, dtype=float) - np.asarray(p, dtype=float))
 
     def fit(self, errors: np.ndarray, outcomes: np.ndarray) -> TaskRequirement:
         """Fit ``phi`` from trial errors ``e = x - p`` (shape ``(N, d)``) and 0/1 outcomes."""
@@ -543,17 +574,28 @@ class TaskRequirement:
     def matrix(self, grid: StateGrid) -> np.ndarray:
         """Cached ``(G, G)`` matrix ``phi(x_g - p_h)`` (see :func:`requirement_matrix`)."""
         if grid not in self._matrices:
-            self._matrices[grid] = requirement_matrix(self.phi, grid)
+            self._matrices[grid] = requirement_matrix(self.phi, grid, self.error_model)
         return self._matrices[grid]
 
 
-def requirement_matrix(phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid) -> np.ndarray:
-    """Matrix ``Phi[g, h] = phi(x_g - p_h)`` over all grid states ``x_g`` and actions ``p_h``.
+ERROR_MODELS = ("difference", "planar")
 
-    ``phi`` is evaluated once on the lattice of possible grid differences (``2n - 1``
-    values per non-periodic dimension, ``n`` per periodic one, wrapped) and the matrix
-    is gathered from it, so a GP is evaluated on at most ``8 G`` points, not ``G^2``.
+
+def requirement_matrix(
+    phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid, error_model: str = "difference"
+) -> np.ndarray:
+    """Matrix ``Phi[g, h] = phi(e(x_g, p_h))`` over all grid states ``x_g`` and actions ``p_h``.
+
+    With ``error_model="difference"`` ``e = x - p``: ``phi`` is evaluated once on the
+    lattice of possible grid differences (``2n - 1`` values per non-periodic dimension,
+    ``n`` per periodic one, wrapped) and the matrix is gathered from it, so a GP is
+    evaluated on at most ``8 G`` points, not ``G^2``. With ``"planar"`` see
+    :func:`planar_requirement_matrix`. The matrix is float32 (Eq. 3 needs no more).
     """
+    if error_model == "planar":
+        return planar_requirement_matrix(phi, grid)
+    if error_model != "difference":
+        raise DataError(f"error_model must be one of {', '.join(ERROR_MODELS)}")
     lattice = []
     for k, (n, h) in enumerate(zip(grid.shape, grid.spacing, strict=True)):
         steps = np.arange(n) if grid.periodic[k] else np.arange(-(n - 1), n)
@@ -568,7 +610,53 @@ def requirement_matrix(phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid)
     for k, n in enumerate(grid.shape):
         diff = cells[k][:, None] - cells[k][None, :]
         index.append(diff % n if grid.periodic[k] else diff + (n - 1))
-    return values[tuple(index)]
+    return values[tuple(index)].astype(np.float32)
+
+
+def _check_planar_grid(grid: StateGrid) -> None:
+    if grid.d != 3 or grid.periodic != (False, False, True) or not np.isclose(grid.width[2], np.pi):
+        raise DataError(
+            "the planar error model needs the in-hand grid (x_palm, y_palm, theta) with "
+            "theta periodic over pi"
+        )
+
+
+def planar_requirement_matrix(
+    phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid
+) -> np.ndarray:
+    """``Phi[g, h] = phi(action_error(x_g, p_h))`` on the planar in-hand grid (float32).
+
+    The error of :func:`grasplog.inhand.action_error` depends on the cell-index
+    differences in ``x`` and ``y``, rotated by the action's angle ``theta_h``, and on the
+    (periodic) index difference in ``theta``: so ``phi`` is evaluated on
+    ``n_t (2 n_x - 1)(2 n_y - 1) n_t`` points and the matrix gathered block by block
+    (one block of columns per action angle).
+    """
+    _check_planar_grid(grid)
+    nx, ny, nt = grid.shape
+    hx, hy, _ = grid.spacing
+    dx = np.arange(-(nx - 1), nx) * hx
+    dy = np.arange(-(ny - 1), ny) * hy
+    dt = wrap_axis(np.arange(nt) * grid.spacing[2])  # (i_t - j_t) mod n_t
+    thetas = grid.axes()[2]
+    ix, iy, it = np.unravel_index(np.arange(grid.size), grid.shape)
+    matrix = np.empty((grid.size, grid.size), dtype=np.float32)
+    DX, DY, DT = np.meshgrid(dx, dy, dt, indexing="ij")
+    for jt, th in enumerate(thetas):
+        c, s = np.cos(th), np.sin(th)
+        e = np.stack([DX * c + DY * s, -DX * s + DY * c, DT], axis=-1).reshape(-1, 3)
+        values = np.asarray(phi(e), dtype=float)
+        if values.shape != (len(e),):
+            raise DataError("phi must return one probability per error row")
+        values = values.reshape(DX.shape)
+        cols = np.flatnonzero(it == jt)  # actions with angle index jt
+        jx, jy = ix[cols], iy[cols]
+        matrix[:, cols] = values[
+            ix[:, None] - jx[None, :] + (nx - 1),
+            iy[:, None] - jy[None, :] + (ny - 1),
+            (it[:, None] - jt) % nt,
+        ]
+    return matrix
 
 
 # -------------------------------------------------------- decision (Section II-C, Eq. 3)
@@ -646,7 +734,9 @@ def success_probabilities(
     array, shape (G,) or (B, G)
     """
     post = _check_posterior(posterior, grid)
-    return np.clip(post @ _matrix_of(requirement, grid) * grid.cell_volume, 0.0, 1.0)
+    matrix = _matrix_of(requirement, grid)
+    out = post.astype(matrix.dtype, copy=False) @ matrix  # float32 keeps (G, G) uncopied
+    return np.clip(out.astype(float) * grid.cell_volume, 0.0, 1.0)
 
 
 def _check_threshold(threshold: float) -> float:

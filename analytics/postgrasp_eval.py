@@ -2,38 +2,57 @@
 
 Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
 Post-Grasp Manipulation". This module wires the pure models of
-:mod:`analytics.postgrasp` to recorded sessions (:mod:`replay.reader`) and to the task
-physics (:func:`recorder.tasks.run_trial`):
+:mod:`analytics.postgrasp` to recorded sessions (:mod:`replay.reader`) and to task
+trials simulated in MuJoCo and recorded as MCAP (:mod:`recorder.trials`):
 
 1. **States and sensors** (:func:`grasp_states`): for every grasp that holds exactly one
-   marker, the state ``x = (x_palm, y_palm, axis_angle)`` is the ground-truth pose of that
-   marker in the palm frame and the sensor reading ``z`` is the five hand encoders at the
-   end of the grasp.
+   marker, the state ``x = (x_palm, y_palm, theta)`` (:mod:`grasplog.inhand`) is the
+   pose of that marker in the palm frame and ``z`` is the five hand encoders at the end
+   of the grasp. The *label* of ``x`` the models learn from is the simulator's ground
+   truth, or the vision system's estimate (``labels="vision"``, as the paper did); the
+   task physics always acts on the true marker.
 2. **Sensing model** (Sec. II-A, Eq. 2): a :class:`~analytics.postgrasp.SensingModel`
    fitted on a seeded *sensing* subset of those grasps.
 3. **Task requirements** (Sec. II-B): per task, perturbed trials
    (:func:`run_task_trials`) execute ``a_p`` with ``p = x + eps`` on states drawn from the
-   sensing subset and fit a :class:`~analytics.postgrasp.TaskRequirement` on
-   ``e = x - p``.
+   sensing subset; each trial is a MuJoCo run recorded as ``trial_*.mcap``; ``phi`` is
+   fitted on the recorded errors and outcomes.
 4. **Validation** (Sec. II-C, Eq. 3; Sec. III, Fig. 4): for every held-out *validation*
    grasp, the posterior from its ``z`` gives the action chosen from the full belief
    (:func:`~analytics.postgrasp.decide`) and the action of the most-likely-pose baseline
-   (:func:`~analytics.postgrasp.most_likely_decision`); each is executed on the grasp's
-   *true* state with the same trial seed and judged. Each rule is scored with its own
-   predicted probabilities: calibration table, ECE and success under rejection.
+   (:func:`~analytics.postgrasp.most_likely_decision`); each is executed (and recorded)
+   on the grasp's *true* state with the same trial seed. Each rule is scored with its
+   own predicted probabilities: calibration table, ECE and success under rejection.
+
+Output directory layout (default ``SESSION/derived/postgrasp``)::
+
+    trials/<task>/perturbed/trial_*.mcap          Sec. II-B trials
+    trials/<task>/validation/<rule>/trial_*.mcap  validation trials per rule
+    models.pkl            grid, sensing model, requirements (grasplog postgrasp decide)
+    postgrasp.json        the numbers of the report
+    postgrasp_grids.npz   prior, an example posterior, phi slices (plots, Rerun)
+
+Running again with the same settings re-uses every recorded trial (an interrupted run
+resumes); different settings into the same directory are refused.
 
 Choices (documented)
 --------------------
-* Perturbation ``eps`` is uniform over the box ``[-h, h]`` per dimension with default
-  half widths :data:`DEFAULT_EPS` = (0.02 m, 0.02 m, 0.35 rad): wider than the tightest
-  tolerances of the tasks (drop hole 40 mm for an 18 mm marker, 1.5 mm insertion
-  clearance, 5 deg placing tilt) so that every task sees both outcomes, yet narrow
-  enough that most trials land where ``phi`` changes. The paper samples eps uniformly
+* Perturbation ``eps`` is uniform over the box ``[-h, h]`` per state dimension, with
+  half widths per task (:data:`DEFAULT_EPS`): placing and dropping (0.02 m, 0.02 m,
+  0.35 rad), insertion (0.005 m, 0.005 m, 0.07 rad). Each box is wider than the task's
+  tolerance (placing: about 8 deg of tilt; dropping: about 12 mm sideways and 15 deg;
+  insertion: about 3 mm and 3 deg) so that every task sees both outcomes, yet narrow
+  enough that many trials land where ``phi`` changes. The paper samples eps uniformly
   over the state space; a box around the true state is the same up to its extent.
+  Outside the box ``phi`` has no data and reverts to "fails" (zero-mean GP).
+* ``phi`` is a function of the error of the true marker seen from the believed one
+  (:func:`grasplog.inhand.action_error`): that is what the physics responds to.
 * The validation subset gets at most half of the single-marker grasps
   (``min(n_validation, N // 2)``); the sensing subset gets up to ``n_sensing`` of the rest.
-* The state grid spans the sensing states' bounds plus a 10% margin in ``x_palm`` and
-  ``y_palm``; the axis angle is periodic on ``[0, pi)``. Default 12 x 12 x 12 cells.
+* The state grid spans the 1st-99th percentile of the sensing states' palm positions
+  plus 10% of that range each side (a few grasps carry the marker far off the palm
+  centre; they are left out of the sensing fit, and counted); the axis angle is periodic
+  on ``[0, pi)``. Default 16 x 16 x 24 cells (about 4 mm and 7.5 deg).
 * Executed actions are grid states; every validation grasp is executed by both rules
   (also when the rule would abort) so that each calibration bin has outcomes; the
   success rate among the not-aborted grasps at ``threshold`` is reported too.
@@ -44,9 +63,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -64,17 +84,48 @@ from analytics.postgrasp import (
     rejection_curve,
 )
 from grasplog.errors import DataError
+from grasplog.inhand import action_error, wrap_axis
 
-DEFAULT_EPS = (0.02, 0.02, 0.35)
-"""Half widths of the uniform perturbation box: metres, metres, radians."""
+DEFAULT_EPS = {
+    "place": (0.02, 0.02, 0.35),
+    "drop": (0.02, 0.02, 0.35),
+    "insert": (0.005, 0.005, 0.07),
+}
+"""Half widths of the uniform perturbation box per task: metres, metres, radians."""
 
-DEFAULT_GRID_SHAPE = (12, 12, 12)
+
+def task_eps(eps_half_width, task: str) -> tuple[float, float, float]:
+    """The half widths for ``task`` from a per-task mapping or one triple for all tasks."""
+    if isinstance(eps_half_width, dict):
+        value = eps_half_width.get(task, DEFAULT_EPS.get(task))
+    else:
+        value = eps_half_width
+    return tuple(float(v) for v in _check_eps(value))
+
+
+DEFAULT_GRID_SHAPE = (16, 16, 24)
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
 RESULT_FILE = "postgrasp.json"
+MODELS_FILE = "models.pkl"
+GRIDS_FILE = "postgrasp_grids.npz"
+MODELS_FORMAT = 1
 MIN_SINGLE_GRASPS = 2 * MIN_SAMPLES
+RULES = ("belief", "most-likely")
+LABELS = ("truth", "vision")
 
 Progress = Callable[[str, int, int], None]
 """``progress(stage, done, total)``: called as trials and validation grasps finish."""
+
+__all__ = [
+    "DEFAULT_EPS",
+    "EvalConfig",
+    "GraspStates",
+    "evaluate",
+    "evaluate_states",
+    "grasp_states",
+    "run_task_trials",
+    "wrap_axis",
+]
 
 
 def _tick(progress: Progress | None, stage: str, done: int, total: int) -> None:
@@ -85,53 +136,130 @@ def _tick(progress: Progress | None, stage: str, done: int, total: int) -> None:
 # ------------------------------------------------------------------ states and sensors
 
 
-def grasp_states(session_data) -> tuple[np.ndarray, np.ndarray, list[tuple[str, int]]]:
-    """States ``x`` and end-of-grasp encoders ``z`` of the single-marker grasps (Sec. II-A).
+@dataclass
+class GraspStates:
+    """Single-marker grasps as states, labels and sensor readings (Sec. II-A).
+
+    Attributes
+    ----------
+    x : array, shape (N, 3)
+        True ``(x_palm, y_palm, theta)`` of the one held marker (simulator; palm frame;
+        metres, metres, radians in ``[0, pi)``): what the task physics acts on.
+    label : array, shape (N, 3)
+        The state the models learn from: ``x`` itself, or the vision estimate.
+    z : array, shape (N, m)
+        End-of-grasp encoders.
+    ids : list of (session_id, grasp_id)
+    labels : {"truth", "vision"}
+    notes : dict
+        Counts of grasps left out while selecting (vision labels).
+    """
+
+    x: np.ndarray
+    label: np.ndarray
+    z: np.ndarray
+    ids: list
+    labels: str = "truth"
+    notes: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def subset(self, idx: np.ndarray) -> GraspStates:
+        return GraspStates(
+            self.x[idx], self.label[idx], self.z[idx], [self.ids[i] for i in idx], self.labels
+        )
+
+
+def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
+    """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
+    import polars as pl
+
+    from analytics.vision_eval import TABLE_FILE, load_vision_labels, vision_dir
+
+    out = {}
+    for d in session_dirs:
+        load_vision_labels(d)  # checks presence and that it belongs to this recording
+        path = vision_dir(Path(d)) / TABLE_FILE
+        frame = pl.read_parquet(path)
+        need = ["marker_x", "marker_y", "marker_axis_angle"]
+        if any(c not in frame.columns for c in need):
+            raise DataError(
+                f"{path}: the vision table has no marker poses; run 'grasplog vision {d}' again"
+            )
+        for row in frame.iter_rows(named=True):
+            poses = list(
+                zip(row["marker_x"], row["marker_y"], row["marker_axis_angle"], strict=True)
+            )
+            out[(row["session_id"], int(row["grasp_id"]))] = (int(row["count"]), poses)
+    return out
+
+
+def grasp_states(
+    session_data, labels: str = "truth", session_dirs: Sequence[Path] = ()
+) -> GraspStates:
+    """States ``x``, their labels and end-of-grasp encoders ``z`` of single-marker grasps.
 
     Parameters
     ----------
     session_data : replay.reader.SessionData
-
-    Returns
-    -------
-    x : array, shape (N, 3)
-        ``(x_palm, y_palm, axis_angle)`` of the one held marker (ground truth, palm frame;
-        metres, metres, radians in ``[0, pi)``).
-    z : array, shape (N, 5)
-        The last row of the raw encoder positions: the sensors at the end of the grasp.
-    ids : list of (session_id, grasp_id)
+    labels : {"truth", "vision"}
+        Label ``x`` with the simulator's pose, or with the vision system's estimate
+        (``derived/vision/grasps.parquet`` of each session, from ``grasplog vision``).
+        With vision labels a grasp is used when the vision system counts one marker
+        *and* the hand truly holds one (the physics needs a real single marker); the
+        grasps where the two disagree are counted in ``notes``.
+    session_dirs : sequence of Path
+        The sessions' directories (needed for vision labels).
 
     Raises
     ------
     DataError
-        No grasp holds exactly one marker.
+        No grasp holds exactly one marker; vision labels missing.
     """
+    if labels not in LABELS:
+        raise DataError(f"--labels must be one of {', '.join(LABELS)} (got {labels!r})")
     rows = [r for r in session_data.records if r.n_markers == 1 and len(r.held) == 1]
+    notes: dict = {}
+    vision = None
+    if labels == "vision":
+        vision = _vision_poses(session_dirs)
+        ids_all = {
+            (str(r.metadata["session_id"]), int(r.grasp_id)): r for r in session_data.records
+        }
+        said_one = {k for k, (c, poses) in vision.items() if c == 1 and len(poses) == 1}
+        notes["vision_one_but_not_truly_one"] = sum(
+            1 for k in said_one if k in ids_all and ids_all[k].n_markers != 1
+        )
+        before = len(rows)
+        rows = [r for r in rows if (str(r.metadata["session_id"]), int(r.grasp_id)) in said_one]
+        notes["truly_one_but_vision_not_one"] = before - len(rows)
     if not rows:
         raise DataError("no single-marker grasps: record more grasps")
     x = np.array(
         [[r.held[0].position[0], r.held[0].position[1], r.held[0].axis_angle] for r in rows],
         dtype=float,
     )
-    z = np.array([np.asarray(r.encoder_position, dtype=float)[-1] for r in rows])
     ids = [(str(r.metadata["session_id"]), int(r.grasp_id)) for r in rows]
-    return x, z, ids
-
-
-def wrap_axis(e: np.ndarray) -> np.ndarray:
-    """Wrap axis-angle differences into ``[-pi/2, pi/2)`` (the axis has period pi)."""
-    return (np.asarray(e, dtype=float) + np.pi / 2) % np.pi - np.pi / 2
+    if vision is None:
+        label = x.copy()
+    else:
+        label = np.array([vision[i][1][0] for i in ids], dtype=float)
+        label[:, 2] %= np.pi
+    z = np.array([np.asarray(r.encoder_position, dtype=float)[-1] for r in rows])
+    return GraspStates(x, label, z, ids, labels, notes)
 
 
 def state_grid(
-    x: np.ndarray, shape: Sequence[int] = DEFAULT_GRID_SHAPE, margin: float = 0.1
+    x: np.ndarray,
+    shape: Sequence[int] = DEFAULT_GRID_SHAPE,
+    margin: float = 0.1,
+    coverage: tuple[float, float] = (1.0, 99.0),
 ) -> StateGrid:
-    """State grid over the palm positions of ``x`` (plus ``margin`` of the range each side).
-
-    The axis angle is periodic on ``[0, pi)`` (Sec. II-A's state space).
-    """
+    """State grid over the palm positions of ``x``: the ``coverage`` percentiles plus
+    ``margin`` of that range each side; the axis angle periodic on ``[0, pi)``."""
     x = np.asarray(x, dtype=float)
-    lo, hi = x[:, :2].min(axis=0), x[:, :2].max(axis=0)
+    lo, hi = np.percentile(x[:, :2], coverage, axis=0)
     pad = np.maximum(margin * (hi - lo), 1e-3)
     return StateGrid(
         (lo[0] - pad[0], lo[1] - pad[1], 0.0),
@@ -139,6 +267,12 @@ def state_grid(
         tuple(shape),
         (False, False, True),
     )
+
+
+def inside_grid(x: np.ndarray, grid: StateGrid) -> np.ndarray:
+    """Which states lie inside the grid's bounds (the periodic angle always does)."""
+    lo, hi = np.asarray(grid.lower), np.asarray(grid.upper)
+    return np.all((x[:, :2] >= lo[:2]) & (x[:, :2] <= hi[:2]), axis=1)
 
 
 # ------------------------------------------------------------ task trials (Sec. II-B)
@@ -151,21 +285,29 @@ class TaskTrials:
     Attributes
     ----------
     task : str
-    states, actions : array, shape (n, 3)
-        True states ``x`` and executed action parameters ``p`` (axis angle in [0, pi)).
+    states : array, shape (n, 3)
+        True states ``x`` the physics acted on.
+    labels : array, shape (n, 3)
+        The labelled states ``p`` was perturbed from (``states`` for truth labels).
+    actions : array, shape (n, 3)
+        Executed action parameters ``p`` (axis angle in [0, pi)).
     errors : array, shape (n, 3)
-        ``e = x - p``, axis angle wrapped to ``[-pi/2, pi/2)``.
+        ``e = action_error(label, p)``: the error as the learner sees it (``phi``'s
+        input); equals the physical error for truth labels.
     outcomes : array of bool, shape (n,)
     seeds : array of int, shape (n,)
-        Seed of each :func:`~recorder.tasks.run_trial`.
+    directory : Path or None
+        Where the trial files are.
     """
 
     task: str
     states: np.ndarray
+    labels: np.ndarray
     actions: np.ndarray
     errors: np.ndarray
     outcomes: np.ndarray
     seeds: np.ndarray
+    directory: Path | None = None
 
     @property
     def success_rate(self) -> float:
@@ -182,66 +324,124 @@ def _check_eps(eps_half_width: Sequence[float]) -> np.ndarray:
     return eps
 
 
+def _record(directory: Path, specs, params, workers: int, progress, stage: str) -> list:
+    """Record the trials (re-using identical ones already there) and read them back."""
+    from recorder.trials import record_trials
+    from replay.trials import read_trials
+
+    record_trials(
+        directory,
+        specs,
+        params,
+        workers,
+        None if progress is None else (lambda d, n: progress(stage, d, n)),
+    )
+    by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
+    missing = [s.trial_id for s in specs if s.trial_id not in by_id]
+    if missing:
+        raise DataError(f"{directory}: trial files {missing[:5]} missing after recording")
+    return [by_id[s.trial_id] for s in specs]
+
+
 def run_task_trials(
     task: str,
-    x: np.ndarray,
+    states: GraspStates | np.ndarray,
     seed: int,
     n_trials: int,
-    eps_half_width: Sequence[float] = DEFAULT_EPS,
+    eps_half_width: Sequence[float] | dict | None = None,
     params=None,
     progress: Progress | None = None,
+    directory: Path | None = None,
+    workers: int = 0,
 ) -> TaskTrials:
-    """Run the paper's perturbed task trials (Sec. II-B).
+    """Run and record the paper's perturbed task trials (Sec. II-B).
 
-    States are drawn from ``x`` with replacement; each trial executes ``a_p`` with
-    ``p = x + eps``, ``eps ~ U([-h, h]^3)`` (``h = eps_half_width``), on the true ``x``.
+    States are drawn from ``states`` with replacement; each trial executes ``a_p`` with
+    ``p = label + eps``, ``eps ~ U([-h, h]^3)`` (``h = eps_half_width``), on the true
+    state, and is recorded to ``directory/trial_<i>.mcap``.
 
     Parameters
     ----------
     task : {"place", "drop", "insert"}
-    x : array, shape (N, 3)
-        Candidate true states.
+    states : GraspStates or array (N, 3)
+        Candidate states (an array means true states labelled by themselves).
     seed : int
         Seeds the state draw, the perturbations and the trial seeds: same seed, same trials.
     n_trials : int
-    eps_half_width : sequence of 3 float
-        Metres, metres, radians (default :data:`DEFAULT_EPS`).
+    eps_half_width : sequence of 3 float or dict task -> 3 floats, optional
+        Metres, metres, radians (default: the task's :data:`DEFAULT_EPS`).
     params : recorder.tasks.TaskParams, optional
     progress : callable, optional
         ``progress(task, done, n_trials)``.
+    directory : Path, optional
+        Where the trial files go (a temporary directory if not given).
+    workers : int
+        Processes for the simulation; 0 = one per core.
 
     Returns
     -------
     TaskTrials
-        With ``errors = x - p`` (axis wrapped).
+        Read back from the recorded files.
     """
-    from recorder.tasks import TASKS, TaskParams, run_trial
+    import tempfile
+
+    from recorder.tasks import TASKS, TaskParams
+    from recorder.trials import TrialSpec
 
     if task not in TASKS:
         raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")
     if n_trials < 1:
         raise DataError(f"--trials must be at least 1 (got {n_trials})")
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
-        raise DataError(f"states must have shape (N, 3) with N >= 1, got {x.shape}")
-    eps = _check_eps(eps_half_width)
+    if not isinstance(states, GraspStates):
+        x = np.asarray(states, dtype=float)
+        if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
+            raise DataError(f"states must have shape (N, 3) with N >= 1, got {x.shape}")
+        states = GraspStates(x, x.copy(), np.zeros((len(x), 0)), [("", -1)] * len(x))
+    eps = np.array(task_eps(DEFAULT_EPS if eps_half_width is None else eps_half_width, task))
     rng = np.random.default_rng([int(seed), TASKS.index(task), 1])
-    states = x[rng.integers(0, len(x), n_trials)]
-    actions = states + rng.uniform(-1.0, 1.0, (n_trials, 3)) * eps
+    pick = rng.integers(0, len(states), n_trials)
+    actions = states.label[pick] + rng.uniform(-1.0, 1.0, (n_trials, 3)) * eps
     actions[:, 2] %= np.pi
     seeds = rng.integers(0, 2**31 - 1, n_trials)
     params = TaskParams() if params is None else params
-    outcomes = np.zeros(n_trials, dtype=bool)
-    for i in range(n_trials):
-        outcomes[i] = run_trial(task, states[i], actions[i], int(seeds[i]), params).success
-        _tick(progress, task, i + 1, n_trials)
-    errors = states - actions
-    errors[:, 2] = wrap_axis(errors[:, 2])
-    return TaskTrials(task, states, actions, errors, outcomes, seeds)
+    specs = [
+        TrialSpec(
+            trial_id=i,
+            task=task,
+            kind="perturbed",
+            state=tuple(float(v) for v in states.x[k]),
+            action=tuple(float(v) for v in actions[i]),
+            seed=int(seeds[i]),
+            source_session=str(states.ids[k][0]),
+            source_grasp=int(states.ids[k][1]),
+        )
+        for i, k in enumerate(pick)
+    ]
+    tmp = None
+    if directory is None:
+        tmp = tempfile.TemporaryDirectory(prefix="grasplog-trials-")
+        directory = Path(tmp.name)
+    try:
+        records = _record(Path(directory), specs, params, workers, progress, task)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    outcomes = np.array([r.success for r in records], dtype=bool)
+    labels = states.label[pick]
+    return TaskTrials(
+        task,
+        states.x[pick],
+        labels,
+        actions,
+        action_error(labels, actions),
+        outcomes,
+        seeds,
+        None if tmp is not None else Path(directory),
+    )
 
 
 def fit_requirement(trials: TaskTrials, grid: StateGrid, seed: int = 0) -> TaskRequirement:
-    """Fit ``phi(x - p)`` on the trials (Sec. II-B); a clear error if one class only."""
+    """Fit ``phi(e)`` on the trials (Sec. II-B); a clear error if one class only."""
     n, k = len(trials.outcomes), int(np.sum(trials.outcomes))
     if k in (0, n):
         how = "succeeded" if k == n else "failed"
@@ -249,7 +449,9 @@ def fit_requirement(trials: TaskTrials, grid: StateGrid, seed: int = 0) -> TaskR
             f"all {n} trials of {trials.task} {how}; widen --eps or run more --trials so "
             "that phi sees both outcomes"
         )
-    return TaskRequirement(grid, seed=seed).fit(trials.errors, trials.outcomes)
+    return TaskRequirement(grid, seed=seed, error_model="planar").fit(
+        trials.errors, trials.outcomes
+    )
 
 
 # ------------------------------------------------------- validation (Sec. III, Fig. 4)
@@ -303,6 +505,7 @@ class TaskEvaluation:
     phi0: float
     belief: RuleResult
     most_likely: RuleResult
+    requirement: TaskRequirement | None = None
 
 
 def _score(rule, predicted, belief_p, actions, outcomes, threshold, bins) -> RuleResult:
@@ -323,51 +526,74 @@ def validate_task(
     posteriors: np.ndarray,
     requirement: TaskRequirement,
     grid: StateGrid,
-    x_true: np.ndarray,
+    validation: GraspStates,
     seed: int,
     threshold: float = 0.5,
     bins: int = 10,
     params=None,
     progress: Progress | None = None,
+    directory: Path | None = None,
+    workers: int = 0,
 ) -> tuple[RuleResult, RuleResult]:
-    """Choose and execute actions for validation grasps (Eq. 3; Sec. III, Fig. 4).
+    """Choose, execute and record actions for validation grasps (Eq. 3; Sec. III, Fig. 4).
 
     For grasp ``i`` the belief rule executes ``decide(posteriors[i])`` and the baseline
-    ``most_likely_decision(posteriors[i])``, both on the true state ``x_true[i]`` and with
-    the same trial seed.
+    ``most_likely_decision(posteriors[i])``, both on the true state and with the same
+    trial seed; trials go to ``directory/<rule>/trial_<i>.mcap``.
 
     Returns
     -------
     belief, most_likely : RuleResult
     """
-    from recorder.tasks import TASKS, TaskParams, run_trial
+    import tempfile
+
+    from recorder.tasks import TASKS, TaskParams
+    from recorder.trials import TrialSpec
 
     params = TaskParams() if params is None else params
-    n = len(x_true)
+    n = len(validation)
     seeds = np.random.default_rng([int(seed), TASKS.index(task), 2]).integers(0, 2**31 - 1, n)
-    cols: dict[str, list] = {k: [] for k in ("bp", "bb", "ba", "by", "mp", "mb", "ma", "my")}
-    for i in range(n):
-        for key, rule in (("b", decide), ("m", most_likely_decision)):
-            d = rule(posteriors[i], requirement, grid, threshold)
-            ok = run_trial(task, x_true[i], d.p_best, int(seeds[i]), params).success
-            cols[key + "p"].append(d.probability)
-            cols[key + "b"].append(d.belief_probability)
-            cols[key + "a"].append(d.p_best)
-            cols[key + "y"].append(bool(ok))
-        _tick(progress, f"{task} val", i + 1, n)
+    tmp = None
+    if directory is None:
+        tmp = tempfile.TemporaryDirectory(prefix="grasplog-validation-")
+        directory = Path(tmp.name)
     out = []
-    for key, name in (("b", "belief"), ("m", "most-likely")):
-        out.append(
-            _score(
-                name,
-                np.array(cols[key + "p"]),
-                np.array(cols[key + "b"]),
-                np.array(cols[key + "a"]),
-                np.array(cols[key + "y"]),
-                threshold,
-                bins,
+    try:
+        for rule_name, rule in (("belief", decide), ("most-likely", most_likely_decision)):
+            decisions = [rule(posteriors[i], requirement, grid, threshold) for i in range(n)]
+            specs = [
+                TrialSpec(
+                    trial_id=i,
+                    task=task,
+                    kind=rule_name,
+                    state=tuple(float(v) for v in validation.x[i]),
+                    action=tuple(float(v) for v in d.p_best),
+                    seed=int(seeds[i]),
+                    source_session=str(validation.ids[i][0]),
+                    source_grasp=int(validation.ids[i][1]),
+                    predicted=float(d.probability),
+                    belief_probability=float(d.belief_probability),
+                )
+                for i, d in enumerate(decisions)
+            ]
+            records = _record(
+                Path(directory) / rule_name, specs, params, workers, progress,
+                f"{task} val {rule_name}",
+            )  # fmt: skip
+            out.append(
+                _score(
+                    rule_name,
+                    np.array([d.probability for d in decisions]),
+                    np.array([d.belief_probability for d in decisions]),
+                    np.array([d.p_best for d in decisions]).reshape(-1, grid.d),
+                    np.array([r.success for r in records], dtype=bool),
+                    threshold,
+                    bins,
+                )
             )
-        )
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
     return out[0], out[1]
 
 
@@ -376,7 +602,7 @@ def validate_task(
 
 @dataclass
 class EvalConfig:
-    """Sizes and seeds of an evaluation (see :func:`evaluate_arrays`)."""
+    """Sizes and seeds of an evaluation (see :func:`evaluate_states`)."""
 
     tasks: tuple[str, ...] = ("place", "drop", "insert")
     n_sensing: int = 2000
@@ -384,14 +610,16 @@ class EvalConfig:
     n_validation: int = 500
     threshold: float = 0.5
     seed: int = 0
-    eps_half_width: tuple[float, ...] = DEFAULT_EPS
+    eps_half_width: dict = field(default_factory=lambda: dict(DEFAULT_EPS))
     grid_shape: tuple[int, ...] = DEFAULT_GRID_SHAPE
     bins: int = 10
+    labels: str = "truth"
+    max_gp_samples: int = 1000
 
 
 @dataclass
 class PostgraspEvaluation:
-    """Result of :func:`evaluate` / :func:`evaluate_arrays`."""
+    """Result of :func:`evaluate` / :func:`evaluate_states`."""
 
     config: EvalConfig
     grid: StateGrid
@@ -399,8 +627,15 @@ class PostgraspEvaluation:
     sensing_ids: list
     validation_ids: list
     tasks: dict[str, TaskEvaluation]
+    sensing: SensingModel | None = None
+    validation: GraspStates | None = None
+    posteriors: np.ndarray | None = None
+    sensing_states: np.ndarray | None = None
+    n_outside_grid: int = 0
+    notes: dict = field(default_factory=dict)
     sessions: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    timings: dict = field(default_factory=dict)
 
 
 def split_indices(n: int, n_sensing: int, n_validation: int, seed: int):
@@ -421,28 +656,50 @@ def split_indices(n: int, n_sensing: int, n_validation: int, seed: int):
     return np.sort(perm[n_val : n_val + n_sen]), np.sort(perm[:n_val])
 
 
-def evaluate_arrays(
-    x: np.ndarray,
-    z: np.ndarray,
+def _check_out(out: Path | None, config: EvalConfig) -> None:
+    """Refuse an output directory that holds another run's results."""
+    if out is None:
+        return
+    path = Path(out) / RESULT_FILE
+    if not path.is_file():
+        return
+    try:
+        old = json.loads(path.read_text()).get("config", {})
+    except (OSError, ValueError):
+        return
+    new = _config_dict(config)
+    keys = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width", "grid_shape",
+            "labels", "max_gp_samples")  # fmt: skip
+    changed = [k for k in keys if k in old and old[k] != new[k]]
+    if changed:
+        raise DataError(
+            f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
+            "give another --out or delete that directory"
+        )
+
+
+def evaluate_states(
+    states: GraspStates,
     config: EvalConfig | None = None,
-    ids: Sequence | None = None,
     params=None,
     progress: Progress | None = None,
+    out: Path | None = None,
+    workers: int = 0,
 ) -> PostgraspEvaluation:
-    """Fit and validate the framework on arrays of states and sensor readings.
+    """Fit and validate the framework on single-marker grasps.
 
     Parameters
     ----------
-    x : array, shape (N, 3)
-        True single-marker states (see :func:`grasp_states`).
-    z : array, shape (N, m)
-        End-of-grasp encoders of the same grasps.
+    states : GraspStates
+        From :func:`grasp_states`.
     config : EvalConfig, optional
         Default :class:`EvalConfig` (paper-sized).
-    ids : sequence, optional
-        One id per grasp (default: row numbers), echoed in the result.
     params : recorder.tasks.TaskParams, optional
     progress : callable, optional
+    out : Path, optional
+        Output directory; trial files go to ``out/trials`` (temporary if not given).
+    workers : int
+        Processes for the task simulations; 0 = one per core.
 
     Returns
     -------
@@ -460,74 +717,230 @@ def evaluate_arrays(
     bad = [t for t in config.tasks if t not in TASKS]
     if bad or not config.tasks:
         raise DataError(f"--tasks: unknown {bad or 'empty'}; choose from {', '.join(TASKS)}")
-    x, z = np.asarray(x, dtype=float), np.asarray(z, dtype=float)
+    x, z = np.asarray(states.x, dtype=float), np.asarray(states.z, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or z.ndim != 2 or len(z) != len(x):
         raise DataError(f"x must be (N, 3) and z (N, m) with the same N; got {x.shape}, {z.shape}")
-    ids = list(range(len(x))) if ids is None else list(ids)
+    _check_out(out, config)
     sen, val = split_indices(len(x), config.n_sensing, config.n_validation, config.seed)
-    grid = state_grid(x[sen], config.grid_shape)
-    sensing = SensingModel(grid, seed=config.seed).fit(x[sen], z[sen])
-    posteriors = sensing.posterior(z[val])
+    grid = state_grid(states.label[sen], config.grid_shape)
+    keep = inside_grid(states.label[sen], grid)
+    sensing_set = states.subset(sen[keep])
+    validation = states.subset(val)
+    timings = {}
+    t = time.perf_counter()
+    _tick(progress, "fit sensing model", 0, 1)
+    sensing = SensingModel(grid, max_gp_samples=config.max_gp_samples, seed=config.seed).fit(
+        sensing_set.label, sensing_set.z
+    )
+    _tick(progress, "fit sensing model", 1, 1)
+    timings["fit_sensing_s"] = time.perf_counter() - t
+    posteriors = sensing.posterior(validation.z)
+    trials_dir = None if out is None else Path(out) / "trials"
     results = {}
     for task in config.tasks:
+        t = time.perf_counter()
         trials = run_task_trials(
-            task, x[sen], config.seed, config.n_trials, config.eps_half_width, params, progress
-        )
-        req = fit_requirement(trials, grid, config.seed)
-        belief, ml = validate_task(
-            task, posteriors, req, grid, x[val], config.seed,
-            threshold=config.threshold, bins=config.bins, params=params, progress=progress,
+            task, sensing_set, config.seed, config.n_trials, config.eps_half_width, params,
+            progress, None if trials_dir is None else trials_dir / task / "perturbed", workers,
         )  # fmt: skip
+        timings[f"{task}_trials_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        req = fit_requirement(trials, grid, config.seed)
+        timings[f"{task}_fit_requirement_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        req.matrix(grid)
+        timings[f"{task}_requirement_matrix_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        belief, ml = validate_task(
+            task, posteriors, req, grid, validation, config.seed,
+            threshold=config.threshold, bins=config.bins, params=params, progress=progress,
+            directory=None if trials_dir is None else trials_dir / task / "validation",
+            workers=workers,
+        )  # fmt: skip
+        timings[f"{task}_validation_s"] = time.perf_counter() - t
         results[task] = TaskEvaluation(
-            task, trials, float(req.phi(np.zeros((1, 3)))[0]), belief, ml
+            task, trials, float(req.phi(np.zeros((1, 3)))[0]), belief, ml, req
         )
     return PostgraspEvaluation(
         config=config,
         grid=grid,
         n_single=len(x),
-        sensing_ids=[ids[i] for i in sen],
-        validation_ids=[ids[i] for i in val],
+        sensing_ids=sensing_set.ids,
+        validation_ids=validation.ids,
         tasks=results,
+        sensing=sensing,
+        validation=validation,
+        posteriors=posteriors,
+        sensing_states=sensing_set.label,
+        n_outside_grid=int((~keep).sum()),
+        notes=dict(states.notes),
         seconds=time.perf_counter() - t0,
+        timings=timings,
     )
 
 
 def evaluate(
     session_dirs: Path | Sequence[Path],
-    tasks: Sequence[str] = ("place", "drop", "insert"),
-    n_sensing: int = 2000,
-    n_trials: int = 1000,
-    n_validation: int = 500,
-    threshold: float = 0.5,
-    seed: int = 0,
-    eps_half_width: Sequence[float] = DEFAULT_EPS,
+    config: EvalConfig | None = None,
     progress: Progress | None = None,
-    grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE,
+    out: Path | None = None,
+    workers: int = 0,
 ) -> PostgraspEvaluation:
     """Evaluate the post-grasp framework on recorded sessions (Sec. II, Sec. III / Fig. 4).
 
     Reads the sessions, keeps the single-marker grasps (:func:`grasp_states`) and runs
-    :func:`evaluate_arrays`; see there and the module notes for the procedure.
+    :func:`evaluate_states`; see there and the module notes for the procedure.
     """
     from replay.reader import read_session
 
     t0 = time.perf_counter()
+    config = EvalConfig() if config is None else config
+    for task in config.tasks:
+        task_eps(config.eps_half_width, task)
     dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
-    x, z, ids = grasp_states(read_session(dirs))
-    config = EvalConfig(
-        tasks=tuple(tasks),
-        n_sensing=n_sensing,
-        n_trials=n_trials,
-        n_validation=n_validation,
-        threshold=threshold,
-        seed=seed,
-        eps_half_width=tuple(float(v) for v in _check_eps(eps_half_width)),
-        grid_shape=tuple(int(v) for v in grid_shape),
-    )
-    result = evaluate_arrays(x, z, config, ids, progress=progress)
+    states = grasp_states(read_session(dirs), config.labels, dirs)
+    result = evaluate_states(states, config, progress=progress, out=out, workers=workers)
     result.sessions = [str(d) for d in dirs]
     result.seconds = time.perf_counter() - t0
     return result
+
+
+# ------------------------------------------------------------------ models and decisions
+
+
+def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
+    """Pickle the grid, sensing model and requirements to ``out/models.pkl`` (atomic)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": MODELS_FORMAT,
+        "config": _config_dict(ev.config),
+        "sessions": ev.sessions,
+        "grid": ev.grid,
+        "sensing": ev.sensing,
+        "requirements": {t: te.requirement for t, te in ev.tasks.items()},
+    }
+    path = out / MODELS_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+    return path
+
+
+def load_models(out: Path) -> dict:
+    """Read ``models.pkl`` written by :func:`save_models`; clear errors otherwise."""
+    path = Path(out) / MODELS_FILE
+    if not path.is_file():
+        raise DataError(
+            f"no post-grasp models in {Path(out)} ({MODELS_FILE} not found); run "
+            "'grasplog postgrasp run SESSION' first"
+        )
+    try:
+        with open(path, "rb") as f:
+            payload = pickle.load(f)
+    except Exception as e:  # any unreadable pickle is a data problem here
+        raise DataError(f"{path}: unreadable ({type(e).__name__}); run the fit again") from e
+    if not isinstance(payload, dict) or payload.get("format") != MODELS_FORMAT:
+        raise DataError(f"{path}: not a post-grasp models file of format {MODELS_FORMAT}")
+    return payload
+
+
+@dataclass
+class GraspDecision:
+    """What :func:`decide_grasp` says for one grasp and one task."""
+
+    task: str
+    p_best: np.ndarray
+    probability: float
+    abort: bool
+    most_likely: np.ndarray
+    most_likely_probability: float
+
+
+def decide_grasp(models: dict, z: np.ndarray, threshold: float = 0.5) -> dict[str, GraspDecision]:
+    """Eq. 3 for one end-of-grasp reading ``z``: per task the best ``p``, its success
+    probability, abort or not; and the most likely pose with its Eq. 3 probability."""
+    grid, sensing = models["grid"], models["sensing"]
+    post = sensing.posterior(np.asarray(z, dtype=float))
+    out = {}
+    for task, req in models["requirements"].items():
+        d = decide(post, req, grid, threshold)
+        m = most_likely_decision(post, req, grid, threshold)
+        out[task] = GraspDecision(
+            task, d.p_best, d.probability, d.abort, m.p_best, m.belief_probability
+        )
+    return out
+
+
+# ----------------------------------------------------------------- grids for plots/Rerun
+
+
+def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> dict:
+    """Arrays for the plots and the Rerun view (saved as ``postgrasp_grids.npz``).
+
+    ``example`` picks the validation grasp whose posterior and Eq. 3 map are shown.
+    """
+    grid, shape = ev.grid, ev.grid.shape
+    eps = np.max([task_eps(ev.config.eps_half_width, t) for t in ev.tasks], axis=0)
+    reach = 1.5 * max(float(np.hypot(eps[0], eps[1])), 1e-3)
+    ax = np.linspace(-reach, reach, n_axis)
+    tilt_reach = min(1.5 * max(float(eps[2]), 0.05), np.pi / 2)
+    tilt = np.linspace(-tilt_reach, tilt_reach, n_axis)
+    out = {
+        "grid_lower": np.array(grid.lower),
+        "grid_upper": np.array(grid.upper),
+        "grid_shape": np.array(shape),
+        "prior": ev.sensing.prior.reshape(shape),
+        "sensing_states": np.asarray(ev.sensing_states, dtype=float).reshape(-1, 3),
+        "error_axial": ax,
+        "error_lateral": ax,
+        "error_tilt": tilt,
+        "tasks": np.array(list(ev.tasks)),
+    }
+    i = int(np.clip(example, 0, len(ev.validation) - 1))
+    sid, gid = ev.validation.ids[i]
+    out["example_id"] = np.array(f"{sid}:{gid}")
+    out["example_truth"] = ev.validation.x[i]
+    out["example_posterior"] = ev.posteriors[i].reshape(shape)
+    for task, te in ev.tasks.items():
+        req = te.requirement
+        out[f"{task}_trial_errors"] = te.trials.errors
+        out[f"{task}_trial_outcomes"] = te.trials.outcomes
+
+        out[f"{task}_phi_lateral_tilt"] = _phi_slice(req, ax, tilt, 1, 2)
+        out[f"{task}_phi_axial_tilt"] = _phi_slice(req, ax, tilt, 0, 2)
+        out[f"{task}_phi_axial_lateral"] = _phi_slice(req, ax, ax, 0, 1)
+        d = decide(ev.posteriors[i], req, grid, ev.config.threshold)
+        out[f"{task}_example_probabilities"] = d.probabilities.reshape(shape)
+        out[f"{task}_example_best"] = d.p_best
+    return out
+
+
+def _phi_slice(req: TaskRequirement, a: np.ndarray, b: np.ndarray, ia: int, ib: int):
+    """``phi`` on the plane of error components ``ia`` x ``ib`` (the third one zero)."""
+    e = np.zeros((len(a), len(b), 3))
+    e[..., ia], e[..., ib] = a[:, None], b[None, :]
+    return req.phi(e.reshape(-1, 3)).reshape(len(a), len(b))
+
+
+def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
+    """Write :func:`grids_dict` to ``out/postgrasp_grids.npz`` (atomic)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / GRIDS_FILE
+    tmp = path.with_name("tmp_" + path.name)
+    np.savez_compressed(tmp, **grids_dict(ev, example))
+    os.replace(tmp, path)
+    return path
+
+
+def _config_dict(cfg: EvalConfig) -> dict:
+    d = asdict(cfg)
+    d["tasks"] = list(cfg.tasks)
+    d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
+    d["grid_shape"] = [int(v) for v in cfg.grid_shape]
+    return d
 
 
 # ---------------------------------------------------------------------- report and JSON
@@ -579,17 +992,10 @@ def to_dict(ev: PostgraspEvaluation) -> dict:
         "format_version": 1,
         "sessions": ev.sessions,
         "seconds": ev.seconds,
-        "config": {
-            "tasks": list(cfg.tasks),
-            "n_sensing": cfg.n_sensing,
-            "n_trials": cfg.n_trials,
-            "n_validation": cfg.n_validation,
-            "threshold": cfg.threshold,
-            "seed": cfg.seed,
-            "eps_half_width": list(cfg.eps_half_width),
-            "grid_shape": list(cfg.grid_shape),
-            "bins": cfg.bins,
-        },
+        "config": _config_dict(cfg),
+        "timings_s": ev.timings,
+        "n_outside_grid": ev.n_outside_grid,
+        "notes": ev.notes,
         "grid": {"lower": list(ev.grid.lower), "upper": list(ev.grid.upper)},
         "n_single": ev.n_single,
         "sensing_ids": [list(i) if isinstance(i, tuple) else i for i in ev.sensing_ids],
@@ -653,12 +1059,23 @@ def render_report(ev: PostgraspEvaluation) -> str:
     lines = [
         f"post-grasp evaluation: {ev.n_single} single-marker grasps, "
         f"{len(ev.sensing_ids)} sensing, {len(ev.validation_ids)} validation; "
-        f"{cfg.n_trials} trials/task, eps +-{cfg.eps_half_width}, grid {cfg.grid_shape}, "
-        f"seed {cfg.seed}, {ev.seconds:.1f} s"
+        f"{cfg.n_trials} trials/task, grid {cfg.grid_shape}, "
+        f"seed {cfg.seed}, {cfg.labels} labels, {ev.seconds:.1f} s",
+        f"  grid {tuple(round(v, 4) for v in ev.grid.lower)} .. "
+        f"{tuple(round(v, 4) for v in ev.grid.upper)}; {ev.n_outside_grid} sensing grasps "
+        "outside the grid left out of the fit",
     ]
+    if ev.notes:
+        lines.append("  " + ", ".join(f"{k.replace('_', ' ')}: {v}" for k, v in ev.notes.items()))
+    if ev.timings:
+        lines.append(
+            "  timings: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in ev.timings.items())
+        )
     for task, te in ev.tasks.items():
         lines.append(
-            f"{task}: trials succeeded {te.trials.success_rate:.3f}, phi(0) = {te.phi0:.3f}"
+            f"{task}: {len(te.trials.outcomes)} trials with eps +-"
+            f"{task_eps(cfg.eps_half_width, task)} succeeded {te.trials.success_rate:.3f}, "
+            f"phi(0) = {te.phi0:.3f}"
         )
         lines += _render_rule(te.belief, cfg.threshold)
         lines += _render_rule(te.most_likely, cfg.threshold)

@@ -70,7 +70,26 @@ path                                content                                   ro
                                     ``holdout`` (replay table)
 ``session/tau/table``               TextDocument, the tau-vs-n table          static
 ``session/summary``                 TextDocument: session, results, notes     static
+``postgrasp/prior``                 Image, prior P(x) of the post-grasp       static
+                                    paper summed over θ on (x_palm, y_palm)
+``postgrasp/posterior``             Image, the example grasp's P(x|z) over    static
+                                    (x, y); ``/truth``: its true state
+``postgrasp/<task>/phi/<pair>``     Image, slices of φ(e) through e = 0:      static
+                                    ``lateral_tilt``, ``axial_tilt``,
+                                    ``axial_lateral`` (Fig. 3 centre)
+``postgrasp/<task>/example``        Image, the example's P(a_p|z), max over   static
+                                    θ; ``/best``: chosen p (Fig. 3 right)
+``postgrasp/<task>/calibration``    Points2D per rule (``belief``,            static
+                                    ``most_likely``) with Wilson CI strips,
+                                    frame and diagonal (Fig. 4 centre)
+``postgrasp/table``                 TextDocument, ECE and success under       static
+                                    rejection per task and rule
 =================================== ========================================= ========
+
+The ``postgrasp/`` entities appear when ``grasplog postgrasp run`` has written
+``derived/postgrasp/postgrasp_grids.npz`` and ``postgrasp.json``.  Images are viridis
+(prior and posterior scaled to their maximum, φ and P(a_p|z) on 0..1), the first axis
+to the right and the second up; the calibration plot is in percent, observed up.
 
 Size: frames are logged as the recorded JPEG bytes; vision steps are JPEG-compressed
 (and downscaled above ``STEP_MAX_WIDTH``); images go out in chunks of ``BATCH``
@@ -92,20 +111,28 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from analytics.view_sources import (
+    PHI_SLICES,
+    POSTGRASP_RULES,
     SLOT_MARGIN,
     STEP_KEYS,
     GraspView,
     HandShape,
+    PostgraspResults,
     ViewPlan,
     VisionRun,
     VisionRunner,
+    calibration_points,
+    colormap,
     decode_rgb,
     finger_angles,
     finger_capsules,
+    grid_image,
+    grid_pixel,
     hand_shape,
     marker_shape,
     plan_view,
     read_views,
+    rejection_points,
     truth_segments,
     vision_poses,
     vision_segments,
@@ -138,6 +165,10 @@ TRUTH_COLOUR = (40, 220, 90)
 VISION_COLOUR = (240, 60, 220)
 MARKER_COLOUR = (242, 224, 20)
 HAND_COLOUR = (150, 152, 160)
+RULE_COLOURS = {"belief": P_COLOUR, "most_likely": CUTOFF_COLOUR}
+RULE_NAMES = {"belief": "belief (Eq. 3)", "most_likely": "most-likely pose"}
+AXES_COLOUR = (150, 150, 150)
+CALIBRATION_SCALE = 100.0  # calibration plot units: percent
 
 
 @dataclass
@@ -262,15 +293,51 @@ def _overview_tabs(plan: ViewPlan) -> rrb.Container:
                 name="Expected time τ vs n",
             )
         )
+    if plan.postgrasp is not None:
+        tabs.append(_postgrasp_tab(plan.postgrasp))
     tabs.append(rrb.Spatial2DView(origin="grasps/camera/calibration", name="Calibration image"))
     return rrb.Tabs(*tabs, active_tab=0)
+
+
+def _postgrasp_tab(res: PostgraspResults) -> rrb.Container:
+    """Prior and example posterior (Fig. 2), per task phi, P(a_p|z) and calibration."""
+    margin = 0.08 * CALIBRATION_SCALE
+    bounds = (-margin, CALIBRATION_SCALE + margin)
+    per_task = [
+        rrb.Grid(
+            rrb.Spatial2DView(
+                origin=f"postgrasp/{t}/calibration",
+                name=f"{t}: observed vs predicted % (belief blue, most-likely orange)",
+                visual_bounds=rrb.VisualBounds2D(x_range=bounds, y_range=bounds),
+            ),
+            rrb.Spatial2DView(origin=f"postgrasp/{t}/example", name=f"{t}: P(a_p|z) over (x, y)"),
+            *(
+                rrb.Spatial2DView(origin=f"postgrasp/{t}/phi/{pair}", name=f"{t}: φ({a} →, {b} ↑)")
+                for pair, (a, b) in _phi_entities()
+            ),
+            grid_columns=3,
+            name=t,
+        )
+        for t in res.tasks
+    ]
+    return rrb.Horizontal(
+        rrb.Vertical(
+            rrb.Spatial2DView(origin="postgrasp/prior", name="Prior P(x) over (x, y)"),
+            rrb.Spatial2DView(origin="postgrasp/posterior", name=f"P(x|z), {res.example_id}"),
+        ),
+        rrb.Tabs(*per_task, active_tab=0),
+        rrb.TextDocumentView(origin="postgrasp/table", name="Post-grasp results"),
+        column_shares=[1, 3, 2],
+        name="Post-grasp",
+    )
 
 
 def build_blueprint(plan: ViewPlan, timeline: str = SESSION_TIME) -> rrb.Blueprint:
     """The default layout: grasp plots and images on top, annotations and overview below.
 
     Panels appear only for what the session has: the p(t) plot with replay results, the
-    vision steps when the pipeline is importable, the tau plot with the replay table.
+    vision steps when the pipeline is importable, the tau plot with the replay table, the
+    post-grasp tab with ``derived/postgrasp/`` results.
     """
     grasp_row = rrb.Horizontal(_grasp_plots(plan), _image_views(plan), column_shares=[1, 1])
     bottom = rrb.Horizontal(
@@ -823,6 +890,175 @@ def tau_markdown(table: dict) -> str:
     return "\n".join(out)
 
 
+def _phi_entities() -> list[tuple[str, tuple[str, str]]]:
+    """(entity name, its two error axes) of the phi slices: ``lateral_tilt``, ..."""
+    return [(key.removeprefix("phi_"), axes) for key, axes in PHI_SLICES.items()]
+
+
+def _log_grid_map(entity: str, values: np.ndarray, vmax: float | None, rec) -> None:
+    """A map ``values[i_right, i_up]`` as a colour-mapped image (one pixel per cell)."""
+    rr.log(
+        entity,
+        rr.Image(colormap(grid_image(values), vmax=vmax), magnification_filter="Nearest"),
+        static=True,
+        recording=rec,
+    )
+
+
+def _log_state_mark(entity: str, res: PostgraspResults, state, label: str, colour, rec) -> None:
+    """A state on an (x_palm, y_palm) map of the grid, in its pixels."""
+    g = res.grids
+    uv = grid_pixel(state, g["grid_lower"][:2], g["grid_upper"][:2], g["grid_shape"][:2])
+    rr.log(
+        entity,
+        rr.Points2D([uv], colors=colour, radii=0.3, labels=[label], draw_order=20.0),
+        static=True,
+        recording=rec,
+    )
+
+
+def _calibration_xy(predicted: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """Calibration plot positions: percent, observed up (image y points down)."""
+    return CALIBRATION_SCALE * np.column_stack([predicted, 1.0 - np.asarray(observed)])
+
+
+def _log_calibration(task: str, info: dict, rec) -> None:
+    """Observed vs predicted success per bin, both rules, with Wilson intervals (Fig. 4)."""
+    base = f"postgrasp/{task}/calibration"
+    s = CALIBRATION_SCALE
+    rr.log(
+        f"{base}/axes",
+        rr.LineStrips2D(
+            [[[0, 0], [s, 0], [s, s], [0, s], [0, 0]], [[0, s], [s, 0]]],
+            colors=AXES_COLOUR,
+            radii=0.3,
+            labels=["", "perfect calibration"],
+        ),
+        rr.Points2D(
+            [[0, 1.05 * s], [s, 1.05 * s], [-0.05 * s, 0]],
+            radii=0.1,
+            colors=AXES_COLOUR,
+            labels=["0", "predicted 100%", "observed 100%"],
+        ),
+        static=True,
+        recording=rec,
+    )
+    for rule in POSTGRASP_RULES:
+        c = calibration_points(info[rule])
+        colour = RULE_COLOURS[rule]
+        xy = _calibration_xy(c["predicted"], c["observed"])
+        rr.log(
+            f"{base}/{rule}",
+            rr.Points2D(
+                xy,
+                colors=colour,
+                radii=1.2,
+                labels=[f"{RULE_NAMES[rule]} n={n}" for n in c["count"]],
+            ),
+            static=True,
+            recording=rec,
+        )
+        known = np.isfinite(c["ci_low"]) & np.isfinite(c["ci_high"])
+        low = _calibration_xy(c["predicted"][known], c["ci_low"][known])
+        high = _calibration_xy(c["predicted"][known], c["ci_high"][known])
+        rr.log(
+            f"{base}/{rule}/ci",
+            rr.LineStrips2D(
+                [xy] + [np.stack(pair) for pair in zip(low, high, strict=True)],
+                colors=colour,
+                radii=0.3,
+            ),
+            static=True,
+            recording=rec,
+        )
+
+
+def _log_postgrasp(res: PostgraspResults, rec) -> None:
+    """Post-grasp results, static: prior, example posterior, per task phi, P(a_p|z), calibration."""
+    g = res.grids
+    _log_grid_map("postgrasp/prior", g["prior"].sum(axis=2), None, rec)
+    _log_grid_map("postgrasp/posterior", g["example_posterior"].sum(axis=2), None, rec)
+    _log_state_mark(
+        "postgrasp/posterior/truth", res, g["example_truth"], "true state", TRUTH_COLOUR, rec
+    )
+    for t in res.tasks:
+        for pair, _ in _phi_entities():
+            _log_grid_map(f"postgrasp/{t}/phi/{pair}", res.task(t, f"phi_{pair}"), 1.0, rec)
+        probs = res.task(t, "example_probabilities")
+        _log_grid_map(f"postgrasp/{t}/example", np.nanmax(probs, axis=2), 1.0, rec)
+        best = res.task(t, "example_best")
+        _log_state_mark(f"postgrasp/{t}/example/best", res, best, "chosen p", ABORT_COLOUR, rec)
+        _log_calibration(t, res.summary["tasks"][t], rec)
+    rr.log(
+        "postgrasp/table",
+        rr.TextDocument(postgrasp_markdown(res), media_type="text/markdown"),
+        static=True,
+        recording=rec,
+    )
+
+
+def postgrasp_markdown(res: PostgraspResults) -> str:
+    """Per task and decision rule: ECE and success rate at each rejected fraction."""
+    fractions = sorted(
+        {
+            float(f)
+            for t in res.tasks
+            for rule in POSTGRASP_RULES
+            for f in rejection_points(res.summary["tasks"][t][rule])["fraction"]
+        }
+    )
+    threshold = _value(res.summary.get("config", {}), "threshold")
+    out = [
+        "### Post-grasp decisions (Eq. 3 belief vs most-likely pose)",
+        "",
+        f"Example grasp {res.example_id}. Success rate of the validation grasps when the "
+        "lowest-predicted fraction is rejected (n accepted).",
+        "",
+        "| task | rule | ECE | "
+        + " | ".join(f"rejecting {100 * f:.0f}%" for f in fractions)
+        + f" | not aborted at {_fmt(threshold)} |",
+        "|---|---|---|" + "---|" * (len(fractions) + 1),
+    ]
+    for t in res.tasks:
+        for rule in POSTGRASP_RULES:
+            r = res.summary["tasks"][t][rule]
+            curve = rejection_points(r)
+            at = {f: i for i, f in enumerate(curve["fraction"])}
+            cells = [
+                f"{_fmt(curve['success_rate'][at[f]])} (n={curve['n_accepted'][at[f]]})"
+                if f in at
+                else "–"
+                for f in fractions
+            ]
+            out.append(
+                f"| {t} | {RULE_NAMES[rule]} | {_fmt(_value(r, 'ece'), '{:.3f}')} | "
+                + " | ".join(cells)
+                + f" | {_fmt(_value(r, 'accepted_success_rate'))} |"
+            )
+    out += [
+        "",
+        "Images: viridis, one pixel per grid cell; prior and posterior scaled to their "
+        "maximum, φ and P(a_p|z) on 0–1. Maps: x_palm →, y_palm ↑; φ slices: first error →, "
+        "second ↑. " + _extent_line(res),
+    ]
+    return "\n".join(out)
+
+
+def _extent_line(res: PostgraspResults) -> str:
+    """The extents of the post-grasp images, in mm and degrees."""
+    g, e = res.grids, res.error_axes()
+    lo, hi = g["grid_lower"], g["grid_upper"]
+
+    def span(values, scale, unit) -> str:
+        return f"{scale * np.min(values):+.0f}..{scale * np.max(values):+.0f} {unit}"
+
+    return (
+        f"Grid: x_palm {span([lo[0], hi[0]], 1e3, 'mm')}, y_palm {span([lo[1], hi[1]], 1e3, 'mm')}; "
+        f"errors: axial {span(e['axial'], 1e3, 'mm')}, lateral {span(e['lateral'], 1e3, 'mm')}, "
+        f"tilt {span(e['tilt'], 180 / math.pi, '°')}."
+    )
+
+
 def _log_summary(plan: ViewPlan, summary: ViewSummary, counts: list[int], rec) -> None:
     s = plan.session
     k = len(counts)
@@ -837,6 +1073,8 @@ def _log_summary(plan: ViewPlan, summary: ViewSummary, counts: list[int], rec) -
     ]
     if plan.has_probability:
         lines.append(f"- replay: p(t) at n = {plan.abort_points} abort points")
+    if plan.postgrasp is not None:
+        lines.append(f"- post-grasp: {', '.join(plan.postgrasp.tasks)} (tab 'Post-grasp')")
     if summary.skipped:
         lines.append(f"- {len(summary.skipped)} grasp file(s) skipped (damaged or incomplete)")
     if summary.notes:
@@ -957,5 +1195,7 @@ def log_session(
     _log_histogram(counts, rec)
     if plan.tau_table is not None:
         _log_tau(plan.tau_table, rec)
+    if plan.postgrasp is not None:
+        _log_postgrasp(plan.postgrasp, rec)
     _log_summary(plan, summary, counts, rec)
     return summary

@@ -57,6 +57,7 @@ import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from grasplog.errors import DataError
+from grasplog.inhand import action_error, wrap_axis
 
 TASKS_XML = Path(__file__).resolve().parent / "assets" / "tasks.xml"
 TASKS = ("place", "drop", "insert")
@@ -120,6 +121,8 @@ class TaskParams:
     insert_duration: float = 0.5  # s
     push_stroke: float = 0.045  # m, lip 5 + release 5 + 35 mm into the bore
     push_duration: float = 0.3  # s
+    push_lag: float = 0.004  # m, most the gripper frame may lead the marker (force limit)
+    insert_compliance: float = 0.003  # m, sideways deflection at which the insertion jams
     speed_noise: float = 0.02  # m/s
     spin_noise: float = 0.3  # rad/s
     upright_tol: float = np.deg2rad(5.0)  # rad
@@ -156,6 +159,9 @@ class TrialResult:
     success: bool
     final_pose: np.ndarray
     details: dict = field(default_factory=dict)
+    #: ``(K, 8)`` rows ``(t, x, y, z, qw, qx, qy, qz)``: the marker's world pose sampled
+    #: from the release on (empty unless ``run_trial(..., sample_rate=...)``)
+    trajectory: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
 
 
 # -- geometry -------------------------------------------------------------------------------
@@ -246,11 +252,13 @@ def _check_state(v: np.ndarray, what: str) -> np.ndarray:
 
 def wrap_axis_error(da: float) -> float:
     """Wrap an axis-angle difference (period pi) into ``[-pi/2, pi/2)``."""
-    return float((da + np.pi / 2) % np.pi - np.pi / 2)
+    return float(wrap_axis(da))
 
 
 def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float, float]:
     """World-frame release errors of the true marker relative to the believed one.
+
+    The action error of :func:`grasplog.inhand.action_error` as the release sees it.
 
     Returns
     -------
@@ -261,11 +269,8 @@ def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float,
     tilt : float
         Radians, tilt of the marker axis from vertical about world x, in ``[-pi/2, pi/2)``.
     """
-    d = state[:2] - action[:2]
-    pa = action[2]
-    u = np.array([np.cos(pa), np.sin(pa)])
-    v = np.array([-np.sin(pa), np.cos(pa)])
-    return float(d @ v), float(d @ u), wrap_axis_error(state[2] - action[2])
+    axial, lateral, tilt = action_error(state, action)
+    return float(lateral), float(axial), float(tilt)
 
 
 def _surface_height(task: str, target_z: float, params: TaskParams) -> float:
@@ -294,24 +299,77 @@ def _min_jerk(s: np.ndarray | float) -> np.ndarray:
     return s**3 * (10 - 15 * s + 6 * s**2)
 
 
+class _Sampler:
+    """Steps the simulation and keeps the marker pose every ``every`` steps (0: never)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, every: int) -> None:
+        self.model, self.data, self.every = model, data, every
+        self.rows: list[np.ndarray] = []
+        self._k = 0
+        self._keep()
+
+    def _keep(self) -> None:
+        if self.every and self._k % self.every == 0:
+            self.rows.append(np.concatenate([[self.data.time], self.data.qpos[:7]]))
+
+    def step(self, n: int = 1) -> None:
+        if not self.every:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+            self._k += 1
+            self._keep()
+
+    def trajectory(self) -> np.ndarray:
+        return np.array(self.rows).reshape(-1, 8)
+
+
 def _push(
-    model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray, p: TaskParams
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    pos: np.ndarray,
+    quat: np.ndarray,
+    p: TaskParams,
+    sampler: _Sampler,
 ) -> None:
     """Insertion stroke: the gripper holds the marker compliantly and pushes it straight down.
 
     The gripper frame starts at the marker's release pose and moves down by ``push_stroke``
     (minimum-jerk, ``push_duration``); then the grip opens and :func:`run_trial` lets the
-    marker settle for ``insert_duration``.
+    marker settle for ``insert_duration``. The wrist is compliant but not endlessly:
+
+    * force limit: the gripper frame never runs more than ``push_lag`` below the marker
+      (a spring pushing with bounded force), so a marker sitting on the lip is pressed,
+      not driven through it;
+    * jam: if the lip deflects the marker's lower end more than ``insert_compliance``
+      sideways from where the gripper frame holds it (by shifting or tilting the
+      marker), the stroke stops and the hand lets go (a force/torque-limited insertion
+      aborts there).
+
+    Returns ``(jammed, depth the gripper frame reached below its start)``.
     """
     grip = model.equality("grip").id
     mocap = model.body("gripper").mocapid[0]
     data.mocap_pos[mocap], data.mocap_quat[mocap] = pos, quat
     data.eq_active[grip] = 1
     n = int(round(p.push_duration / model.opt.timestep))
+    held_end = np.empty(9)
+    mujoco.mju_quat2Mat(held_end, quat)
+    end_offset = -MARKER_HALF_LENGTH * held_end.reshape(3, 3)[:, 2]  # lower end, gripper frame
+    marker = np.empty(9)
+    jammed = False
     for k in range(n):
-        data.mocap_pos[mocap, 2] = pos[2] - p.push_stroke * _min_jerk((k + 1) / n)
-        mujoco.mj_step(model, data)
+        target = pos[2] - p.push_stroke * _min_jerk((k + 1) / n)
+        data.mocap_pos[mocap, 2] = max(target, data.qpos[2] - p.push_lag)
+        sampler.step()
+        mujoco.mju_quat2Mat(marker, data.qpos[3:7])
+        end = data.qpos[:3] - MARKER_HALF_LENGTH * marker.reshape(3, 3)[:, 2]
+        if np.hypot(*(end[:2] - data.mocap_pos[mocap, :2] - end_offset[:2])) > p.insert_compliance:
+            jammed = True
+            break
     data.eq_active[grip] = 0
+    return jammed, float(pos[2] - data.mocap_pos[mocap, 2])
 
 
 # -- the trial ------------------------------------------------------------------------------
@@ -366,6 +424,7 @@ def run_trial(
     action: np.ndarray,
     seed: int,
     params: TaskParams = TaskParams(),
+    sample_rate: float | None = None,
 ) -> TrialResult:
     """Execute the action ``a_p`` for a marker truly at ``state`` and judge the outcome.
 
@@ -382,6 +441,9 @@ def run_trial(
     seed : int
         Seeds the release velocity noise; equal inputs give equal results.
     params : TaskParams
+    sample_rate : float, optional
+        Hertz; when given, :attr:`TrialResult.trajectory` holds the marker pose at this
+        rate (time from the release), for recording.
 
     Returns
     -------
@@ -409,9 +471,15 @@ def run_trial(
     data.qvel[:3] = rng.normal(0.0, params.speed_noise, 3)
     data.qvel[3:6] = rng.normal(0.0, params.spin_noise, 3)
     duration = getattr(params, f"{task}_duration")
+    every = 0
+    if sample_rate is not None:
+        if not sample_rate > 0:
+            raise ValueError(f"sample_rate must be positive, got {sample_rate}")
+        every = max(1, int(round(1.0 / (sample_rate * model.opt.timestep))))
+    sampler = _Sampler(model, data, every)
     if task == "insert":
-        _push(model, data, pos, quat, params)
-    mujoco.mj_step(model, data, nstep=int(round(duration / model.opt.timestep)))
+        errors["jammed"], errors["push_depth"] = _push(model, data, pos, quat, params, sampler)
+    sampler.step(int(round(duration / model.opt.timestep)))
 
     warnings = {
         mujoco.mjtWarning(i).name: int(data.warning[i].number)
@@ -421,4 +489,9 @@ def run_trial(
     judged = _judge(task, data, target, params)
     success = judged.pop("success") and not warnings
     details = {"task": task, "release_pos": pos, **errors, **judged, "warnings": warnings}
-    return TrialResult(success=success, final_pose=data.qpos[:7].copy(), details=details)
+    return TrialResult(
+        success=success,
+        final_pose=data.qpos[:7].copy(),
+        details=details,
+        trajectory=sampler.trajectory(),
+    )

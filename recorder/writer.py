@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import cv2
@@ -205,10 +205,7 @@ def write_grasp(
     K: np.ndarray,
 ) -> Path:
     """Write ``trace`` to ``path`` atomically (via ``.partial/``) and return ``path``."""
-    path = Path(path)
     scene = session["scene"]
-    partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
-    partial.parent.mkdir(parents=True, exist_ok=True)
     image_jpeg = encode_jpeg(trace.image, scene["jpeg_quality"])
     messages = sorted(
         _messages(
@@ -216,13 +213,35 @@ def write_grasp(
         ),
         key=lambda m: m[0],
     )
+    library = f"grasplog {session['versions']['grasplog']}"
+    # decisions are written by live abort runs, not by plain recording
+    channel_topics = [t for t in topics.GRASP_TOPICS if t is not topics.ABORT]
+    return write_mcap_atomic(
+        path, channel_topics, grasp_metadata(trace, session), messages, library
+    )
+
+
+def write_mcap_atomic(
+    path: Path,
+    channel_topics: Sequence[topics.Topic],
+    metadata: dict[str, str],
+    messages: Iterable[tuple[float, topics.Topic, Message]],
+    library: str,
+) -> Path:
+    """Write one self-contained MCAP file (zstd chunks) atomically and return ``path``.
+
+    The file is written under ``<dir>/.partial/`` and moved into place only when
+    complete. ``messages`` are ``(time s, topic, message)`` in time order; log and
+    publish times are those seconds in integer nanoseconds.
+    """
+    path = Path(path)
+    partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
+    partial.parent.mkdir(parents=True, exist_ok=True)
     with open(partial, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
-        writer.start(profile="", library=f"grasplog {session['versions']['grasplog']}")
+        writer.start(profile="", library=library)
         channels = {}
-        for topic in topics.ALL_TOPICS:
-            if topic is topics.ABORT:
-                continue  # decisions are written by live abort runs, not by plain recording
+        for topic in channel_topics:
             schema_id = writer.register_schema(
                 name=topic.schema_name,
                 encoding="protobuf",
@@ -231,7 +250,7 @@ def write_grasp(
             channels[topic.name] = writer.register_channel(
                 topic=topic.name, message_encoding="protobuf", schema_id=schema_id
             )
-        writer.add_metadata(topics.METADATA_NAME, grasp_metadata(trace, session))
+        writer.add_metadata(topics.METADATA_NAME, metadata)
         sequence: dict[str, int] = {}
         for t, topic, msg in messages:
             seq = sequence.get(topic.name, 0)

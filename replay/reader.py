@@ -109,7 +109,8 @@ def signature_grid(grasp_duration: float, encoder_rate: float) -> np.ndarray:
     return np.arange(1, n + 1) / encoder_rate
 
 
-def _check_metadata(path: Path, meta: dict) -> None:
+def check_schema_version(path: Path, meta: dict) -> None:
+    """Refuse a file without grasplog metadata or of a schema version we do not read."""
     version = meta.get("schema_version")
     if version is None:
         raise RecordingError(f"{path}: not a grasplog recording (no grasplog metadata)")
@@ -169,7 +170,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
             for record in StreamReader(f, validate_crcs=True).records:
                 if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
                     meta = dict(record.metadata)
-                    _check_metadata(path, meta)
+                    check_schema_version(path, meta)
                 elif isinstance(record, Channel):
                     channels[record.id] = record.topic
                 elif isinstance(record, Message):

@@ -1,13 +1,12 @@
 import datetime
-from collections.abc import Iterable as _Iterable
-from collections.abc import Mapping as _Mapping
-from typing import ClassVar as _ClassVar
 
-from google.protobuf import descriptor as _descriptor
-from google.protobuf import message as _message
 from google.protobuf import timestamp_pb2 as _timestamp_pb2
 from google.protobuf.internal import containers as _containers
 from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
+from google.protobuf import descriptor as _descriptor
+from google.protobuf import message as _message
+from collections.abc import Iterable as _Iterable, Mapping as _Mapping
+from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
 
@@ -20,7 +19,6 @@ class Phase(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     PHASE_PRESENT: _ClassVar[Phase]
     PHASE_STILL: _ClassVar[Phase]
     PHASE_DONE: _ClassVar[Phase]
-
 PHASE_UNSPECIFIED: Phase
 PHASE_DESCEND: Phase
 PHASE_CLOSE: Phase
@@ -37,28 +35,10 @@ class GraspPhase(_message.Message):
     timestamp: _timestamp_pb2.Timestamp
     grasp_id: int
     phase: Phase
-    def __init__(
-        self,
-        timestamp: datetime.datetime | _timestamp_pb2.Timestamp | _Mapping | None = ...,
-        grasp_id: int | None = ...,
-        phase: Phase | str | None = ...,
-    ) -> None: ...
+    def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., grasp_id: _Optional[int] = ..., phase: _Optional[_Union[Phase, str]] = ...) -> None: ...
 
 class HeldMarker(_message.Message):
-    __slots__ = (
-        "marker",
-        "x",
-        "y",
-        "z",
-        "qw",
-        "qx",
-        "qy",
-        "qz",
-        "r",
-        "theta",
-        "axis_angle",
-        "tilt",
-    )
+    __slots__ = ("marker", "x", "y", "z", "qw", "qx", "qy", "qz", "r", "theta", "axis_angle", "tilt")
     MARKER_FIELD_NUMBER: _ClassVar[int]
     X_FIELD_NUMBER: _ClassVar[int]
     Y_FIELD_NUMBER: _ClassVar[int]
@@ -83,21 +63,7 @@ class HeldMarker(_message.Message):
     theta: float
     axis_angle: float
     tilt: float
-    def __init__(
-        self,
-        marker: int | None = ...,
-        x: float | None = ...,
-        y: float | None = ...,
-        z: float | None = ...,
-        qw: float | None = ...,
-        qx: float | None = ...,
-        qy: float | None = ...,
-        qz: float | None = ...,
-        r: float | None = ...,
-        theta: float | None = ...,
-        axis_angle: float | None = ...,
-        tilt: float | None = ...,
-    ) -> None: ...
+    def __init__(self, marker: _Optional[int] = ..., x: _Optional[float] = ..., y: _Optional[float] = ..., z: _Optional[float] = ..., qw: _Optional[float] = ..., qx: _Optional[float] = ..., qy: _Optional[float] = ..., qz: _Optional[float] = ..., r: _Optional[float] = ..., theta: _Optional[float] = ..., axis_angle: _Optional[float] = ..., tilt: _Optional[float] = ...) -> None: ...
 
 class GraspOutcome(_message.Message):
     __slots__ = ("timestamp", "grasp_id", "n_markers", "success", "markers")
@@ -111,25 +77,10 @@ class GraspOutcome(_message.Message):
     n_markers: int
     success: bool
     markers: _containers.RepeatedCompositeFieldContainer[HeldMarker]
-    def __init__(
-        self,
-        timestamp: datetime.datetime | _timestamp_pb2.Timestamp | _Mapping | None = ...,
-        grasp_id: int | None = ...,
-        n_markers: int | None = ...,
-        success: bool | None = ...,
-        markers: _Iterable[HeldMarker | _Mapping] | None = ...,
-    ) -> None: ...
+    def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., grasp_id: _Optional[int] = ..., n_markers: _Optional[int] = ..., success: _Optional[bool] = ..., markers: _Optional[_Iterable[_Union[HeldMarker, _Mapping]]] = ...) -> None: ...
 
 class AbortDecision(_message.Message):
-    __slots__ = (
-        "timestamp",
-        "grasp_id",
-        "abort_point",
-        "n_abort_points",
-        "probability",
-        "cutoff",
-        "abort",
-    )
+    __slots__ = ("timestamp", "grasp_id", "abort_point", "n_abort_points", "probability", "cutoff", "abort")
     TIMESTAMP_FIELD_NUMBER: _ClassVar[int]
     GRASP_ID_FIELD_NUMBER: _ClassVar[int]
     ABORT_POINT_FIELD_NUMBER: _ClassVar[int]
@@ -144,13 +95,56 @@ class AbortDecision(_message.Message):
     probability: float
     cutoff: float
     abort: bool
-    def __init__(
-        self,
-        timestamp: datetime.datetime | _timestamp_pb2.Timestamp | _Mapping | None = ...,
-        grasp_id: int | None = ...,
-        abort_point: int | None = ...,
-        n_abort_points: int | None = ...,
-        probability: float | None = ...,
-        cutoff: float | None = ...,
-        abort: bool | None = ...,
-    ) -> None: ...
+    def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., grasp_id: _Optional[int] = ..., abort_point: _Optional[int] = ..., n_abort_points: _Optional[int] = ..., probability: _Optional[float] = ..., cutoff: _Optional[float] = ..., abort: _Optional[bool] = ...) -> None: ...
+
+class TaskTrial(_message.Message):
+    __slots__ = ("timestamp", "trial_id", "task", "kind", "state", "action", "error", "seed", "success", "source_session", "source_grasp", "predicted", "belief_probability", "release_pose", "final_pose", "judged", "warnings")
+    class JudgedEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: float
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[float] = ...) -> None: ...
+    class WarningsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: int
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[int] = ...) -> None: ...
+    TIMESTAMP_FIELD_NUMBER: _ClassVar[int]
+    TRIAL_ID_FIELD_NUMBER: _ClassVar[int]
+    TASK_FIELD_NUMBER: _ClassVar[int]
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    STATE_FIELD_NUMBER: _ClassVar[int]
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    ERROR_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    SUCCESS_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_SESSION_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_GRASP_FIELD_NUMBER: _ClassVar[int]
+    PREDICTED_FIELD_NUMBER: _ClassVar[int]
+    BELIEF_PROBABILITY_FIELD_NUMBER: _ClassVar[int]
+    RELEASE_POSE_FIELD_NUMBER: _ClassVar[int]
+    FINAL_POSE_FIELD_NUMBER: _ClassVar[int]
+    JUDGED_FIELD_NUMBER: _ClassVar[int]
+    WARNINGS_FIELD_NUMBER: _ClassVar[int]
+    timestamp: _timestamp_pb2.Timestamp
+    trial_id: int
+    task: str
+    kind: str
+    state: _containers.RepeatedScalarFieldContainer[float]
+    action: _containers.RepeatedScalarFieldContainer[float]
+    error: _containers.RepeatedScalarFieldContainer[float]
+    seed: int
+    success: bool
+    source_session: str
+    source_grasp: int
+    predicted: float
+    belief_probability: float
+    release_pose: _containers.RepeatedScalarFieldContainer[float]
+    final_pose: _containers.RepeatedScalarFieldContainer[float]
+    judged: _containers.ScalarMap[str, float]
+    warnings: _containers.ScalarMap[str, int]
+    def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., trial_id: _Optional[int] = ..., task: _Optional[str] = ..., kind: _Optional[str] = ..., state: _Optional[_Iterable[float]] = ..., action: _Optional[_Iterable[float]] = ..., error: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., success: _Optional[bool] = ..., source_session: _Optional[str] = ..., source_grasp: _Optional[int] = ..., predicted: _Optional[float] = ..., belief_probability: _Optional[float] = ..., release_pose: _Optional[_Iterable[float]] = ..., final_pose: _Optional[_Iterable[float]] = ..., judged: _Optional[_Mapping[str, float]] = ..., warnings: _Optional[_Mapping[str, int]] = ...) -> None: ...

@@ -16,7 +16,7 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from google.protobuf.message import Message
 
-from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase
+from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, TaskTrial
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,7 @@ WORLD_FRAME = "world"
 WRIST_FRAME = "wrist"
 PALM_FRAME = "palm"
 CAMERA_FRAME = "palm_camera"
+TASK_MARKER_FRAME = "task_marker"
 
 ENCODERS = Topic(
     "/hand/encoders",
@@ -72,7 +73,19 @@ OUTCOME = Topic(
 )
 ABORT = Topic("/grasp/abort", AbortDecision, "rule (1) decisions at abort points")
 
-ALL_TOPICS: tuple[Topic, ...] = (
+TASK_MARKER = Topic(
+    "/task/marker",
+    FrameTransform,
+    "post-grasp trial: pose of the released marker in the world from the release on, 100 Hz",
+)
+TASK_TRIAL = Topic(
+    "/task/trial",
+    TaskTrial,
+    "post-grasp trial: state, action, error and outcome of a_p (written at the end)",
+)
+
+#: channels of a grasp file (``grasp_*.mcap``)
+GRASP_TOPICS: tuple[Topic, ...] = (
     ENCODERS,
     WRIST_POSE,
     STATIC_TRANSFORMS,
@@ -84,6 +97,9 @@ ALL_TOPICS: tuple[Topic, ...] = (
     OUTCOME,
     ABORT,
 )
+#: channels of a post-grasp task-trial file (``trial_*.mcap``)
+TRIAL_TOPICS: tuple[Topic, ...] = (TASK_MARKER, TASK_TRIAL)
+ALL_TOPICS: tuple[Topic, ...] = GRASP_TOPICS + TRIAL_TOPICS
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 #: Name of the MCAP metadata record that makes each file stand alone.

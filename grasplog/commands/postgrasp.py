@@ -1,7 +1,8 @@
-"""``grasplog postgrasp``: validate the post-grasp framework on a session (Sec. III, Fig. 4).
+"""``grasplog postgrasp``: the post-grasp framework of the second paper (Sec. II, III).
 
-A thin entry point: parses the options and calls :func:`analytics.postgrasp_eval.evaluate`,
-prints :func:`~analytics.postgrasp_eval.render_report` and saves ``postgrasp.json``.
+``run`` fits P(x|z) (Eq. 2) and phi (Sec. II-B) from recorded grasps and recorded task
+trials, chooses actions by Eq. 3 and validates them like Fig. 4; ``decide`` applies the
+fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp_eval`.
 """
 
 from __future__ import annotations
@@ -11,11 +12,11 @@ from pathlib import Path
 import click
 
 from grasplog.errors import DataError
-from grasplog.options import progress_bar
+from grasplog.options import parse_grasp_ids, progress_bar, workers_option
 
 TASK_NAMES = ("place", "drop", "insert")
 FULL = {"trials": 1000, "validation": 500, "sensing": 2000}
-QUICK = {"trials": 100, "validation": 60, "sensing": 200}
+QUICK = {"trials": 200, "validation": 60, "sensing": 200}
 
 
 def parse_tasks(text: str) -> tuple[str, ...]:
@@ -30,17 +31,32 @@ def parse_tasks(text: str) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-def parse_eps(text: str) -> tuple[float, float, float]:
-    """``0.02,0.02,0.35`` -> half widths (m, m, rad)."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or any(not v >= 0 for v in values):
-        raise DataError(
-            f"--eps: expected three non-negative numbers like 0.02,0.02,0.35 (got {text!r})"
-        )
-    return values
+def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
+    """``--eps`` values -> per-task half widths (m, m, rad).
+
+    ``0.02,0.02,0.35`` sets every task; ``insert=0.005,0.005,0.07`` one task; tasks not
+    named keep their defaults.
+    """
+    from analytics.postgrasp_eval import DEFAULT_EPS
+
+    eps = {t: DEFAULT_EPS[t] for t in tasks}
+    for text in values:
+        name, sep, rest = text.partition("=")
+        targets = [name.strip()] if sep else list(tasks)
+        if sep and name.strip() not in TASK_NAMES:
+            raise DataError(f"--eps: unknown task {name.strip()!r} in {text!r}")
+        try:
+            triple = tuple(float(v) for v in (rest if sep else text).split(","))
+        except ValueError:
+            triple = ()
+        if len(triple) != 3 or any(not v >= 0 for v in triple):
+            raise DataError(
+                "--eps: expected three non-negative numbers like 0.02,0.02,0.35, or "
+                f"TASK=0.005,0.005,0.07 (got {text!r})"
+            )
+        for t in targets:
+            eps[t] = triple
+    return eps
 
 
 def parse_grid(text: str) -> tuple[int, int, int]:
@@ -54,11 +70,20 @@ def parse_grid(text: str) -> tuple[int, int, int]:
     return values
 
 
-@click.command(
-    "postgrasp",
-    short_help="Post-grasp belief, task requirements and best actions (second paper).",
+def default_out(session: Path) -> Path:
+    return Path(session) / "derived" / "postgrasp"
+
+
+@click.group("postgrasp", short_help="Post-grasp belief, task requirements and best actions.")
+def command() -> None:
+    """Post-grasp framework (second paper): pose belief P(x|z), task requirements phi,
+    and the action most likely to place, drop or insert the held marker."""
+
+
+@command.command(
+    "run", short_help="Fit the models on recorded grasps and trials, validate (Fig. 4)."
 )
-@click.argument("session", type=click.Path(path_type=Path))
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--tasks", default="place,drop,insert", show_default=True, help="Tasks to run.")
 @click.option("--trials", type=int, default=None, help="Perturbed trials per task [1000].")
 @click.option("--validation", type=int, default=None, help="Validation grasps [500].")
@@ -67,32 +92,76 @@ def parse_grid(text: str) -> tuple[int, int, int]:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
     "--eps",
-    default="0.02,0.02,0.35",
-    show_default=True,
-    help="Half widths of the uniform perturbation (x_palm m, y_palm m, axis rad).",
+    multiple=True,
+    help="Perturbation half widths (x_palm m, y_palm m, axis rad): 0.02,0.02,0.35 for "
+    "all tasks or TASK=... for one [place, drop 0.02,0.02,0.35; insert 0.005,0.005,0.07].",
 )
 @click.option(
-    "--grid", default="12,12,12", show_default=True, help="State grid cells (x, y, axis)."
+    "--grid", default="16,16,24", show_default=True, help="State grid cells (x, y, axis)."
 )
-@click.option("--quick", is_flag=True, help="Small run: 100 trials, 60 validation, 200 sensing.")
-@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output directory.")
+@click.option(
+    "--labels",
+    type=click.Choice(["truth", "vision"]),
+    default="truth",
+    show_default=True,
+    help="Label x by the simulator, or by the vision system (run 'grasplog vision' first).",
+)
+@click.option(
+    "--gp-samples", type=int, default=1000, show_default=True, help="Most samples per GP fit."
+)
+@click.option("--quick", is_flag=True, help="Small run: 200 trials, 60 validation, 200 sensing.")
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Output directory [first SESSION/derived/postgrasp].",
+)
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@workers_option
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def command(
-    session, tasks, trials, validation, sensing, threshold, seed, eps, grid, quick, out, quiet
-) -> None:
-    """Fit P(x|z) (Eq. 2) and phi (Sec. II-B), choose actions by Eq. 3, validate (Fig. 4)."""
-    from analytics.postgrasp_eval import evaluate, render_report, save_evaluation
+def run(
+    sessions, tasks, trials, validation, sensing, threshold, seed, eps, grid, labels,
+    gp_samples, quick, out, no_plots, workers, quiet,
+) -> None:  # fmt: skip
+    """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
+    (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
+    from analytics.postgrasp_eval import (
+        EvalConfig,
+        evaluate,
+        render_report,
+        save_evaluation,
+        save_grids,
+        save_models,
+    )
 
     names = parse_tasks(tasks)
-    half = parse_eps(eps)
+    half = parse_eps(eps, names)
     shape = parse_grid(grid)
     sizes = QUICK if quick else FULL
     trials = sizes["trials"] if trials is None else trials
     validation = sizes["validation"] if validation is None else validation
     sensing = sizes["sensing"] if sensing is None else sensing
-    if trials < 1 or validation < 1 or sensing < 1:
-        raise DataError("--trials, --validation and --sensing must be at least 1")
-    with progress_bar() as bar:
+    if trials < 1 or validation < 1 or sensing < 1 or gp_samples < 5:
+        raise DataError("--trials, --validation, --sensing must be >= 1 and --gp-samples >= 5")
+    if not 0.0 <= threshold <= 1.0:
+        raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
+    for s in sessions:
+        if not Path(s).is_dir():
+            raise DataError(f"{s}: no such session directory")
+    out = out or default_out(sessions[0])
+    config = EvalConfig(
+        tasks=names,
+        n_sensing=sensing,
+        n_trials=trials,
+        n_validation=validation,
+        threshold=threshold,
+        seed=seed,
+        eps_half_width=half,
+        grid_shape=shape,
+        labels=labels,
+        max_gp_samples=gp_samples,
+    )
+    with progress_bar(label_width=24) as bar:
         ids: dict[str, int] = {}
 
         def progress(stage: str, done: int, total: int) -> None:
@@ -102,9 +171,58 @@ def command(
                 ids[stage] = bar.add_task(stage, total=total)
             bar.update(ids[stage], completed=done)
 
-        result = evaluate(
-            session, names, sensing, trials, validation, threshold, seed, half, progress, shape
-        )
+        result = evaluate(list(sessions), config, progress, out=out, workers=workers)
     click.echo(render_report(result))
-    path = save_evaluation(result, out or Path(session) / "derived" / "postgrasp")
-    click.echo(f"wrote {path}")
+    paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
+    if not no_plots:
+        from analytics.postgrasp_plots import write_plots
+
+        paths += write_plots(out)
+    click.echo(f"wrote {len(paths)} files to {out} (trials under {out / 'trials'})")
+
+
+@command.command(
+    "decide", short_help="Best action and its success probability for recorded grasps."
+)
+@click.argument("session", type=click.Path(path_type=Path))
+@click.option("--grasp", "grasp", multiple=True, required=True, help="Grasp ids: 3, 3,7, 10-20.")
+@click.option(
+    "--models",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Directory of models.pkl [SESSION/derived/postgrasp].",
+)
+@click.option("--threshold", type=float, default=0.5, show_default=True, help="Abort below.")
+def decide_cmd(session, grasp, models, threshold) -> None:
+    """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
+    import numpy as np
+
+    from analytics.postgrasp_eval import decide_grasp, load_models
+    from recorder.session import grasp_path
+    from replay.reader import read_grasp
+
+    if not 0.0 <= threshold <= 1.0:
+        raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
+    loaded = load_models(models or default_out(session))
+    deg = 180 / np.pi
+    for gid in parse_grasp_ids(grasp):
+        path = grasp_path(Path(session), gid)
+        rec = read_grasp(path, images=False)
+        if not rec.complete:
+            raise DataError(f"{path}: {rec.problem}; re-record it ('grasplog record --resume')")
+        truth = f"holds {rec.n_markers} marker(s)"
+        if rec.n_markers == 1 and rec.held:
+            h = rec.held[0]
+            truth += (
+                f", truly at x={1e3 * h.position[0]:.1f} mm y={1e3 * h.position[1]:.1f} mm "
+                f"theta={deg * h.axis_angle:.1f} deg"
+            )
+        click.echo(f"grasp {gid} ({truth})")
+        for task, d in decide_grasp(loaded, rec.encoder_position[-1], threshold).items():
+            p = d.p_best
+            click.echo(
+                f"  {task:<6} best p = ({1e3 * p[0]:.1f} mm, {1e3 * p[1]:.1f} mm, "
+                f"{deg * p[2]:.1f} deg)  P(success) = {d.probability:.3f}  -> "
+                + ("ABORT" if d.abort else "execute")
+                + f"   [most likely pose: P = {d.most_likely_probability:.3f}]"
+            )

@@ -46,7 +46,9 @@
     <default class="station">
       <geom type="box" friction="0.5 0.005 0.0001" condim="3" contype="1" conaffinity="1"/>
       <default class="fixture">
-        <geom material="fixture"/>
+        <!-- stiff contacts: the insertion push presses the light marker with ~1 N, which
+             the default (gravity-scale) contact softness would let sink millimetres in -->
+        <geom material="fixture" solref="0.002 1" solimp="0.95 0.99 0.0005"/>
       </default>
     </default>
   </default>
@@ -118,6 +120,6 @@
          the bore lip can steer the marker by a few millimetres.  Off until a trial
          turns it on. -->
     <weld name="grip" body1="marker" body2="gripper" relpose="0 0 0 1 0 0 0" active="false"
-          solref="0.004 1"/>
+          solref="0.01 1"/>
   </equality>
 </mujoco>

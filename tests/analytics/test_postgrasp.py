@@ -12,6 +12,7 @@ from analytics.postgrasp import (
     decide,
     kde_prior,
     most_likely_decision,
+    planar_requirement_matrix,
     rejection_curve,
     requirement_matrix,
     success_probabilities,
@@ -148,6 +149,38 @@ def test_requirement_matrix_equals_direct_evaluation():
     diff = grid.wrap_errors(pts[:, None, :] - pts[None, :, :]).reshape(-1, 2)
     direct = phi(diff).reshape(grid.size, grid.size)
     assert requirement_matrix(phi, grid) == pytest.approx(direct)
+
+
+def test_planar_requirement_matrix_equals_direct_evaluation():
+    """Phi[g, h] = phi(action_error(x_g, p_h)) on the in-hand grid (x, y, theta)."""
+    from grasplog.inhand import action_error
+
+    grid = StateGrid((-0.02, -0.03, 0.0), (0.03, 0.02, np.pi), (4, 5, 6), (False, False, True))
+
+    def phi(e):  # asymmetric in every component
+        return np.exp(-(((e[:, 0] - 0.004) / 0.01) ** 2) - (e[:, 1] / 0.02) ** 2) * (
+            0.7 + 0.3 * np.sin(e[:, 2])
+        )
+
+    pts = grid.points()
+    direct = phi(action_error(pts[:, None, :], pts[None, :, :]).reshape(-1, 3))
+    matrix = planar_requirement_matrix(phi, grid)
+    assert matrix.dtype == np.float32
+    assert matrix == pytest.approx(direct.reshape(grid.size, grid.size), abs=1e-6)
+    req = TaskRequirement(grid, error_model="planar")
+    assert req.errors(pts[:3], pts[3:6]) == pytest.approx(action_error(pts[:3], pts[3:6]))
+
+
+def test_requirement_far_outside_the_trials_reverts_to_failure():
+    """Trials with small tilts only must not teach phi that a 90 deg tilt is like none.
+
+    (A (cos, sin) embedding of the tilt did exactly that: sin(2 * 90 deg) = sin(0).)"""
+    grid = StateGrid((-0.05, -0.05, 0.0), (0.05, 0.05, np.pi), (4, 4, 6), (False, False, True))
+    rng = np.random.default_rng(3)
+    e = rng.uniform(-1, 1, (300, 3)) * [0.02, 0.02, 0.35]
+    req = TaskRequirement(grid, error_model="planar").fit(e, np.abs(e[:, 2]) < 0.14)
+    at_zero, at_right_angle = req.phi(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2 - 1e-3]]))
+    assert at_zero > 0.8 and at_right_angle < 0.1
 
 
 def test_eq3_matches_monte_carlo(ring):

@@ -2,7 +2,8 @@
 
 Everything is read back with Rerun's own tooling (``rerun rrd verify`` and
 ``rerun.chunk.RrdReader``), not with the writer's bookkeeping.  Derived results are small
-synthetic files written to the contracts of ``derived/replay`` and ``derived/vision``.
+synthetic files written to the contracts of ``derived/replay``, ``derived/vision`` and
+``derived/postgrasp``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from rerun.chunk import RrdReader
 
 from analytics.rerun_view import APP_ID, log_session
 from analytics.view_sources import (
+    load_postgrasp,
     marker_segments_palm,
     marker_shape,
     palm_to_world,
@@ -159,6 +161,90 @@ def write_vision_results(session: Path) -> None:
     ).write_parquet(out / "grasps.parquet")
 
 
+def write_postgrasp_results(session: Path, tasks=("place", "insert")) -> Path:
+    """Synthetic ``derived/postgrasp`` artifacts on a 4 x 3 x 5 grid (the eval's contract)."""
+    rng = np.random.default_rng(1)
+    out = session / "derived" / "postgrasp"
+    out.mkdir(parents=True, exist_ok=True)
+    shape = (4, 3, 5)
+
+    def rule() -> dict:
+        bins = [
+            {
+                "bin": [0.0, 0.5],
+                "count": 7,
+                "mean_predicted": 0.3,
+                "observed": 0.4,
+                "ci": [0.2, 0.6],
+            },
+            {
+                "bin": [0.5, 1.0],
+                "count": 0,
+                "mean_predicted": None,
+                "observed": None,
+                "ci": [None, None],
+            },
+        ]
+        rejection = [
+            {
+                "fraction": f,
+                "n_accepted": int(8 * (1 - f)),
+                "success_rate": 0.5 + f / 2,
+                "ci": [0.3, 0.8],
+                "threshold": f,
+            }
+            for f in (0.0, 0.25, 0.5)
+        ]
+        return {
+            "success_rate": 0.5,
+            "accepted_success_rate": 0.6,
+            "ece": 0.04,
+            "calibration": bins,
+            "rejection": rejection,
+        }
+
+    summary = {
+        "config": {"tasks": list(tasks), "threshold": 0.5},
+        "tasks": {t: {"phi0": 0.9, "belief": rule(), "most_likely": rule()} for t in tasks},
+    }
+    (out / "postgrasp.json").write_text(json.dumps(summary))
+    axes = {"axial": np.linspace(-0.02, 0.02, 5), "lateral": np.linspace(-0.02, 0.02, 4)}
+    axes["tilt"] = np.linspace(-0.3, 0.3, 3)
+    arrays = {
+        "grid_lower": np.array([-0.02, -0.01, 0.0]),
+        "grid_upper": np.array([0.02, 0.01, np.pi]),
+        "grid_shape": np.array(shape),
+        "prior": rng.uniform(0, 1, shape),
+        "sensing_states": rng.uniform(-0.01, 0.01, (20, 3)),
+        "example_id": np.array("abc:3"),
+        "example_truth": np.array([0.004, -0.002, 1.0]),
+        "example_posterior": rng.uniform(0, 1, shape),
+        "tasks": np.array(tasks),
+    } | {f"error_{k}": v for k, v in axes.items()}
+    for t in tasks:
+        arrays |= {
+            f"{t}_trial_errors": rng.uniform(-0.02, 0.02, (10, 3)),
+            f"{t}_trial_outcomes": rng.uniform(0, 1, 10) < 0.5,
+            f"{t}_phi_lateral_tilt": rng.uniform(0, 1, (4, 3)),
+            f"{t}_phi_axial_tilt": rng.uniform(0, 1, (5, 3)),
+            f"{t}_phi_axial_lateral": rng.uniform(0, 1, (5, 4)),
+            f"{t}_example_probabilities": rng.uniform(0, 1, shape),
+            f"{t}_example_best": np.array([0.005, 0.0, 0.9]),
+        }
+    np.savez(out / "postgrasp_grids.npz", **arrays)
+    return out
+
+
+def static_text(path: Path, entity: str) -> str:
+    """The text of a static TextDocument in an .rrd file."""
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path == entity and chunk.is_static:
+            batch = chunk.to_record_batch()
+            (col,) = [n for n in batch.schema.names if n.endswith(":text")]
+            return batch.column(col).to_pylist()[-1][0]
+    raise AssertionError(f"no static {entity} in {path}")
+
+
 @dataclass
 class FakeMarker:
     position: np.ndarray
@@ -280,6 +366,64 @@ def test_replay_and_vision_results_add_their_panels(session_copy, tmp_path, monk
     assert views["grasps/probability"] == "TimeSeries"
     assert views["session/tau"] == "BarChart"
     assert not any(o.startswith("grasps/camera/vision") for o in views)
+
+
+POSTGRASP_STATIC = ("prior", "posterior", "posterior/truth", "table")
+POSTGRASP_PER_TASK = (
+    "phi/lateral_tilt",
+    "phi/axial_tilt",
+    "phi/axial_lateral",
+    "example",
+    "example/best",
+    "calibration/axes",
+    "calibration/belief",
+    "calibration/belief/ci",
+    "calibration/most_likely",
+    "calibration/most_likely/ci",
+)
+
+
+def test_postgrasp_results_add_static_entities_and_a_tab(session_copy, tmp_path, monkeypatch):
+    install_vision(monkeypatch, None)
+    before = tmp_path / "before.rrd"
+    summary = log_to_file(session_copy, before, world=False)
+    rows, static = rrd_rows(before)
+    assert not any(p.startswith("/postgrasp") for p in [*rows, *static])
+    assert not any(o.startswith("postgrasp") for o in blueprint_views(before))
+    assert any("no post-grasp results" in n for n in summary.notes)
+
+    write_postgrasp_results(session_copy, tasks=("place", "insert"))
+    out = tmp_path / "postgrasp.rrd"
+    log_to_file(session_copy, out, world=False)
+    verify(out)
+    rows, static = rrd_rows(out)
+    expected = [f"/postgrasp/{p}" for p in POSTGRASP_STATIC] + [
+        f"/postgrasp/{t}/{p}" for t in ("place", "insert") for p in POSTGRASP_PER_TASK
+    ]
+    for path in expected:
+        assert static.get(path) == 1, path
+    assert {p for p in static if p.startswith("/postgrasp")} == set(expected)
+    assert not any(p.startswith("/postgrasp") for p in rows)  # nothing on a timeline
+    views = blueprint_views(out)
+    for origin in ("postgrasp/prior", "postgrasp/posterior", "postgrasp/insert/calibration"):
+        assert views[origin] == "2D", origin
+    assert views["postgrasp/place/phi/axial_tilt"] == "2D"
+    assert views["postgrasp/table"] == "TextDocument"
+    table = static_text(out, "/postgrasp/table")
+    assert "| place | belief (Eq. 3) | 0.040 | 0.50 (n=8) | 0.62 (n=6) | 0.75 (n=4) |" in table
+    assert "| insert | most-likely pose |" in table
+
+
+def test_damaged_postgrasp_results_are_a_note_not_an_error(session_copy):
+    out = write_postgrasp_results(session_copy)
+    (out / "postgrasp_grids.npz").write_bytes(b"not a zip")
+    res, note = load_postgrasp(session_copy)
+    assert res is None and "postgrasp_grids.npz is unreadable" in note
+    write_postgrasp_results(session_copy, tasks=("place",))
+    (out / "postgrasp.json").unlink()
+    res, note = load_postgrasp(session_copy)
+    assert res is None and "postgrasp.json not found" in note
+    assert "grasplog postgrasp run SESSION" in note
 
 
 def test_abort_points_choose_the_model_set(session_copy, tmp_path, monkeypatch):

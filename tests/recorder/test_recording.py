@@ -77,7 +77,7 @@ def test_rerun_mcap_check_accepts_recorded_files(tiny_session):
     for path in sorted((tiny_session / "grasps").glob("*.mcap"))[:2]:
         out = subprocess.run([rerun, "mcap", "check", str(path)], capture_output=True, text=True)
         assert out.returncode == 0, out.stdout + out.stderr
-        for topic in topics.ALL_TOPICS:
+        for topic in topics.GRASP_TOPICS:
             if topic is not topics.ABORT:
                 assert topic.name in out.stdout
         assert "error" not in out.stdout.lower()

@@ -46,8 +46,20 @@ ACROSS_30MM = np.array([0.0, 0.03, 0.0])  # palm y: across an axis along palm x
         ("drop", ACROSS_30MM),
         ("insert", TILT_25DEG),
         ("insert", ACROSS_30MM),
+        ("insert", np.array([0.0, 0.006, 0.0])),  # close fit: 6 mm off does not go in
+        ("insert", np.array([0.0, 0.0, np.deg2rad(8.0)])),
+        ("drop", np.array([0.0, 0.018, 0.0])),  # 18 mm marker, 40 mm hole
     ],
-    ids=["place-tilt", "drop-tilt", "drop-across", "insert-tilt", "insert-across"],
+    ids=[
+        "place-tilt",
+        "drop-tilt",
+        "drop-across",
+        "insert-tilt",
+        "insert-across",
+        "insert-6mm",
+        "insert-8deg",
+        "drop-18mm",
+    ],  # fmt: skip
 )
 def test_gross_error_fails(task: str, error: np.ndarray) -> None:
     x = np.array([0.01, 0.0, 0.0])  # axis along palm x
@@ -115,3 +127,24 @@ def test_bad_inputs_raise() -> None:
         run_trial("drop", np.zeros(3), np.array([0.0, np.nan, 0.0]), seed=0)
     with pytest.raises(ValueError, match="drop_hole"):
         TaskParams(drop_hole=0.01)
+
+
+def test_insertion_is_stricter_than_dropping() -> None:
+    """A 4 mm error still drops through the 40 mm hole but jams the 1.5 mm-clearance bore
+    instead of being forced through it (the push is force-limited)."""
+    x = np.array([0.0, 0.0, 0.0])
+    p = x - np.array([0.0, 0.004, 0.0])
+    assert run_trial("drop", x, p, seed=2).success
+    assert not run_trial("insert", x, p, seed=2).success
+
+
+def test_trajectory_is_sampled_from_the_release_when_asked() -> None:
+    x = np.array([0.0, 0.0, 0.3])
+    plain = run_trial("place", x, x, seed=0)
+    sampled = run_trial("place", x, x, seed=0, sample_rate=100.0)
+    assert plain.trajectory.shape == (0, 8)
+    assert sampled.success == plain.success
+    np.testing.assert_array_equal(sampled.final_pose, plain.final_pose)
+    t = sampled.trajectory[:, 0]
+    assert t[0] == 0.0 and np.allclose(np.diff(t), 0.01)
+    np.testing.assert_allclose(sampled.trajectory[-1, 1:], plain.final_pose)
