@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on a built-in default: set up, record a short session, replay it
 # (Section V: fit the abort models, tune the cut-offs, print Table I), run the vision
-# system on its frames, and write a Rerun
+# system on its frames, a small post-grasp run (second paper: belief, task trials in
+# MuJoCo recorded as MCAP, Eq. 3 decisions, Fig. 4 plots), and write a Rerun
 # recording of it.  Usage: bash scripts/demo.sh [OUT_DIR]   (default: sessions/demo)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +18,7 @@ fi
 $GL info "$OUT"
 $GL vision "$OUT" -q
 $GL replay "$OUT" --abort-points 1,2,4,8,16 --bootstrap 300
+$GL postgrasp run "$OUT" --sensing 100 --trials 100 --validation 10 -q
 if $GL view --help >/dev/null 2>&1; then
   $GL view "$OUT" --save "$OUT/derived/session.rrd"
   echo "open it with: .venv/bin/rerun $OUT/derived/session.rrd"
