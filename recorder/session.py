@@ -291,21 +291,30 @@ def _run_pool(out: Path, session: dict, pool: np.ndarray, todo: Iterable[int], w
         initargs=(str(out), session, pool, os.getpid()),
     ) as ex:
         # keep a bounded number of tasks in flight so a kill loses at most those
-        queue = iter(todo)
-        running = set()
-        for _ in range(2 * workers):
-            gid = next(queue, None)
-            if gid is not None:
-                running.add(ex.submit(_record_one, gid))
-        try:
-            while running:
-                finished, running = wait(running, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    yield fut.result()
-                    gid = next(queue, None)
-                    if gid is not None:
-                        running.add(ex.submit(_record_one, gid))
-        except BaseException:
-            for fut in running:
-                fut.cancel()
-            raise
+        yield from bounded_results(ex, _record_one, todo, 2 * workers)
+
+
+def bounded_results(executor, fn, items: Iterable, in_flight: int):
+    """``fn(item)`` for every item on ``executor``, at most ``in_flight`` at a time.
+
+    Yields results as they finish (any order); on an error or interruption the tasks
+    not yet started are cancelled, so a kill loses at most those in flight.
+    """
+    queue = iter(items)
+    running = set()
+    for _ in range(in_flight):
+        item = next(queue, None)
+        if item is not None:
+            running.add(executor.submit(fn, item))
+    try:
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+                item = next(queue, None)
+                if item is not None:
+                    running.add(executor.submit(fn, item))
+    except BaseException:
+        for fut in running:
+            fut.cancel()
+        raise

@@ -22,7 +22,7 @@ import multiprocessing as mp
 import os
 import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -267,7 +267,7 @@ def record_trials(
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`replay.trials.read_trials`).
     """
-    from recorder.session import package_versions
+    from recorder.session import bounded_results, package_versions
     from recorder.tasks import TASKS, TaskParams
 
     params = TaskParams() if params is None else params
@@ -304,24 +304,10 @@ def record_trials(
         initializer=_init_worker,
         initargs=(str(directory), params, versions, os.getpid()),
     ) as ex:
-        queue = iter(chunks)
-        running = {
-            ex.submit(_run_chunk, c) for c in (next(queue, None) for _ in range(2 * workers)) if c
-        }
-        try:
-            while running:
-                finished, running = wait(running, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    for trial_id, ok in fut.result():
-                        results[trial_id] = ok
-                        done += 1
-                        if progress:
-                            progress(done, len(specs))
-                    c = next(queue, None)
-                    if c is not None:
-                        running.add(ex.submit(_run_chunk, c))
-        except BaseException:
-            for fut in running:
-                fut.cancel()
-            raise
+        for chunk_results in bounded_results(ex, _run_chunk, chunks, 2 * workers):
+            for trial_id, ok in chunk_results:
+                results[trial_id] = ok
+                done += 1
+                if progress:
+                    progress(done, len(specs))
     return results

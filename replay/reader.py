@@ -130,6 +130,22 @@ def check_schema_version(path: Path, meta: dict) -> None:
         )
 
 
+def stream_records(f, path: Path):
+    """One streaming pass over an MCAP file: yields ``(metadata, None, None)`` for the
+    grasplog metadata record (schema version checked) and ``(None, topic, message)`` for
+    each message, up to the point of damage, where the reader's exception propagates."""
+    channels: dict[int, str] = {}
+    for record in StreamReader(f, validate_crcs=True).records:
+        if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
+            meta = dict(record.metadata)
+            check_schema_version(path, meta)
+            yield meta, None, None
+        elif isinstance(record, Channel):
+            channels[record.id] = record.topic
+        elif isinstance(record, Message):
+            yield None, channels.get(record.channel_id), record
+
+
 def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     """Read one grasp file.
 
@@ -163,18 +179,12 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     if images:
         decode[topics.PALM_IMAGE.name] = topics.PALM_IMAGE.message_type
         decode[topics.CALIBRATION_IMAGE.name] = topics.CALIBRATION_IMAGE.message_type
-    channels: dict[int, str] = {}
     with open(path, "rb") as f:
         try:
-            # one streaming pass: it yields every record up to the point of damage
-            for record in StreamReader(f, validate_crcs=True).records:
-                if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
-                    meta = dict(record.metadata)
-                    check_schema_version(path, meta)
-                elif isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, Message):
-                    topic = channels.get(record.channel_id)
+            for meta_record, topic, record in stream_records(f, path):
+                if meta_record is not None:
+                    meta = meta_record
+                else:
                     if topic == topics.WRIST_POSE.name:
                         last_wrist = record.data  # only the last one is decoded
                         continue

@@ -12,12 +12,10 @@ from pathlib import Path
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 
 from grasplog.errors import RecordingError
 from recorder.trials import FILE_KIND, TRIAL_GLOB, TrialSpec
-from replay.reader import check_schema_version
+from replay.reader import stream_records
 from schemas import topics
 
 
@@ -50,18 +48,13 @@ def read_trial(path: Path) -> TrialRecord:
         raise RecordingError(f"{path}: no such file")
     meta = trial = None
     poses = []
-    channels: dict[int, str] = {}
     problem = ""
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f, validate_crcs=True).records:
-                if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
-                    meta = dict(record.metadata)
-                    check_schema_version(path, meta)
-                elif isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, Message):
-                    topic = channels.get(record.channel_id)
+            for meta_record, topic, record in stream_records(f, path):
+                if meta_record is not None:
+                    meta = meta_record
+                else:
                     if topic == topics.TASK_TRIAL.name:
                         trial = topics.TASK_TRIAL.message_type.FromString(record.data)
                     elif topic == topics.TASK_MARKER.name:
