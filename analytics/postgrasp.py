@@ -243,13 +243,23 @@ def _gp(n_features: int, seed: int, normalize_y: bool = True) -> GaussianProcess
     return GaussianProcessRegressor(kernel=kernel, normalize_y=normalize_y, random_state=seed)
 
 
-def _out_of_fold_residuals(f: np.ndarray, y: np.ndarray, seed: int, folds: int = 5) -> np.ndarray:
-    """``y - mu(f)`` with each sample predicted by a GP that did not see it (k-fold)."""
+def _out_of_fold_residuals(
+    f: np.ndarray, y: np.ndarray, seed: int, kernel=None, folds: int = 5
+) -> np.ndarray:
+    """``y - mu(f)`` with each sample predicted by a GP that did not see it (k-fold).
+
+    With ``kernel`` (the hyperparameters already fitted on all samples) each fold is one
+    GP solve with that kernel kept fixed, not a new hyperparameter search.
+    """
     resid = np.empty_like(y, dtype=float)
     order = np.random.default_rng([seed, 0xF0]).permutation(len(y))
     for part in np.array_split(order, min(folds, len(y))):
         keep = np.setdiff1d(order, part)
-        gp = _fit_gp(_gp(f.shape[1], seed), f[keep], y[keep])
+        if kernel is None:
+            gp = _gp(f.shape[1], seed)
+        else:
+            gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True, optimizer=None)
+        gp = _fit_gp(gp, f[keep], y[keep])
         resid[part] = y[part] - gp.predict(f[part])
     return resid
 
@@ -392,7 +402,7 @@ class SensingModel:
             gp_mu = _fit_gp(_gp(feats.shape[1], self.seed), feats[idx], zj[idx])
             # residuals of held-out folds: in-sample residuals of a GP are shrunk towards
             # zero (the mean interpolates its own data), which made sigma(x) far too small
-            resid = _out_of_fold_residuals(feats[idx], zj[idx], self.seed)
+            resid = _out_of_fold_residuals(feats[idx], zj[idx], self.seed, gp_mu.kernel_)
             resid2 = resid**2 + (1e-6 * scale) ** 2
             gp_sig = _fit_gp(_gp(feats.shape[1], self.seed), feats[idx], np.log(resid2))
             self._mu_gps.append(gp_mu)
