@@ -37,9 +37,11 @@ resumes); different settings into the same directory are refused.
 
 Choices (documented)
 --------------------
-* Perturbation ``eps`` is uniform over the box ``[-h, h]`` per state dimension, with
-  half widths per task (:data:`DEFAULT_EPS`): placing and dropping (0.02 m, 0.02 m,
-  0.35 rad), insertion (0.005 m, 0.005 m, 0.07 rad). Each box is wider than the task's
+* Perturbation ``eps`` is uniform over the box ``[-h, h]`` of the action-error
+  components (axial, lateral, tilt: the box turns with the marker's axis, so ``p - x``
+  is uniform over a box of the state space aligned with the marker), with half widths
+  per task (:data:`DEFAULT_EPS`): placing and dropping (0.02 m, 0.02 m, 0.35 rad),
+  insertion (0.02 m, 0.005 m, 0.07 rad). Each box is wider than the task's
   tolerance (placing: about 8 deg of tilt; dropping: about 12 mm sideways and 15 deg;
   insertion: about 3 mm and 3 deg) so that every task sees both outcomes, yet narrow
   enough that many trials land where ``phi`` changes. The paper samples eps uniformly
@@ -84,14 +86,14 @@ from analytics.postgrasp import (
     rejection_curve,
 )
 from grasplog.errors import DataError
-from grasplog.inhand import action_error, wrap_axis
+from grasplog.inhand import action_error, action_for_error, wrap_axis
 
 DEFAULT_EPS = {
     "place": (0.02, 0.02, 0.35),
     "drop": (0.02, 0.02, 0.35),
-    "insert": (0.005, 0.005, 0.07),
+    "insert": (0.02, 0.005, 0.07),
 }
-"""Half widths of the uniform perturbation box per task: metres, metres, radians."""
+"""Half widths of the uniform perturbation per task: axial m, lateral m, tilt rad."""
 
 
 def task_eps(eps_half_width, task: str) -> tuple[float, float, float]:
@@ -318,7 +320,7 @@ def _check_eps(eps_half_width: Sequence[float]) -> np.ndarray:
     eps = np.asarray(eps_half_width, dtype=float).reshape(-1)
     if eps.shape != (3,) or not np.all(np.isfinite(eps)) or np.any(eps < 0):
         raise DataError(
-            "--eps: give three non-negative half widths (x_palm m, y_palm m, axis rad), "
+            "--eps: give three non-negative half widths (axial m, lateral m, tilt rad), "
             f"e.g. 0.02,0.02,0.35 (got {tuple(eps_half_width)})"
         )
     return eps
@@ -400,8 +402,9 @@ def run_task_trials(
     eps = np.array(task_eps(DEFAULT_EPS if eps_half_width is None else eps_half_width, task))
     rng = np.random.default_rng([int(seed), TASKS.index(task), 1])
     pick = rng.integers(0, len(states), n_trials)
-    actions = states.label[pick] + rng.uniform(-1.0, 1.0, (n_trials, 3)) * eps
-    actions[:, 2] %= np.pi
+    # eps is drawn in the believed marker's frame (axial, lateral, tilt); p = x + eps is
+    # then uniform over a box of the state space turned with the marker's axis
+    actions = action_for_error(states.label[pick], -rng.uniform(-1.0, 1.0, (n_trials, 3)) * eps)
     seeds = rng.integers(0, 2**31 - 1, n_trials)
     params = TaskParams() if params is None else params
     specs = [

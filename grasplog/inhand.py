@@ -58,6 +58,18 @@ def action_error(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.stack([dx * c + dy * s, -dx * s + dy * c, wrap_axis(x[..., 2] - p[..., 2])], -1)
 
 
+def action_for_error(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The action ``p`` whose error for true state ``x`` is ``e``: the inverse of
+    :func:`action_error` (``action_error(x, action_for_error(x, e)) == e`` for
+    ``e_tilt`` in ``[-pi/2, pi/2)``); ``theta_p`` is returned in ``[0, pi)``."""
+    x, e = np.asarray(x, dtype=float), np.asarray(e, dtype=float)
+    theta = (x[..., 2] - e[..., 2]) % AXIS_PERIOD  # canonical: u(theta_p) defines the error
+    c, s = np.cos(theta), np.sin(theta)
+    px = x[..., 0] - (e[..., 0] * c - e[..., 1] * s)
+    py = x[..., 1] - (e[..., 0] * s + e[..., 1] * c)
+    return np.stack([px, py, theta], -1)
+
+
 def perpendicular_offset(x: np.ndarray) -> np.ndarray:
     """The paper's ``r`` (Fig. 2): signed distance of the marker axis from the palm centre.
 

@@ -93,8 +93,8 @@ def command() -> None:
 @click.option(
     "--eps",
     multiple=True,
-    help="Perturbation half widths (x_palm m, y_palm m, axis rad): 0.02,0.02,0.35 for "
-    "all tasks or TASK=... for one [place, drop 0.02,0.02,0.35; insert 0.005,0.005,0.07].",
+    help="Perturbation half widths (axial m, lateral m, tilt rad): 0.02,0.02,0.35 for "
+    "all tasks or TASK=... for one [place, drop 0.02,0.02,0.35; insert 0.02,0.005,0.07].",
 )
 @click.option(
     "--grid", default="16,16,24", show_default=True, help="State grid cells (x, y, axis)."

@@ -67,9 +67,8 @@ def test_run_task_trials_are_recorded_deterministic_and_errors_in_the_action_fra
     np.testing.assert_array_equal(a.outcomes, b.outcomes)
     assert np.all((a.actions[:, 2] >= 0) & (a.actions[:, 2] < np.pi))
     np.testing.assert_allclose(a.errors, action_error(a.states, a.actions))
-    d = a.states - a.actions
-    assert np.all(np.abs(wrap_axis(d[:, 2])) <= 0.35 + 1e-12)
-    assert np.all(np.abs(d[:, :2]) <= 0.02 + 1e-12)
+    assert np.all(np.abs(a.errors) <= np.array(eps) + 1e-12)  # eps in the action frame
+    assert np.all(np.abs(wrap_axis(a.states[:, 2] - a.actions[:, 2])) <= 0.35 + 1e-12)
     assert all(any(np.allclose(s, r) for r in x) for s in a.states)
     # every trial is an MCAP file whose recorded outcome is the one used
     records = read_trials(tmp_path / "a")
