@@ -801,7 +801,8 @@ def evaluate(
     for task in config.tasks:
         task_eps(config.eps_half_width, task)
     dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
-    states = grasp_states(read_session(dirs), config.labels, dirs)
+    data = read_session(dirs, progress=lambda d, n: _tick(progress, "read grasps", d, n))
+    states = grasp_states(data, config.labels, dirs)
     result = evaluate_states(states, config, progress=progress, out=out, workers=workers)
     result.sessions = [str(d) for d in dirs]
     result.seconds = time.perf_counter() - t0
