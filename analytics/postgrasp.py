@@ -508,7 +508,10 @@ class TaskRequirement:
     Fitted on trials that executed ``a_p`` with ``p = x + eps`` (``eps`` uniform over
     the state space) and recorded success. ``phi`` is a GP regression of the 0/1
     outcomes on the (wrapped) error ``e = x - p`` with zero prior mean, clipped to
-    ``[0, 1]``; see the module notes.
+    ``[0, 1]``; see the module notes. Outside the box the trials' errors span
+    (:attr:`support`), ``phi`` is 0: no trial says what happens there, and a smooth GP
+    would otherwise carry "succeeds" along a dimension the trials never varied enough
+    (placing ignores a 20 mm axial error, which says nothing of 60 mm).
 
     Parameters
     ----------
@@ -531,6 +534,8 @@ class TaskRequirement:
     error_model: str = "difference"
     _gp: GaussianProcessRegressor | None = field(default=None, init=False, repr=False)
     _matrices: dict = field(default_factory=dict, init=False, repr=False)
+    #: ``(lower, upper)`` per error component: the box of the trials' errors
+    support: tuple | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         if self.error_model not in ERROR_MODELS:
@@ -571,6 +576,7 @@ class TaskRequirement:
         idx = _subsample(len(e), self.max_gp_samples, self.seed)
         f = self.grid.error_features(e)
         self._gp = _fit_gp(_gp(f.shape[1], self.seed, normalize_y=False), f[idx], y[idx])
+        self.support = (e.min(axis=0), e.max(axis=0))
         self._matrices.clear()
         return self
 
@@ -579,7 +585,11 @@ class TaskRequirement:
         if self._gp is None:
             raise DataError("TaskRequirement is not fitted: call fit(errors, outcomes) first")
         e = self.grid.wrap_errors(_as_states(errors, self.grid, "errors"))
-        return np.clip(self._gp.predict(self.grid.error_features(e)), 0.0, 1.0)
+        phi = np.clip(self._gp.predict(self.grid.error_features(e)), 0.0, 1.0)
+        lo, hi = self.support
+        tol = 1e-9 * self.grid.width
+        inside = np.all((e >= lo - tol) & (e <= hi + tol), axis=1)
+        return np.where(inside, phi, 0.0)
 
     def matrix(self, grid: StateGrid) -> np.ndarray:
         """Cached ``(G, G)`` matrix ``phi(x_g - p_h)`` (see :func:`requirement_matrix`)."""

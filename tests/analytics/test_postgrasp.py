@@ -181,6 +181,10 @@ def test_requirement_far_outside_the_trials_reverts_to_failure():
     req = TaskRequirement(grid, error_model="planar").fit(e, np.abs(e[:, 2]) < 0.14)
     at_zero, at_right_angle = req.phi(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2 - 1e-3]]))
     assert at_zero > 0.8 and at_right_angle < 0.1
+    # success does not depend on the axial error inside the trials' +-20 mm, but nothing
+    # is known beyond it: there phi is 0, not the GP's flat extrapolation
+    inside, outside = req.phi(np.array([[0.018, 0.0, 0.0], [0.05, 0.0, 0.0]]))
+    assert inside > 0.8 and outside == 0.0
 
 
 def test_eq3_matches_monte_carlo(ring):
