@@ -534,6 +534,7 @@ class TaskRequirement:
     error_model: str = "difference"
     _gp: GaussianProcessRegressor | None = field(default=None, init=False, repr=False)
     _matrices: dict = field(default_factory=dict, init=False, repr=False)
+    _lattices: dict = field(default_factory=dict, init=False, repr=False)
     #: ``(lower, upper)`` per error component: the box of the trials' errors
     support: tuple | None = field(default=None, init=False)
 
@@ -545,8 +546,12 @@ class TaskRequirement:
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_matrices"] = {}  # (G, G) caches are large and cheap to rebuild
+        state["_matrices"] = {}  # (G, G): large, and quick to gather again from the lattice
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        state.setdefault("_lattices", {})
+        self.__dict__.update(state)
 
     def errors(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Errors of actions ``p`` for true states ``x`` under :attr:`error_model`."""
@@ -578,6 +583,7 @@ class TaskRequirement:
         self._gp = _fit_gp(_gp(f.shape[1], self.seed, normalize_y=False), f[idx], y[idx])
         self.support = (e.min(axis=0), e.max(axis=0))
         self._matrices.clear()
+        self._lattices.clear()
         return self
 
     def phi(self, errors: np.ndarray) -> np.ndarray:
@@ -594,7 +600,12 @@ class TaskRequirement:
     def matrix(self, grid: StateGrid) -> np.ndarray:
         """Cached ``(G, G)`` matrix ``phi(x_g - p_h)`` (see :func:`requirement_matrix`)."""
         if grid not in self._matrices:
-            self._matrices[grid] = requirement_matrix(self.phi, grid, self.error_model)
+            if self.error_model == "planar":  # keep the small lattice: it pickles cheaply
+                if grid not in self._lattices:
+                    self._lattices[grid] = planar_lattice(self.phi, grid)
+                self._matrices[grid] = planar_requirement_matrix(self._lattices[grid], grid)
+            else:
+                self._matrices[grid] = requirement_matrix(self.phi, grid, self.error_model)
         return self._matrices[grid]
 
 
@@ -642,41 +653,55 @@ def _check_planar_grid(grid: StateGrid) -> None:
 
 
 def planar_requirement_matrix(
-    phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid
+    phi: Callable[[np.ndarray], np.ndarray] | np.ndarray, grid: StateGrid
 ) -> np.ndarray:
     """``Phi[g, h] = phi(action_error(x_g, p_h))`` on the planar in-hand grid (float32).
 
     The error of :func:`grasplog.inhand.action_error` depends on the cell-index
     differences in ``x`` and ``y``, rotated by the action's angle ``theta_h``, and on the
     (periodic) index difference in ``theta``: so ``phi`` is evaluated on
-    ``n_t (2 n_x - 1)(2 n_y - 1) n_t`` points and the matrix gathered block by block
-    (one block of columns per action angle).
+    ``n_t (2 n_x - 1)(2 n_y - 1) n_t`` points (:func:`planar_lattice`) and the matrix
+    gathered block by block (one block of columns per action angle). ``phi`` may also be
+    those lattice values, already evaluated.
     """
+    _check_planar_grid(grid)
+    nx, ny, nt = grid.shape
+    values = phi if isinstance(phi, np.ndarray) else planar_lattice(phi, grid)
+    if values.shape != (nt, 2 * nx - 1, 2 * ny - 1, nt):
+        raise DataError(f"lattice values of shape {values.shape} do not fit the grid {grid.shape}")
+    ix, iy, it = np.unravel_index(np.arange(grid.size), grid.shape)
+    matrix = np.empty((grid.size, grid.size), dtype=np.float32)
+    for jt in range(nt):
+        cols = np.flatnonzero(it == jt)  # actions with angle index jt
+        jx, jy = ix[cols], iy[cols]
+        matrix[:, cols] = values[jt][
+            ix[:, None] - jx[None, :] + (nx - 1),
+            iy[:, None] - jy[None, :] + (ny - 1),
+            (it[:, None] - jt) % nt,
+        ]
+    return matrix
+
+
+def planar_lattice(phi: Callable[[np.ndarray], np.ndarray], grid: StateGrid) -> np.ndarray:
+    """``phi`` on every distinct action error of the planar grid, shape
+    ``(n_t, 2 n_x - 1, 2 n_y - 1, n_t)``: [action angle index, x and y index difference,
+    angle index difference mod n_t] (float32; the costly part of the requirement matrix)."""
     _check_planar_grid(grid)
     nx, ny, nt = grid.shape
     hx, hy, _ = grid.spacing
     dx = np.arange(-(nx - 1), nx) * hx
     dy = np.arange(-(ny - 1), ny) * hy
     dt = wrap_axis(np.arange(nt) * grid.spacing[2])  # (i_t - j_t) mod n_t
-    thetas = grid.axes()[2]
-    ix, iy, it = np.unravel_index(np.arange(grid.size), grid.shape)
-    matrix = np.empty((grid.size, grid.size), dtype=np.float32)
     DX, DY, DT = np.meshgrid(dx, dy, dt, indexing="ij")
-    for jt, th in enumerate(thetas):
+    out = np.empty((nt, *DX.shape), dtype=np.float32)
+    for jt, th in enumerate(grid.axes()[2]):
         c, s = np.cos(th), np.sin(th)
         e = np.stack([DX * c + DY * s, -DX * s + DY * c, DT], axis=-1).reshape(-1, 3)
         values = np.asarray(phi(e), dtype=float)
         if values.shape != (len(e),):
             raise DataError("phi must return one probability per error row")
-        values = values.reshape(DX.shape)
-        cols = np.flatnonzero(it == jt)  # actions with angle index jt
-        jx, jy = ix[cols], iy[cols]
-        matrix[:, cols] = values[
-            ix[:, None] - jx[None, :] + (nx - 1),
-            iy[:, None] - jy[None, :] + (ny - 1),
-            (it[:, None] - jt) % nt,
-        ]
-    return matrix
+        out[jt] = values.reshape(DX.shape)
+    return out
 
 
 # -------------------------------------------------------- decision (Section II-C, Eq. 3)

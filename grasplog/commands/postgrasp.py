@@ -218,6 +218,11 @@ def decide_cmd(session, grasp, models, threshold) -> None:
                 f"theta={deg * h.axis_angle:.1f} deg"
             )
         click.echo(f"grasp {gid} ({truth})")
+        if rec.n_markers != 1:
+            click.echo(
+                "  note: the post-grasp models assume one held marker; count the markers "
+                "first (grasplog vision) and retry the grasp otherwise"
+            )
         for task, d in decide_grasp(loaded, rec.encoder_position[-1], threshold).items():
             p = d.p_best
             click.echo(

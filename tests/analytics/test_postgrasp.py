@@ -344,3 +344,17 @@ def test_posterior_credible_intervals_cover_held_out_states():
     coverage = np.mean((truth >= lo) & (truth <= hi))
     assert coverage >= 0.75, coverage
     assert np.median(hi - lo) < 0.6  # and still informative
+
+
+def test_planar_requirement_pickles_its_lattice_not_its_matrix():
+    import pickle
+
+    grid = StateGrid((-0.03, -0.03, 0.0), (0.03, 0.03, np.pi), (5, 5, 6), (False, False, True))
+    rng = np.random.default_rng(0)
+    e = rng.uniform(-1, 1, (120, 3)) * [0.02, 0.02, 0.35]
+    req = TaskRequirement(grid, error_model="planar").fit(e, np.abs(e[:, 2]) < 0.14)
+    matrix = req.matrix(grid)
+    again = pickle.loads(pickle.dumps(req))
+    assert not again._matrices and grid in again._lattices  # no (G, G) matrix pickled
+    again._gp = None  # phi cannot be evaluated any more: the matrix must come from the lattice
+    np.testing.assert_array_equal(again.matrix(grid), matrix)
