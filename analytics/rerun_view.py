@@ -81,7 +81,7 @@ path                                content                                   ro
                                     θ; ``/best``: chosen p (Fig. 3 right)
 ``postgrasp/<task>/calibration``    Points2D per rule (``belief``,            static
                                     ``most_likely``) with Wilson CI strips,
-                                    frame and diagonal (Fig. 4 centre)
+                                    frame, diagonal, ``/legend`` (Fig. 4 centre)
 ``postgrasp/table``                 TextDocument, ECE and success under       static
                                     rejection per task and rule
 =================================== ========================================= ========
@@ -935,10 +935,28 @@ def _log_calibration(task: str, info: dict, rec) -> None:
             labels=["", "perfect calibration"],
         ),
         rr.Points2D(
-            [[0, 1.05 * s], [s, 1.05 * s], [-0.05 * s, 0]],
+            [
+                [0, 1.05 * s],
+                [s, 1.05 * s],
+                [-0.05 * s, 0],
+                [0.5 * s, 1.05 * s],
+                [-0.05 * s, 0.5 * s],
+            ],
             radii=0.1,
             colors=AXES_COLOUR,
-            labels=["0", "predicted 100%", "observed 100%"],
+            labels=["0", "predicted 100%", "observed 100%", "50%", "50%"],
+        ),
+        static=True,
+        recording=rec,
+    )
+    # one legend entry per rule (top left) instead of the rule's name at every bin
+    rr.log(
+        f"{base}/legend",
+        rr.Points2D(
+            [[0.05 * s, 0.1 * s * (k + 1)] for k in range(len(POSTGRASP_RULES))],
+            colors=[RULE_COLOURS[r] for r in POSTGRASP_RULES],
+            radii=1.2,
+            labels=[RULE_NAMES[r] for r in POSTGRASP_RULES],
         ),
         static=True,
         recording=rec,
@@ -953,7 +971,7 @@ def _log_calibration(task: str, info: dict, rec) -> None:
                 xy,
                 colors=colour,
                 radii=1.2,
-                labels=[f"{RULE_NAMES[rule]} n={n}" for n in c["count"]],
+                labels=[f"n={n}" for n in c["count"]],
             ),
             static=True,
             recording=rec,

@@ -380,6 +380,7 @@ POSTGRASP_PER_TASK = (
     "calibration/belief/ci",
     "calibration/most_likely",
     "calibration/most_likely/ci",
+    "calibration/legend",
 )
 
 
