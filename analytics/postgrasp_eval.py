@@ -641,8 +641,15 @@ class PostgraspEvaluation:
     timings: dict = field(default_factory=dict)
 
 
-def split_indices(n: int, n_sensing: int, n_validation: int, seed: int):
-    """Seeded disjoint sensing / validation indices (validation gets at most ``n // 2``)."""
+def split_indices(ids: Sequence, n_sensing: int, n_validation: int, seed: int):
+    """Seeded disjoint sensing / validation indices (validation gets at most ``n // 2``).
+
+    Each grasp's place in the order comes from a hash of the seed and its id, not from
+    its position in the list: two runs over overlapping sets of grasps (truth labels and
+    vision labels leave out different grasps) validate on the same grasps wherever both
+    have them, so their results can be compared grasp for grasp.
+    """
+    n = len(ids)
     if n < MIN_SINGLE_GRASPS:
         raise DataError(
             f"{n} single-marker grasps are too few to fit the sensing model and validate "
@@ -653,10 +660,22 @@ def split_indices(n: int, n_sensing: int, n_validation: int, seed: int):
             f"--sensing must be at least {MIN_SAMPLES} and --validation at least 1 "
             f"(got {n_sensing}, {n_validation})"
         )
-    perm = np.random.default_rng([int(seed), 0]).permutation(n)
+    perm = np.argsort([_split_key(seed, i) for i in ids], kind="stable")
     n_val = min(n_validation, n // 2)
     n_sen = min(n_sensing, n - n_val)
     return np.sort(perm[n_val : n_val + n_sen]), np.sort(perm[:n_val])
+
+
+def _split_key(seed: int, grasp_id) -> int:
+    """A seeded pseudo-random rank for one grasp id (stable across runs and platforms)."""
+    import hashlib
+
+    text = (
+        f"{int(seed)}:{grasp_id[0]}:{grasp_id[1]}"
+        if isinstance(grasp_id, tuple)
+        else (f"{int(seed)}:{grasp_id}")
+    )
+    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big")
 
 
 def _check_out(out: Path | None, config: EvalConfig) -> None:
@@ -724,7 +743,7 @@ def evaluate_states(
     if x.ndim != 2 or x.shape[1] != 3 or z.ndim != 2 or len(z) != len(x):
         raise DataError(f"x must be (N, 3) and z (N, m) with the same N; got {x.shape}, {z.shape}")
     _check_out(out, config)
-    sen, val = split_indices(len(x), config.n_sensing, config.n_validation, config.seed)
+    sen, val = split_indices(states.ids, config.n_sensing, config.n_validation, config.seed)
     grid = state_grid(states.label[sen], config.grid_shape)
     keep = inside_grid(states.label[sen], grid)
     sensing_set = states.subset(sen[keep])

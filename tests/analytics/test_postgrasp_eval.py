@@ -121,7 +121,8 @@ def test_evaluate_states_end_to_end_on_the_drop_task(tmp_path):
         assert 0 <= rule.calibration.ece <= 1
     # the baseline claims phi(0) for every grasp; its belief probability is Eq. 3's
     np.testing.assert_allclose(te.most_likely.predicted, te.phi0, atol=1e-9)
-    assert np.all(te.belief.predicted >= te.most_likely.belief_probability - 1e-9)
+    # Eq. 3 maximum vs the baseline action's Eq. 3 value (float32 matrix: 1e-6 slack)
+    assert np.all(te.belief.predicted >= te.most_likely.belief_probability - 1e-6)
     path = save_evaluation(ev, tmp_path)
     saved = json.loads(path.read_text())
     assert saved["tasks"]["drop"]["belief"]["ece"] == pytest.approx(te.belief.calibration.ece)
@@ -211,3 +212,17 @@ def test_cli_decide_prints_best_action_per_task(tiny_session, tmp_path):
     missing = run_cli("postgrasp", "decide", str(tiny_session), "--grasp", "0",
                       "--models", str(tmp_path / "none"))  # fmt: skip
     assert missing.returncode != 0 and "postgrasp run" in missing.stderr
+
+
+def test_split_follows_grasp_ids_so_overlapping_runs_validate_on_the_same_grasps():
+    from analytics.postgrasp_eval import split_indices
+
+    ids = [("s", i) for i in range(60)]
+    sen, val = split_indices(ids, 30, 10, seed=3)
+    assert not set(sen) & set(val) and len(val) == 10 and len(sen) == 30
+    removed = {ids[k] for k in (val[0], val[3], sen[1], 5)}
+    fewer = [i for i in ids if i not in removed]  # e.g. grasps vision did not count as one
+    sen2, val2 = split_indices(fewer, 30, 10, seed=3)
+    kept = {ids[k] for k in val} - removed
+    assert kept <= {fewer[k] for k in val2}
+    assert split_indices(ids, 30, 10, seed=4)[1].tolist() != val.tolist()
