@@ -53,6 +53,7 @@ measures this error on recorded grasps.
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import cv2
@@ -68,6 +69,8 @@ MARKER_LENGTH = 0.120  # metres, cylinder plus both caps
 PLANE_HEIGHT = 0.009
 #: Keys of :attr:`VisionResult.steps`, in pipeline order (Fig. 8 b-e).
 STEP_KEYS = ("background", "colour", "edges", "markers")
+#: the four steps as ``run_pipeline(..., timings=...)`` reports them
+STEP_TIMING_KEYS = ("1 background", "2 colour", "3 edges+Hough", "4 extraction")
 
 
 class VisionInputError(DataError, ValueError):
@@ -897,6 +900,7 @@ def run_pipeline(
     camera_pose: np.ndarray,
     palm_pose: np.ndarray,
     params: VisionParams | None = None,
+    timings: dict[str, float] | None = None,
 ) -> VisionResult:
     """Count the held markers in one palm image and locate them in the palm frame.
 
@@ -908,6 +912,10 @@ def run_pipeline(
     camera_pose : (7,) world pose of the camera (optical: +z forward, +x right, +y down).
     palm_pose : (7,) world pose of the palm frame when the image was taken.
     params : VisionParams, optional
+    timings : dict, optional
+        If given, the seconds spent in each of the four steps are added to it under
+        :data:`STEP_TIMING_KEYS` (for benchmarks; the drawing of the step images is not
+        counted).
 
     Returns
     -------
@@ -932,7 +940,16 @@ def run_pipeline(
     k = check_camera(camera_k, frame.shape)
     w_px, l_px = marker_image_size(k, camera_pose, palm_pose, p.plane_height)
 
+    clock = [time.perf_counter()]
+
+    def lap(key: str) -> None:
+        now = time.perf_counter()
+        if timings is not None:
+            timings[key] = timings.get(key, 0.0) + now - clock[0]
+        clock[0] = now
+
     foreground = background_subtraction(frame, calibration, p.bg_threshold, p.bg_blur)
+    lap(STEP_TIMING_KEYS[0])
     colour = colour_regions(
         frame,
         foreground,
@@ -943,6 +960,7 @@ def run_pipeline(
         p.occluder_val_max,
         int(round(p.occluder_gap_frac * w_px)),
     )
+    lap(STEP_TIMING_KEYS[1])
     edges, lines = edges_and_lines(
         frame,
         colour,
@@ -952,7 +970,9 @@ def run_pipeline(
         p.min_line_frac * w_px,
         p.max_gap_frac * w_px,
     )
+    lap(STEP_TIMING_KEYS[2])
     found, remaining = extract_markers(colour, lines, w_px, l_px, p, edges)
+    lap(STEP_TIMING_KEYS[3])
 
     markers = []
     for m in found:

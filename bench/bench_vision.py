@@ -36,38 +36,10 @@ def load(session: Path, n: int):
 
 
 def time_steps(grasps, p: V.VisionParams) -> dict[str, float]:
-    """Seconds per step, summed over the frames (the steps chained as run_pipeline does)."""
-    t = dict.fromkeys(("1 background", "2 colour", "3 edges+Hough", "4 extraction"), 0.0)
+    """Seconds per step, summed over the frames (``run_pipeline``'s own step timings)."""
+    t = dict.fromkeys(V.STEP_TIMING_KEYS, 0.0)
     for frame, cal, k, cam, palm, _ in grasps:
-        w, length = V.marker_image_size(k, cam, palm, p.plane_height)
-        t0 = time.perf_counter()
-        fg = V.background_subtraction(frame, cal, p.bg_threshold, p.bg_blur)
-        t1 = time.perf_counter()
-        colour = V.colour_regions(
-            frame,
-            fg,
-            (p.hue_min, p.hue_max),
-            p.sat_min,
-            p.val_min,
-            int(p.min_cluster_frac * w**2),
-            p.occluder_val_max,
-            int(round(p.occluder_gap_frac * w)),
-        )
-        t2 = time.perf_counter()
-        edges, lines = V.edges_and_lines(
-            frame,
-            colour,
-            max(1, int(round(p.edge_band_frac * w))),
-            (p.canny_low, p.canny_high),
-            p.hough_threshold,
-            p.min_line_frac * w,
-            p.max_gap_frac * w,
-        )
-        t3 = time.perf_counter()
-        V.extract_markers(colour, lines, w, length, p, edges)
-        t4 = time.perf_counter()
-        for key, dt in zip(t, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
-            t[key] += dt
+        V.run_pipeline(frame, cal, k, cam, palm, p, timings=t)
     return t
 
 
