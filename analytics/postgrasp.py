@@ -144,6 +144,11 @@ class StateGrid:
             for lo, n, h in zip(self.lower, self.shape, self.spacing, strict=True)
         ]
 
+    def point(self, index: int) -> np.ndarray:
+        """The cell centre of flat (C-order) grid index ``index``, shape ``(d,)``."""
+        cell = np.unravel_index(int(index), self.shape)
+        return np.asarray(self.lower) + (np.asarray(cell) + 0.5) * self.spacing
+
     def points(self) -> np.ndarray:
         """All cell centres, shape ``(G, d)``."""
         mesh = np.meshgrid(*self.axes(), indexing="ij")
@@ -791,18 +796,23 @@ def _check_threshold(threshold: float) -> float:
 
 
 def decide(
-    posterior: np.ndarray, requirement: Requirement, grid: StateGrid, threshold: float = 0.5
+    posterior: np.ndarray,
+    requirement: Requirement,
+    grid: StateGrid,
+    threshold: float = 0.5,
+    probabilities: np.ndarray | None = None,
 ) -> Decision:
     """Choose the action ``a_p`` most likely to succeed, or abort (Section II-C, Eq. 3).
 
     ``p_best = argmax_p P(a_p = 1|z)``; abort when even that probability is below
-    ``threshold``.
+    ``threshold``. ``probabilities``: Eq. 3 for this posterior if already computed
+    (:func:`success_probabilities`), so that both rules can share it.
     """
     threshold = _check_threshold(threshold)
-    probs = success_probabilities(_check_posterior(posterior, grid).reshape(-1), requirement, grid)
+    probs = _eq3(posterior, requirement, grid, probabilities)
     best = int(np.argmax(probs))
     return Decision(
-        p_best=grid.points()[best],
+        p_best=grid.point(best),
         probability=float(probs[best]),
         abort=bool(probs[best] < threshold),
         probabilities=probs,
@@ -811,13 +821,18 @@ def decide(
 
 
 def most_likely_decision(
-    posterior: np.ndarray, requirement: Requirement, grid: StateGrid, threshold: float = 0.5
+    posterior: np.ndarray,
+    requirement: Requirement,
+    grid: StateGrid,
+    threshold: float = 0.5,
+    probabilities: np.ndarray | None = None,
 ) -> Decision:
     """Baseline of the paper's comparison: act on the most likely pose alone.
 
     ``p = argmax_x P(x|z)`` and the claimed success probability is ``phi(0)`` (a point
     estimate believes it is exactly right); abort when ``phi(0) < threshold``. The Eq. 3
-    probability of that action under the full belief is ``Decision.belief_probability``.
+    probability of that action under the full belief is ``Decision.belief_probability``
+    (``probabilities`` as in :func:`decide`).
     """
     threshold = _check_threshold(threshold)
     post = _check_posterior(posterior, grid).reshape(-1)
@@ -825,12 +840,23 @@ def most_likely_decision(
     best = int(np.argmax(post))
     claimed = float(matrix[best, best])  # phi(x_g - x_g) = phi(0)
     return Decision(
-        p_best=grid.points()[best],
+        p_best=grid.point(best),
         probability=claimed,
         abort=bool(claimed < threshold),
-        probabilities=success_probabilities(post, matrix, grid),
+        probabilities=_eq3(post, matrix, grid, probabilities),
         index=best,
     )
+
+
+def _eq3(posterior, requirement, grid: StateGrid, probabilities) -> np.ndarray:
+    """Eq. 3 of one posterior: the given ``probabilities`` (checked) or computed."""
+    if probabilities is None:
+        post = _check_posterior(posterior, grid).reshape(-1)
+        return success_probabilities(post, requirement, grid)
+    probs = np.asarray(probabilities, dtype=float)
+    if probs.shape != (grid.size,):
+        raise DataError(f"probabilities must have one value per grid cell ({grid.size})")
+    return probs
 
 
 # ------------------------------------------------------- evaluation (Section III, Fig. 4)

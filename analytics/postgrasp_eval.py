@@ -66,8 +66,10 @@ import json
 import math
 import os
 import pickle
+import tempfile
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -84,6 +86,7 @@ from analytics.postgrasp import (
     decide,
     most_likely_decision,
     rejection_curve,
+    success_probabilities,
 )
 from grasplog.errors import DataError
 from grasplog.inhand import action_error, action_for_error, wrap_axis
@@ -326,6 +329,16 @@ def _check_eps(eps_half_width: Sequence[float]) -> np.ndarray:
     return eps
 
 
+@contextmanager
+def _trial_dir(directory: Path | None, prefix: str):
+    """``directory`` itself, or a temporary one removed afterwards when it is None."""
+    if directory is not None:
+        yield Path(directory)
+        return
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        yield Path(tmp)
+
+
 def _record(directory: Path, specs, params, workers: int, progress, stage: str) -> list:
     """Record the trials (re-using identical ones already there) and read them back."""
     from recorder.trials import record_trials
@@ -385,8 +398,6 @@ def run_task_trials(
     TaskTrials
         Read back from the recorded files.
     """
-    import tempfile
-
     from recorder.tasks import TASKS, TaskParams
     from recorder.trials import TrialSpec
 
@@ -420,15 +431,8 @@ def run_task_trials(
         )
         for i, k in enumerate(pick)
     ]
-    tmp = None
-    if directory is None:
-        tmp = tempfile.TemporaryDirectory(prefix="grasplog-trials-")
-        directory = Path(tmp.name)
-    try:
-        records = _record(Path(directory), specs, params, workers, progress, task)
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
+    with _trial_dir(directory, "grasplog-trials-") as where:
+        records = _record(where, specs, params, workers, progress, task)
     outcomes = np.array([r.success for r in records], dtype=bool)
     labels = states.label[pick]
     return TaskTrials(
@@ -439,7 +443,7 @@ def run_task_trials(
         action_error(labels, actions),
         outcomes,
         seeds,
-        None if tmp is not None else Path(directory),
+        None if directory is None else Path(directory),
     )
 
 
@@ -548,22 +552,23 @@ def validate_task(
     -------
     belief, most_likely : RuleResult
     """
-    import tempfile
-
     from recorder.tasks import TASKS, TaskParams
     from recorder.trials import TrialSpec
 
     params = TaskParams() if params is None else params
     n = len(validation)
     seeds = np.random.default_rng([int(seed), TASKS.index(task), 2]).integers(0, 2**31 - 1, n)
-    tmp = None
-    if directory is None:
-        tmp = tempfile.TemporaryDirectory(prefix="grasplog-validation-")
-        directory = Path(tmp.name)
+    # Eq. 3 once per grasp, shared by both rules (the baseline reports its action's value)
+    by_rule: dict[str, list] = {"belief": [], "most-likely": []}
+    for i in range(n):
+        probs = success_probabilities(posteriors[i], requirement, grid)
+        by_rule["belief"].append(decide(posteriors[i], requirement, grid, threshold, probs))
+        by_rule["most-likely"].append(
+            most_likely_decision(posteriors[i], requirement, grid, threshold, probs)
+        )
     out = []
-    try:
-        for rule_name, rule in (("belief", decide), ("most-likely", most_likely_decision)):
-            decisions = [rule(posteriors[i], requirement, grid, threshold) for i in range(n)]
+    with _trial_dir(directory, "grasplog-validation-") as where:
+        for rule_name, decisions in by_rule.items():
             specs = [
                 TrialSpec(
                     trial_id=i,
@@ -580,9 +585,8 @@ def validate_task(
                 for i, d in enumerate(decisions)
             ]
             records = _record(
-                Path(directory) / rule_name, specs, params, workers, progress,
-                f"{task} val {rule_name}",
-            )  # fmt: skip
+                where / rule_name, specs, params, workers, progress, f"{task} val {rule_name}"
+            )
             out.append(
                 _score(
                     rule_name,
@@ -594,9 +598,6 @@ def validate_task(
                     bins,
                 )
             )
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
     return out[0], out[1]
 
 
@@ -888,8 +889,9 @@ def decide_grasp(models: dict, z: np.ndarray, threshold: float = 0.5) -> dict[st
     post = sensing.posterior(np.asarray(z, dtype=float))
     out = {}
     for task, req in models["requirements"].items():
-        d = decide(post, req, grid, threshold)
-        m = most_likely_decision(post, req, grid, threshold)
+        probs = success_probabilities(post, req, grid)
+        d = decide(post, req, grid, threshold, probs)
+        m = most_likely_decision(post, req, grid, threshold, probs)
         out[task] = GraspDecision(
             task, d.p_best, d.probability, d.abort, m.p_best, m.belief_probability
         )
