@@ -183,8 +183,13 @@ def pending_grasps(session_dir: Path, n_grasps: int) -> list[int]:
 
 
 def clear_partials(session_dir: Path) -> int:
-    """Delete leftovers of interrupted writes; returns how many there were."""
-    partial = Path(session_dir) / GRASP_DIR / PARTIAL_DIR
+    """Delete leftovers of interrupted grasp writes; returns how many there were."""
+    return clear_partial_writes(Path(session_dir) / GRASP_DIR)
+
+
+def clear_partial_writes(directory: Path) -> int:
+    """Delete the leftovers in ``directory/.partial/`` (interrupted atomic writes)."""
+    partial = Path(directory) / PARTIAL_DIR
     n = 0
     if partial.is_dir():
         for p in partial.iterdir():

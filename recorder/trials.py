@@ -112,30 +112,29 @@ def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
 
 
 def _messages(spec: TrialSpec, result) -> list:
-    from recorder.writer import _stamp, _transform
+    from recorder.writer import frame_transform, stamp
 
     out = [
         (
             row[0],
             topics.TASK_MARKER,
-            _transform(row[0], topics.WORLD_FRAME, topics.TASK_MARKER_FRAME, row[1:]),
+            frame_transform(row[0], topics.WORLD_FRAME, topics.TASK_MARKER_FRAME, row[1:]),
         )
         for row in result.trajectory
     ]
     t_end = float(result.trajectory[-1, 0]) if len(result.trajectory) else 0.0
-    judged = {
+    judged = {  # every scalar the outcome was judged on (booleans as 0/1)
         k: float(v)
         for k, v in result.details.items()
-        if isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+        if isinstance(v, (bool, int, float, np.number))
     }
-    judged |= {k: float(v) for k, v in result.details.items() if isinstance(v, bool)}
     release = np.concatenate(
         [result.details["release_pos"], result.trajectory[0, 4:8]]
         if len(result.trajectory)
         else [result.details["release_pos"], [1.0, 0.0, 0.0, 0.0]]
     )
     msg = TaskTrial(
-        timestamp=_stamp(t_end),
+        timestamp=stamp(t_end),
         trial_id=spec.trial_id,
         task=spec.task,
         kind=spec.kind,
@@ -267,7 +266,7 @@ def record_trials(
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`replay.trials.read_trials`).
     """
-    from recorder.session import bounded_results, package_versions
+    from recorder.session import bounded_results, clear_partial_writes, package_versions
     from recorder.tasks import TASKS, TaskParams
 
     params = TaskParams() if params is None else params
@@ -279,10 +278,7 @@ def record_trials(
             raise ValueError(f"bad trial spec {s}")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    partial = directory / ".partial"
-    if partial.is_dir():
-        for f in partial.iterdir():
-            f.unlink()
+    clear_partial_writes(directory)
     todo = pending_trials(directory, specs, params)
     done = len(specs) - len(todo)
     if progress:

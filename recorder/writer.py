@@ -45,7 +45,8 @@ def _ns(t: float) -> int:
     return int(round(t * 1e9))
 
 
-def _stamp(t: float) -> Timestamp:
+def stamp(t: float) -> Timestamp:
+    """Protobuf timestamp of ``t`` seconds (integer nanoseconds)."""
     ns = _ns(t)
     return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
 
@@ -58,9 +59,10 @@ def _pose(p: np.ndarray) -> Pose:
     )
 
 
-def _transform(t: float, parent: str, child: str, p: np.ndarray) -> FrameTransform:
+def frame_transform(t: float, parent: str, child: str, p: np.ndarray) -> FrameTransform:
+    """``foxglove.FrameTransform`` of pose ``p = (x, y, z, qw, qx, qy, qz)`` at ``t`` seconds."""
     return FrameTransform(
-        timestamp=_stamp(t),
+        timestamp=stamp(t),
         parent_frame_id=parent,
         child_frame_id=child,
         translation=Vector3(x=p[0], y=p[1], z=p[2]),
@@ -77,14 +79,14 @@ def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
 
 def _image(t: float, jpeg: bytes) -> CompressedImage:
     return CompressedImage(
-        timestamp=_stamp(t), frame_id=topics.CAMERA_FRAME, data=jpeg, format="jpeg"
+        timestamp=stamp(t), frame_id=topics.CAMERA_FRAME, data=jpeg, format="jpeg"
     )
 
 
 def _camera_info(K: np.ndarray, width: int, height: int) -> CameraCalibration:
     P = np.hstack([K, np.zeros((3, 1))])
     return CameraCalibration(
-        timestamp=_stamp(0.0),
+        timestamp=stamp(0.0),
         frame_id=topics.CAMERA_FRAME,
         width=width,
         height=height,
@@ -105,18 +107,18 @@ def _messages(
     yield (
         0.0,
         topics.STATIC_TRANSFORMS,
-        _transform(0.0, topics.WORLD_FRAME, topics.CAMERA_FRAME, trace.camera_pose),
+        frame_transform(0.0, topics.WORLD_FRAME, topics.CAMERA_FRAME, trace.camera_pose),
     )
     yield (
         0.0,
         topics.STATIC_TRANSFORMS,
-        _transform(0.0, topics.WRIST_FRAME, topics.PALM_FRAME, trace.palm_in_wrist),
+        frame_transform(0.0, topics.WRIST_FRAME, topics.PALM_FRAME, trace.palm_in_wrist),
     )
     for start, phase in trace.phases:
         yield (
             start,
             topics.PHASE,
-            GraspPhase(timestamp=_stamp(start), grasp_id=trace.grasp_id, phase=int(phase)),
+            GraspPhase(timestamp=stamp(start), grasp_id=trace.grasp_id, phase=int(phase)),
         )
     for k, t in enumerate(trace.t):
         t = float(t)
@@ -124,7 +126,7 @@ def _messages(
             t,
             topics.ENCODERS,
             JointStates(
-                timestamp=_stamp(t),
+                timestamp=stamp(t),
                 joints=[
                     JointState(
                         name=name,
@@ -139,14 +141,14 @@ def _messages(
         yield (
             t,
             topics.WRIST_POSE,
-            _transform(t, topics.WORLD_FRAME, topics.WRIST_FRAME, trace.hand_pose[k]),
+            frame_transform(t, topics.WORLD_FRAME, topics.WRIST_FRAME, trace.hand_pose[k]),
         )
     for t, poses in zip(trace.marker_t, trace.marker_poses, strict=True):
         yield (
             float(t),
             topics.MARKER_POSES,
             PosesInFrame(
-                timestamp=_stamp(float(t)),
+                timestamp=stamp(float(t)),
                 frame_id=topics.WORLD_FRAME,
                 poses=[_pose(p) for p in poses],
             ),
@@ -156,7 +158,7 @@ def _messages(
         trace.image_time,
         topics.OUTCOME,
         GraspOutcome(
-            timestamp=_stamp(trace.image_time),
+            timestamp=stamp(trace.image_time),
             grasp_id=trace.grasp_id,
             n_markers=trace.n_held,
             success=trace.success,

@@ -184,33 +184,33 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
             for meta_record, topic, record in stream_records(f, path):
                 if meta_record is not None:
                     meta = meta_record
-                else:
-                    if topic == topics.WRIST_POSE.name:
-                        last_wrist = record.data  # only the last one is decoded
-                        continue
-                    msg_type = decode.get(topic)
-                    if msg_type is None:
-                        continue
-                    msg = msg_type.FromString(record.data)
-                    t = record.log_time * 1e-9
-                    if topic == topics.ENCODERS.name:
-                        enc_t.append(t)
-                        enc_pos.append([j.position for j in msg.joints])
-                        enc_eff.append([j.effort for j in msg.joints])
-                    elif topic == topics.OUTCOME.name:
-                        outcome = msg
-                    elif topic == topics.PALM_IMAGE.name:
-                        image = bytes(msg.data)
-                        image_time = t
-                    elif topic == topics.CALIBRATION_IMAGE.name:
-                        calibration = bytes(msg.data)
-                    elif topic == topics.CAMERA_INFO.name:
-                        camera_k = np.array(msg.K, dtype=float).reshape(3, 3)
-                    elif topic == topics.STATIC_TRANSFORMS.name:
-                        if msg.child_frame_id == topics.CAMERA_FRAME:
-                            camera_pose = _pose7(msg)
-                        elif msg.child_frame_id == topics.PALM_FRAME:
-                            palm_in_wrist = _pose7(msg)
+                    continue
+                if topic == topics.WRIST_POSE.name:
+                    last_wrist = record.data  # only the last one is decoded
+                    continue
+                msg_type = decode.get(topic)
+                if msg_type is None:
+                    continue
+                msg = msg_type.FromString(record.data)
+                t = record.log_time * 1e-9
+                if topic == topics.ENCODERS.name:
+                    enc_t.append(t)
+                    enc_pos.append([j.position for j in msg.joints])
+                    enc_eff.append([j.effort for j in msg.joints])
+                elif topic == topics.OUTCOME.name:
+                    outcome = msg
+                elif topic == topics.PALM_IMAGE.name:
+                    image = bytes(msg.data)
+                    image_time = t
+                elif topic == topics.CALIBRATION_IMAGE.name:
+                    calibration = bytes(msg.data)
+                elif topic == topics.CAMERA_INFO.name:
+                    camera_k = np.array(msg.K, dtype=float).reshape(3, 3)
+                elif topic == topics.STATIC_TRANSFORMS.name:
+                    if msg.child_frame_id == topics.CAMERA_FRAME:
+                        camera_pose = _pose7(msg)
+                    elif msg.child_frame_id == topics.PALM_FRAME:
+                        palm_in_wrist = _pose7(msg)
         except SchemaVersionError:
             raise
         except (McapError, ValueError, EOFError, OSError, KeyError, IndexError) as e:

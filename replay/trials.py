@@ -54,13 +54,12 @@ def read_trial(path: Path) -> TrialRecord:
             for meta_record, topic, record in stream_records(f, path):
                 if meta_record is not None:
                     meta = meta_record
-                else:
-                    if topic == topics.TASK_TRIAL.name:
-                        trial = topics.TASK_TRIAL.message_type.FromString(record.data)
-                    elif topic == topics.TASK_MARKER.name:
-                        m = topics.TASK_MARKER.message_type.FromString(record.data)
-                        tr, q = m.translation, m.rotation
-                        poses.append([record.log_time * 1e-9, tr.x, tr.y, tr.z, q.w, q.x, q.y, q.z])
+                elif topic == topics.TASK_TRIAL.name:
+                    trial = topics.TASK_TRIAL.message_type.FromString(record.data)
+                elif topic == topics.TASK_MARKER.name:
+                    m = topics.TASK_MARKER.message_type.FromString(record.data)
+                    tr, q = m.translation, m.rotation
+                    poses.append([record.log_time * 1e-9, tr.x, tr.y, tr.z, q.w, q.x, q.y, q.z])
         except (McapError, ValueError, EOFError, OSError, KeyError, IndexError) as e:
             problem = f"unreadable after {f.tell()} bytes ({type(e).__name__}: {e})"
     if meta is None or meta.get("file_kind") != FILE_KIND:

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 from recorder.scene import SceneParams
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.
 QUICK_SCENE = SceneParams(bin_pool=2)
+
+
+def rerun_cli() -> str:
+    """The ``rerun`` command that ships inside rerun-sdk (the venv's, if not on PATH)."""
+    return shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+
+
+def rerun_mcap_check(path: Path) -> subprocess.CompletedProcess:
+    """Run the independent reader ``rerun mcap check`` on one file."""
+    return subprocess.run([rerun_cli(), "mcap", "check", str(path)], capture_output=True, text=True)
 
 
 def run_cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:

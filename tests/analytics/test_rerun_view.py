@@ -21,7 +21,7 @@ import numpy as np
 import polars as pl
 import pytest
 import rerun as rr
-from helpers import run_cli
+from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
 from analytics.rerun_view import APP_ID, log_session
@@ -38,7 +38,7 @@ from grasplog.options import parse_grasp_ids
 from recorder.session import load_session
 from replay.reader import grasp_files, quat_to_matrix, read_grasp
 
-RERUN = str(Path(sys.executable).with_name("rerun"))
+RERUN = rerun_cli()
 VISION_STEPS = ("background", "colour", "edges", "markers")
 
 

@@ -7,13 +7,12 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, run_cli, start_cli, wait_for_grasp_files
+from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_grasp_files
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -73,9 +72,8 @@ def test_write_read_round_trip(tmp_path):
 
 
 def test_rerun_mcap_check_accepts_recorded_files(tiny_session):
-    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     for path in sorted((tiny_session / "grasps").glob("*.mcap"))[:2]:
-        out = subprocess.run([rerun, "mcap", "check", str(path)], capture_output=True, text=True)
+        out = rerun_mcap_check(path)
         assert out.returncode == 0, out.stdout + out.stderr
         for topic in topics.GRASP_TOPICS:
             if topic is not topics.ABORT:

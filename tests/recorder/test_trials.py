@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import rerun_mcap_check
 
 from grasplog.errors import DataError, RecordingError
 from grasplog.inhand import action_error
@@ -52,10 +48,7 @@ def test_trial_files_hold_spec_outcome_and_motion(tmp_path):
 
 def test_rerun_mcap_check_accepts_trial_files(tmp_path):
     record_trials(tmp_path, _specs(1), workers=1)
-    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
-    out = subprocess.run(
-        [rerun, "mcap", "check", str(trial_path(tmp_path, 0))], capture_output=True, text=True
-    )
+    out = rerun_mcap_check(trial_path(tmp_path, 0))
     assert out.returncode == 0, out.stdout + out.stderr
     for topic in topics.TRIAL_TOPICS:
         assert topic.name in out.stdout
