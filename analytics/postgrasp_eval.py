@@ -178,20 +178,12 @@ class GraspStates:
 
 def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
     """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
-    import polars as pl
-
-    from analytics.vision_eval import TABLE_FILE, load_vision_labels, vision_dir
+    from analytics.vision_eval import load_vision_labels
 
     out = {}
     for d in session_dirs:
-        load_vision_labels(d)  # checks presence and that it belongs to this recording
-        path = vision_dir(Path(d)) / TABLE_FILE
-        frame = pl.read_parquet(path)
-        need = ["marker_x", "marker_y", "marker_axis_angle"]
-        if any(c not in frame.columns for c in need):
-            raise DataError(
-                f"{path}: the vision table has no marker poses; run 'grasplog vision {d}' again"
-            )
+        # checks presence, the pose columns and that the table belongs to this recording
+        frame = load_vision_labels(d, poses=True)
         for row in frame.iter_rows(named=True):
             poses = list(
                 zip(row["marker_x"], row["marker_y"], row["marker_axis_angle"], strict=True)

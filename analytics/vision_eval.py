@@ -497,12 +497,19 @@ def save_results(result: SessionVision, report: VisionReport, out_dir: Path | No
     return table
 
 
-def load_vision_labels(session_dir: Path, table: Path | None = None) -> pl.DataFrame:
+POSE_COLUMNS = ("marker_x", "marker_y", "marker_axis_angle")
+
+
+def load_vision_labels(
+    session_dir: Path, table: Path | None = None, poses: bool = False
+) -> pl.DataFrame:
     """The vision system's count per grasp, to use as labels instead of the simulator's.
 
     Returns
     -------
-    polars.DataFrame with columns session_id, grasp_id, count, confidence.
+    polars.DataFrame with columns session_id, grasp_id, count, confidence, and with
+    ``poses`` also :data:`POSE_COLUMNS` (one list per grasp: each found marker's palm-frame
+    x, y and axis angle).
 
     Raises
     ------
@@ -518,7 +525,8 @@ def load_vision_labels(session_dir: Path, table: Path | None = None) -> pl.DataF
         frame = pl.read_parquet(path)
     except Exception as e:  # any unreadable parquet is a data problem, not a bug
         raise DataError(f"{path}: unreadable vision table ({e}); {hint} again") from e
-    missing = [c for c in ("session_id", "grasp_id", "count") if c not in frame.columns]
+    wanted = ("session_id", "grasp_id", "count") + (POSE_COLUMNS if poses else ())
+    missing = [c for c in wanted if c not in frame.columns]
     if missing:
         raise DataError(f"{path}: not a vision table (no {', '.join(missing)}); {hint} again")
     session = load_session(session_dir)
@@ -528,7 +536,8 @@ def load_vision_labels(session_dir: Path, table: Path | None = None) -> pl.DataF
             f"{path}: vision labels are for session {sorted(ids)} but {session_dir} is "
             f"session {session['session_id']} (re-recorded?); {hint} again"
         )
-    return frame.select("session_id", "grasp_id", "count", "confidence").sort("grasp_id")
+    columns = ["session_id", "grasp_id", "count", "confidence", *(POSE_COLUMNS if poses else ())]
+    return frame.select(columns).sort("grasp_id")
 
 
 # -- the report ---------------------------------------------------------------------------------
