@@ -750,7 +750,9 @@ def _matrix_of(requirement: Requirement, grid: StateGrid) -> np.ndarray:
         return requirement.matrix(grid)
     if callable(requirement):
         return requirement_matrix(requirement, grid)
-    m = np.asarray(requirement, dtype=float)
+    m = np.asarray(requirement)
+    if m.dtype != np.float32:  # our own matrices are float32: use them as they are, no copy
+        m = m.astype(float)
     if m.shape != (grid.size, grid.size):
         raise DataError(f"requirement matrix must be ({grid.size}, {grid.size}), got {m.shape}")
     return m
