@@ -203,9 +203,12 @@ def decide_cmd(session, grasp, models, threshold) -> None:
 
     if not 0.0 <= threshold <= 1.0:
         raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
+    if not Path(session).is_dir():
+        raise DataError(f"{session}: no such session directory")
+    ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
     loaded = load_models(models or default_out(session))
     deg = 180 / np.pi
-    for gid in parse_grasp_ids(grasp):
+    for gid in ids:
         path = grasp_path(Path(session), gid)
         rec = read_grasp(path, images=False)
         if not rec.complete:
