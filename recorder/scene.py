@@ -36,6 +36,13 @@ BIN_WALL_TOP = 0.13  # metres
 _MAX_DROPS = 20  # re-drops allowed when a marker spills out of the bin
 HAND_HOME = np.array([0.0, 0.0, 0.30])  # metres, wrist position at zero arm joints
 
+#: Version of the scene's recorded meaning, written into every grasp file and session.json.
+#: 1: the signature spanned descend + close + lift (T = 2.5 s), although the outcome is
+#: counted 0.9 s later, after presenting the hand to the camera.  2: the signature spans
+#: the whole motion up to the imaging instant, when the outcome is counted (T = 3.4 s).
+#: Files without the key are version 1 and keep their recorded T.
+SCENE_VERSION = 2
+
 
 @dataclass(frozen=True)
 class SceneParams:
@@ -67,13 +74,23 @@ class SceneParams:
 
     @property
     def grasp_duration(self) -> float:
-        """T: the span of the grasp signature (descend + close + lift), seconds."""
-        return self.t_descend + self.t_close + self.t_lift
+        """T: the span of the grasp signature, seconds.
+
+        "The entire grasp motion" (Sec. III-A): descend, close, lift, present and hold
+        still, up to the imaging instant at which the outcome is counted (scene version 2).
+        """
+        return self.total_duration
 
     @property
     def total_duration(self) -> float:
-        """Simulated seconds per grasp including presenting the hand to the camera."""
-        return self.grasp_duration + self.t_present + self.t_still
+        """Simulated seconds per grasp, up to counting and imaging the held markers."""
+        return self.t_descend + self.t_close + self.t_lift + self.t_present + self.t_still
+
+    def signature_duration(self, scene_version: int = SCENE_VERSION) -> float:
+        """T as recorded by a session of ``scene_version`` (version 1 stopped at the lift)."""
+        if scene_version >= 2:
+            return self.total_duration
+        return self.t_descend + self.t_close + self.t_lift
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -93,6 +110,11 @@ class SceneParams:
             raise ValueError("bin_pool must be at least 1")
         if self.encoder_rate <= 0:
             raise ValueError("encoder_rate must be positive")
+
+
+def session_scene_version(session: dict) -> int:
+    """The scene version a ``session.json`` was recorded with (absent: version 1)."""
+    return int(session.get("scene_version", 1))
 
 
 def build_spec(params: SceneParams) -> mujoco.MjSpec:

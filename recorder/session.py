@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from grasplog.errors import SessionError
-from recorder.scene import HAND_XML, SCENE_XML, SceneParams, settle_bin_pool
+from recorder.scene import HAND_XML, SCENE_VERSION, SCENE_XML, SceneParams, settle_bin_pool
 from recorder.writer import PARTIAL_DIR
 from schemas import SCHEMA_VERSION
 
@@ -121,6 +121,7 @@ def _new_session(cfg: RecordConfig) -> dict:
         "grasps": cfg.grasps,
         "scene": cfg.scene.to_dict(),
         "schema_version": SCHEMA_VERSION,
+        "scene_version": SCENE_VERSION,
         "versions": package_versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

@@ -33,7 +33,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import CompressionType, Writer
 
 from recorder.grasp import GraspTrace
-from recorder.scene import SIGNATURE_JOINTS, SceneParams
+from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
 from schemas import SCHEMA_VERSION, topics
 from schemas.descriptors import file_descriptor_set
 from schemas.grasplog_pb2 import GraspOutcome, GraspPhase, HeldMarker
@@ -190,7 +190,12 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "session_id": session["session_id"],
         "grasp_id": str(trace.grasp_id),
         "seed": str(session["seed"]),
-        "grasp_duration": repr(SceneParams.from_dict(session["scene"]).grasp_duration),
+        "scene_version": str(session_scene_version(session)),
+        "grasp_duration": repr(
+            SceneParams.from_dict(session["scene"]).signature_duration(
+                session_scene_version(session)
+            )
+        ),
         "encoder_rate": repr(session["scene"]["encoder_rate"]),
         "signature_channels": json.dumps(list(SIGNATURE_JOINTS)),
         "scene": json.dumps(session["scene"], sort_keys=True),

@@ -4,18 +4,29 @@
 
 * ``models.pkl`` -- the fitted M_i, the split (by session id and grasp id) and the config;
 * ``table.json`` -- Table I for this data (tuned and held-out tau, CIs, P_i, cut-offs);
+  infinite or undefined numbers are ``null``, explained under ``null_values``;
 * ``cutoffs.json`` -- the tuned cut-offs per n, in the format ``--thresholds`` reads;
-* ``probabilities.parquet`` -- p_i, pi_i and the abort decision of every grasp and n.
+* ``probabilities.parquet`` -- p_i, pi_i and the abort decision of every grasp and n:
+  ``aborted`` is true at the abort point t_i < T where rule (1) stopped the grasp (what
+  the table counts as aborted); ``rejected`` is true at t_n = T when rule (1) fires
+  there (the grasp ran to the end and counts as failed, whatever it held);
+* ``information.json`` -- the information curve: AUC, Brier score and ECE of p_i per
+  abort point on cross-fitted and held-out grasps.
+
+``cutoffs.json`` names the ``models.pkl`` it was tuned with (by checksum) and the
+signature layout, so ``--thresholds`` never applies cut-offs to other models.
 
 Every file is written to a temporary name and moved into place.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import os
 import pickle
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +41,8 @@ MODELS_FILE = "models.pkl"
 TABLE_FILE = "table.json"
 CUTOFFS_FILE = "cutoffs.json"
 PROBABILITIES_FILE = "probabilities.parquet"
-FORMAT_VERSION = 1
+INFORMATION_FILE = "information.json"
+FORMAT_VERSION = 2
 
 
 def derived_dir(session_dir: Path) -> Path:
@@ -44,9 +56,46 @@ def _atomic_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def json_safe(value, reasons: dict | None = None, key: str = ""):
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no inf/NaN).
+
+    Where ``reasons`` is given, ``reasons[key_path]`` says what the ``None`` stood for:
+    ``"infinite: no grasp reaches success"`` or ``"undefined"``.
+    """
+    if isinstance(value, dict):
+        return {k: json_safe(v, reasons, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v, reasons, f"{key}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isfinite(v):
+            return v
+        if reasons is not None:
+            reasons[key] = (
+                "infinite: with these cut-offs no grasp reaches success"
+                if v > 0
+                else ("undefined (not a number)" if math.isnan(v) else "minus infinity")
+            )
+        return None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def _json_bytes(doc: dict) -> bytes:
+    reasons: dict[str, str] = {}
+    safe = json_safe(doc, reasons)
+    if reasons:
+        safe["null_values"] = reasons
+    return (json.dumps(safe, indent=2, allow_nan=False) + "\n").encode()
+
+
 def _row_dict(row: TableRow) -> dict:
     d = {
         "n": row.n,
+        "policy": row.policy or None,
         "cutoffs": row.cutoffs,
         "search_seconds": row.search_seconds,
         "tau_tuned": row.tuned.tau,
@@ -58,6 +107,8 @@ def _row_dict(row: TableRow) -> dict:
         "tau_stopping_holdout": row.stopping_holdout,
         "tuned": row.tuned.as_dict(),
     }
+    if row.cv:
+        d.update(tau_cv=row.tau_cv, cv=row.cv, confidence_vs_never=row.confidence)
     if row.holdout is not None:
         d.update(
             tau_holdout=row.holdout.tau,
@@ -69,9 +120,38 @@ def _row_dict(row: TableRow) -> dict:
     return d
 
 
-def save_replay(out: Path, result: ReplayResult, session_ids, grasp_ids, success, T) -> Path:
+@dataclass(frozen=True)
+class Layout:
+    """What a policy's models were fitted on; grasps evaluated with them must match."""
+
+    scene_version: int
+    grasp_duration: float  # T, seconds
+    n_samples: int  # S
+    channels: tuple[str, ...]
+
+    def describe(self) -> str:
+        return (
+            f"scene version {self.scene_version}, T = {self.grasp_duration:g} s, "
+            f"{self.n_samples} samples x {len(self.channels)} channels"
+        )
+
+
+def layout_of(data) -> Layout:
+    """The :class:`Layout` of a :class:`replay.reader.SessionData`."""
+    return Layout(
+        scene_version=int(data.scene_version),
+        grasp_duration=float(data.grasp_duration),
+        n_samples=int(data.signature.shape[1]),
+        channels=tuple(data.channels),
+    )
+
+
+def save_replay(
+    out: Path, result: ReplayResult, session_ids, grasp_ids, success, layout: Layout
+) -> Path:
     """Write every artefact of a replay run into ``out``; returns ``out``."""
     out = Path(out)
+    T = layout.grasp_duration
     keys = [(str(s), int(g)) for s, g in zip(session_ids, grasp_ids, strict=True)]
     split = result.split
     models = {
@@ -81,24 +161,53 @@ def save_replay(out: Path, result: ReplayResult, session_ids, grasp_ids, success
         "split": {
             name: [keys[i] for i in getattr(split, name)] for name in ("train", "tune", "holdout")
         },
+        "folds": None if split.folds is None else split.folds.tolist(),
+        "layout": asdict(layout),
         "grasp_duration": T,
     }
-    _atomic_bytes(out / MODELS_FILE, pickle.dumps(models))
+    model_bytes = pickle.dumps(models)
+    _atomic_bytes(out / MODELS_FILE, model_bytes)
     table = {
         "format": FORMAT_VERSION,
+        "protocol": result.config.protocol,
         "config": asdict(result.config),
         "grasps": {name: len(getattr(split, name)) for name in ("train", "tune", "holdout")},
         "baseline_tau": result.baseline_tau,
         "baseline_tau_holdout": result.baseline_tau_holdout,
+        "recommended_n": result.recommended,
         "seconds": result.seconds,
         "rows": [_row_dict(r) for r in result.rows],
     }
-    _atomic_bytes(out / TABLE_FILE, (json.dumps(table, indent=2) + "\n").encode())
-    cutoffs = {
+    _atomic_bytes(out / TABLE_FILE, _json_bytes(table))
+    if result.information:
+        info = {
+            "format": FORMAT_VERSION,
+            "classifier": result.config.classifier,
+            "compare": result.config.compare,
+            "curves": {
+                str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
+                for n, parts in result.information.items()
+                if n != "compare"
+            },
+            "compare_curves": {
+                str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
+                for n, parts in result.information.get("compare", {}).items()
+            },
+        }
+        _atomic_bytes(out / INFORMATION_FILE, _json_bytes(info))
+    rec = result.recommended_row
+    policy = {
+        "format": FORMAT_VERSION,
         "abort_cost": result.config.abort_cost,
+        "recommended": None
+        if rec is None
+        else {"n": rec.n, "policy": rec.policy, "never_abort": rec.policy == "never"},
+        "policies": {str(r.n): r.policy or result.config.search for r in result.rows},
         "cutoffs": {str(r.n): r.cutoffs for r in result.rows},
+        "models": {"file": MODELS_FILE, "sha256": hashlib.sha256(model_bytes).hexdigest()},
+        "layout": asdict(layout),
     }
-    _atomic_bytes(out / CUTOFFS_FILE, (json.dumps(cutoffs, indent=2) + "\n").encode())
+    _atomic_bytes(out / CUTOFFS_FILE, _json_bytes(policy))
     labels = split.labels(len(keys))
     frames = []
     for row in result.rows:
@@ -107,6 +216,7 @@ def save_replay(out: Path, result: ReplayResult, session_ids, grasp_ids, success
         first = abort_indices(p, np.asarray(row.cutoffs))
         i = np.tile(np.arange(n), K)
         k = np.repeat(np.arange(K), n)
+        fired = first[k] == i
         frames.append(
             pl.DataFrame(
                 {
@@ -118,7 +228,8 @@ def save_replay(out: Path, result: ReplayResult, session_ids, grasp_ids, success
                     "t": (i + 1) * T / n,
                     "p": p.ravel(),
                     "cutoff": np.tile(np.asarray(row.cutoffs), K),
-                    "aborted": first[k] == i,
+                    "aborted": fired & (i < n - 1),
+                    "rejected": fired & (i == n - 1),
                     "success": np.asarray(success)[k],
                 }
             )
@@ -137,15 +248,63 @@ def load_models(out: Path) -> dict:
             f"no fitted models in {out}: run 'grasplog replay SESSION' first "
             "(it fits the models that --thresholds re-applies)"
         )
+    return _unpickle_models(path, path.read_bytes())
+
+
+def _unpickle_models(path: Path, raw: bytes) -> dict:
     try:
-        models = pickle.loads(path.read_bytes())
+        models = pickle.loads(raw)
     except Exception as e:  # a damaged or foreign pickle
         raise SessionError(
             f"{path}: unreadable ({type(e).__name__}); re-run 'grasplog replay'"
         ) from e
-    if models.get("format") != FORMAT_VERSION:
+    if not isinstance(models, dict) or models.get("format") != FORMAT_VERSION:
         raise SessionError(f"{path}: written by another grasplog version; re-run 'grasplog replay'")
     return models
+
+
+@dataclass
+class Policy:
+    """A cut-offs file with the models it was tuned with (``--thresholds``)."""
+
+    path: Path
+    cutoffs: dict[int, np.ndarray]
+    abort_cost: float | None
+    saved: dict  # load_models() of the models the cut-offs belong to
+    layout: Layout
+    policies: dict[int, str]
+
+
+def load_policy(path: Path) -> Policy:
+    """A replay run's cut-offs and the models they were tuned with, checked to belong together.
+
+    ``path`` is a ``cutoffs.json`` (the models are the ``models.pkl`` beside it, as named
+    in the file) or the directory of a replay run.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / CUTOFFS_FILE
+    cutoffs, cost, doc = _read_thresholds(path)
+    ref = doc.get("models") if isinstance(doc, dict) else None
+    if not isinstance(ref, dict) or "sha256" not in ref:
+        raise DataError(
+            f"{path}: names no models (a bare list of cut-offs means nothing without the "
+            "models that produced the p_i); pass the cutoffs.json of a replay run, or add "
+            '"models": {"file": "models.pkl", "sha256": ...} from that run'
+        )
+    model_path = path.parent / str(ref.get("file", MODELS_FILE))
+    if not model_path.is_file():
+        raise DataError(f"{path}: its models {model_path} are missing; re-run 'grasplog replay'")
+    raw = model_path.read_bytes()
+    if hashlib.sha256(raw).hexdigest() != ref["sha256"]:
+        raise DataError(
+            f"{path} was tuned with other models than {model_path} (checksum differs): "
+            "a replay run was overwritten or files were mixed; re-run 'grasplog replay'"
+        )
+    saved = _unpickle_models(model_path, raw)
+    layout = Layout(**{**saved["layout"], "channels": tuple(saved["layout"]["channels"])})
+    policies = {int(k): str(v) for k, v in (doc.get("policies") or {}).items()}
+    return Policy(path, cutoffs, cost, saved, layout, policies)
 
 
 def load_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None]:
@@ -153,12 +312,16 @@ def load_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None]:
 
     Returns ``({n: cutoffs}, abort_cost or None)``.
     """
-    path = Path(path)
+    cutoffs, cost, _ = _read_thresholds(Path(path))
+    return cutoffs, cost
+
+
+def _read_thresholds(path: Path):
     if not path.is_file():
         raise DataError(f"{path}: no such thresholds file")
     try:
         doc = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise DataError(f"{path}: not valid JSON ({e})") from e
     raw = doc.get("cutoffs") if isinstance(doc, dict) else doc
     if isinstance(raw, list):
@@ -169,11 +332,18 @@ def load_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None]:
         )
     out = {}
     for key, values in raw.items():
-        arr = np.asarray(values, dtype=float)
+        try:
+            arr = np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.asarray([np.nan])
         if arr.ndim != 1 or not key.isdigit() or int(key) != len(arr):
             raise DataError(f"{path}: cut-offs for n = {key} must be a list of {key} numbers")
         if np.any(~np.isfinite(arr)) or np.any((arr < 0) | (arr > 1)):
             raise DataError(f"{path}: cut-offs for n = {key} must lie in [0, 1]")
         out[int(key)] = arr
     cost = doc.get("abort_cost") if isinstance(doc, dict) else None
-    return out, cost
+    if cost is not None and (
+        not isinstance(cost, (int, float)) or not math.isfinite(cost) or cost < 0
+    ):
+        raise DataError(f"{path}: abort_cost must be a number >= 0")
+    return out, cost, doc

@@ -31,34 +31,57 @@ from replay.chain import (
     improvement,
     simulate_chain,
 )
+from replay.information import information_curve
 from replay.models import AbortPointModels
+from replay.policy import choose
 from replay.thresholds import search
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
 
 
+PROTOCOLS = ("crossfit", "paper")
+
+
 @dataclass(frozen=True)
 class ReplayConfig:
-    """Options of ``grasplog replay``."""
+    """Options of ``grasplog replay``.
+
+    ``protocol="crossfit"`` (default): a held-out share of the grasps is set aside; every
+    other grasp is cross-fitted (``folds`` models per abort point) and gets p_i from a
+    model that did not train on it; the policy and its cut-offs are chosen by
+    cross-validation on those grasps (:mod:`replay.policy`).  ``protocol="paper"``:
+    Section V as the paper did it -- ``split`` into train / tune / held-out, one model per
+    abort point on the raw prefix, cut-offs searched by ``search`` on the tuning grasps.
+    """
 
     abort_points: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)  # the n of Table I
     abort_cost: float = 0.0  # R, in units of the grasp duration T
-    split: tuple[float, float, float] = (0.5, 0.25, 0.25)  # train, tune, holdout fractions
-    search: str = "exact"  # "exact" | "evolutionary" | "stopping"
-    classifier: str = "rvm"  # "rvm" | "logistic"
-    variance: float = 0.95  # PCA retained variance
-    seed: int = 0  # split and evolutionary-search seed
+    split: tuple[float, float, float] = (0.5, 0.25, 0.25)  # paper: train, tune, held-out
+    search: str = "exact"  # paper: "exact" | "evolutionary" | "stopping"
+    classifier: str = "rvm"  # "rvm" | "logistic" | "hgb"
+    variance: float | None = None  # PCA retained variance (None: 0.99 state, 0.95 prefix)
+    seed: int = 0  # split, folds and evolutionary-search seed
     bootstrap: int = 1000  # bootstrap resamples for confidence intervals
+    protocol: str = "crossfit"
+    features: str | None = None  # None: "state" for crossfit, "prefix" for paper
+    holdout: float = 0.25  # crossfit: share of grasps that neither train, tune nor choose
+    folds: int = 5  # crossfit: cross-fitting folds
+    compare: str | None = None  # crossfit: also fit this classifier for the information curve
+    workers: int = 0  # processes fitting models (0 = one per core)
 
     def __post_init__(self) -> None:
+        if self.protocol not in PROTOCOLS:
+            raise DataError(f"--protocol must be one of {', '.join(PROTOCOLS)}")
         if not self.abort_points or any(int(n) != n or n < 1 for n in self.abort_points):
             raise DataError("--abort-points must be positive integers, e.g. 1,2,4,8")
-        if self.abort_cost < 0:
-            raise DataError("--abort-cost must be >= 0 (in units of the grasp duration T)")
+        if not np.isfinite(self.abort_cost) or self.abort_cost < 0:
+            raise DataError(
+                "--abort-cost must be a finite number >= 0 (in units of the grasp duration T)"
+            )
         if (
             len(self.split) != 3
-            or any(f < 0 for f in self.split)
+            or any(not np.isfinite(f) or f < 0 for f in self.split)
             or abs(sum(self.split) - 1) > 1e-6
         ):
             raise DataError(
@@ -66,8 +89,26 @@ class ReplayConfig:
             )
         if self.split[0] <= 0 or self.split[1] <= 0:
             raise DataError("--split needs training and tuning grasps (first two fractions > 0)")
-        if not 0 < self.variance <= 1:
+        if self.variance is not None and not 0 < self.variance <= 1:
             raise DataError("--variance must be in (0, 1]")
+        if self.bootstrap < 0:
+            raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
+        if not 0 <= self.holdout < 1:
+            raise DataError("--holdout must be in [0, 1), e.g. 0.25")
+        if not 2 <= self.folds <= 20:
+            raise DataError("--folds must be between 2 and 20")
+        if self.workers < 0:
+            raise DataError("--workers must be >= 0 (0 = one per core)")
+
+    @property
+    def feature_set(self) -> str:
+        return self.features or ("state" if self.protocol == "crossfit" else "prefix")
+
+    @property
+    def pca_variance(self) -> float:
+        if self.variance is not None:
+            return self.variance
+        return 0.99 if self.feature_set == "state" else 0.95
 
 
 @dataclass
@@ -77,9 +118,18 @@ class Split:
     train: np.ndarray
     tune: np.ndarray
     holdout: np.ndarray
+    folds: np.ndarray | None = None  # crossfit: fold of each train (= tune) grasp
+
+    @property
+    def crossfit(self) -> bool:
+        return self.folds is not None
 
     def labels(self, K: int) -> np.ndarray:
         out = np.empty(K, dtype=object)
+        if self.crossfit:
+            out[self.train] = "crossfit"
+            out[self.holdout] = "holdout"
+            return out
         for name in SPLITS:
             out[getattr(self, name)] = name
         return out
@@ -110,6 +160,45 @@ def split_grasps(success: np.ndarray, fractions, seed: int) -> Split:
                 f"record more grasps (have {len(success)}, {int(success.sum())} successes)"
             )
     return split
+
+
+def split_crossfit(success: np.ndarray, holdout: float, folds: int, seed: int) -> Split:
+    """Held-out grasps apart, the rest in ``folds`` cross-fitting folds; stratified, seeded.
+
+    Raises :class:`DataError` when a fold or the held-out part would miss an outcome.
+    """
+    success = np.asarray(success, dtype=bool)
+    rng = np.random.default_rng([seed, 0x5C])
+    dev, hold, fold_of = [], [], {}
+    for cls in (True, False):
+        idx = rng.permutation(np.flatnonzero(success == cls))
+        cut = int(round(holdout * len(idx)))
+        hold.append(idx[:cut])
+        rest = idx[cut:]
+        dev.append(rest)
+        for j, k in enumerate(rest):
+            fold_of[int(k)] = j % folds
+    dev_idx = np.sort(np.concatenate(dev))
+    hold_idx = np.sort(np.concatenate(hold))
+    fold = np.array([fold_of[int(k)] for k in dev_idx], dtype=np.int64)
+    s_dev = success[dev_idx]
+    need = folds * 2
+    if s_dev.sum() < need or (~s_dev).sum() < need:
+        raise DataError(
+            f"too few grasps for {folds}-fold cross-fitting: {int(s_dev.sum())} successes and "
+            f"{int((~s_dev).sum())} failures outside the held-out part (needs {need} of each); "
+            f"record more grasps (have {len(success)}, {int(success.sum())} successes) "
+            "or use fewer --folds"
+        )
+    if holdout > 0:
+        s_h = success[hold_idx]
+        if s_h.sum() < 1 or (~s_h).sum() < 1:
+            raise DataError(
+                "too few grasps for the protocol: the held-out part has no "
+                + ("success" if s_h.sum() < 1 else "failure")
+                + f"; record more grasps (have {len(success)}) or raise --holdout"
+            )
+    return Split(train=dev_idx, tune=dev_idx, holdout=hold_idx, folds=fold)
 
 
 @dataclass
@@ -171,13 +260,21 @@ class TableRow:
     n: int
     cutoffs: list[float]
     search_seconds: float
-    tuned: Evaluation
+    tuned: Evaluation  # the cut-offs on the grasps they were tuned on (in-sample)
     holdout: Evaluation | None
     tau_monte_carlo: float  # the chain of Fig. 5 simulated with the tuned P_i
     stopping_tuned: float = float("nan")  # the one-parameter optimal-stopping family...
     stopping_holdout: float = float("nan")  # ...tuned on the same grasps: less prone to overfit
     improvement_tuned: float = float("nan")
     improvement_holdout: float = float("nan")
+    policy: str = ""  # crossfit: the policy chosen for this n (never / stopping / exact)
+    cv: dict[str, float] = field(default_factory=dict)  # crossfit: cross-validated tau per policy
+    confidence: float = float("nan")  # crossfit: share of resamples the best beat never in
+
+    @property
+    def tau_cv(self) -> float:
+        """Cross-validated tau of the chosen policy (crossfit), else the tuned tau."""
+        return self.cv.get(self.policy, self.tuned.tau) if self.cv else self.tuned.tau
 
 
 @dataclass
@@ -187,19 +284,20 @@ class ReplayResult:
     models: AbortPointModels
     rows: list[TableRow]
     probabilities: dict[int, np.ndarray]  # n -> (K, n) p of every grasp
-    baseline_tau: float  # 1/f on the tuning grasps (n = 1, never abort)
+    baseline_tau: float  # never abort on the tuning grasps (n = 1): (1 + R (1 - f)) / f
     baseline_tau_holdout: float
     seconds: dict[str, float] = field(default_factory=dict)
+    #: crossfit: n -> {"crossfit": [PointQuality], "holdout": [...]} for the classifier,
+    #: and under "compare" the same for the reference classifier (``config.compare``)
+    information: dict = field(default_factory=dict)
+    recommended: int | None = None  # crossfit: the n whose policy cross-validated best
+
+    @property
+    def recommended_row(self) -> TableRow | None:
+        return next((r for r in self.rows if r.n == self.recommended), None)
 
 
-def run_protocol(
-    signature: np.ndarray,
-    success: np.ndarray,
-    cfg: ReplayConfig,
-    progress: Callable[[str, int, int], None] | None = None,
-) -> ReplayResult:
-    """Run Section V on recorded signatures (K, S, C) with ground-truth ``success`` (K,)."""
-    success = np.asarray(success, dtype=bool)
+def _check_inputs(signature: np.ndarray, success: np.ndarray, cfg: ReplayConfig) -> None:
     K = len(success)
     if signature.ndim != 3 or signature.shape[0] != K:
         raise DataError("signature must be (K, S, C) with one row per grasp")
@@ -217,10 +315,158 @@ def run_protocol(
             f"{n_max} abort points need at least {n_max} signature samples "
             f"(have {signature.shape[1]}); use fewer abort points"
         )
+
+
+def run_protocol(
+    signature: np.ndarray,
+    success: np.ndarray,
+    cfg: ReplayConfig,
+    progress: Callable[[str, int, int], None] | None = None,
+    rate: float = 100.0,
+) -> ReplayResult:
+    """Run Section V on recorded signatures (K, S, C) with ground-truth ``success`` (K,).
+
+    ``rate`` is the signature grid's samples per second.  ``cfg.protocol`` picks the
+    cross-fitted protocol or the paper's (:class:`ReplayConfig`).
+    """
+    success = np.asarray(success, dtype=bool)
+    _check_inputs(signature, success, cfg)
+    if cfg.protocol == "paper":
+        return _run_paper(signature, success, cfg, progress, rate)
+    return _run_crossfit(signature, success, cfg, progress, rate)
+
+
+def _information(models, signature, success, split, n) -> dict:
+    dev, hold = split.train, split.holdout
+    out = {
+        "crossfit": information_curve(
+            models.predict_out_of_fold(signature[dev], n, split.folds), success[dev]
+        )
+    }
+    if len(hold):
+        out["holdout"] = information_curve(models.predict(signature[hold], n), success[hold])
+    return out
+
+
+def information_n(abort_points) -> int:
+    """The n whose abort points the information curve is reported at (16 when evaluated)."""
+    points = sorted(abort_points)
+    under = [n for n in points if n <= 16]
+    return under[-1] if under else points[0]
+
+
+def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
+    K = len(success)
+    split = split_crossfit(success, cfg.holdout, cfg.folds, cfg.seed)
+    dev, hold = split.train, split.holdout
+    t0 = time.perf_counter()
+
+    def fit(classifier, points, stage):
+        return AbortPointModels(
+            n_samples=signature.shape[1],
+            classifier=classifier,
+            variance=cfg.pca_variance,
+            features=cfg.feature_set,
+            rate=rate,
+            seed=cfg.seed,
+        ).fit(
+            signature[dev],
+            success[dev],
+            points,
+            folds=split.folds,
+            workers=cfg.workers,
+            progress=(lambda k, m: progress(stage, k, m)) if progress else None,
+        )
+
+    models = fit(cfg.classifier, cfg.abort_points, "fit")
+    seconds = {"fit": time.perf_counter() - t0}
+    t0 = time.perf_counter()
+    probabilities = {}
+    for n in cfg.abort_points:
+        p = np.empty((K, n))
+        p[dev] = models.predict_out_of_fold(signature[dev], n, split.folds)
+        if len(hold):
+            p[hold] = models.predict(signature[hold], n)
+        probabilities[n] = p
+    seconds["predict"] = time.perf_counter() - t0
+    R = cfg.abort_cost
+    base = baseline_expected_time(success[dev], 1.0, R)
+    base_hold = baseline_expected_time(success[hold], 1.0, R) if len(hold) else float("nan")
+    rows = []
+    t0 = time.perf_counter()
+    for k, n in enumerate(sorted(cfg.abort_points)):
+        p = probabilities[n]
+        started = time.perf_counter()
+        choice = choose(p[dev], success[dev], split.folds, 1.0 / n, R, seed=cfg.seed)
+        searched = time.perf_counter() - started
+        tuned = evaluate_cutoffs(p[dev], success[dev], choice.cutoffs, R, cfg.bootstrap, cfg.seed)
+        held = (
+            evaluate_cutoffs(p[hold], success[hold], choice.cutoffs, R, cfg.bootstrap, cfg.seed)
+            if len(hold)
+            else None
+        )
+        mc = simulate_chain(
+            np.asarray(tuned.P),
+            1.0 / n,
+            R,
+            n_trials=20000,
+            rng=np.random.default_rng([cfg.seed, n]),
+        )
+        row = TableRow(
+            n=n,
+            cutoffs=[float(c) for c in choice.cutoffs],
+            search_seconds=searched,
+            tuned=tuned,
+            holdout=held,
+            tau_monte_carlo=float(mc.mean),
+            stopping_tuned=float(choice.cv.get("stopping", np.nan)),
+            policy=choice.policy,
+            cv=choice.cv,
+            confidence=choice.confidence,
+        )
+        row.improvement_tuned = float(improvement(base, row.tau_cv))
+        if held is not None:
+            row.improvement_holdout = float(improvement(base_hold, held.tau))
+        rows.append(row)
+        if progress:
+            progress("search", k + 1, len(cfg.abort_points))
+    seconds["search"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    n_info = information_n(cfg.abort_points)
+    information = {n: _information(models, signature, success, split, n) for n in cfg.abort_points}
+    if cfg.compare:
+        reference = fit(cfg.compare, [n_info], "compare")
+        information["compare"] = {
+            n_info: _information(reference, signature, success, split, n_info)
+        }
+    seconds["information"] = time.perf_counter() - t0
+    best = min(rows, key=lambda r: (r.tau_cv, r.n))
+    return ReplayResult(
+        config=cfg,
+        split=split,
+        models=models,
+        rows=rows,
+        probabilities=probabilities,
+        baseline_tau=float(base),
+        baseline_tau_holdout=float(base_hold),
+        seconds=seconds,
+        information=information,
+        recommended=best.n,
+    )
+
+
+def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
+    """Section V as the paper did it: one model per abort point on the train split, the
+    cut-offs searched on the tune split, measured again on the held-out split."""
     split = split_grasps(success, cfg.split, cfg.seed)
     t0 = time.perf_counter()
     models = AbortPointModels(
-        n_samples=signature.shape[1], classifier=cfg.classifier, variance=cfg.variance
+        n_samples=signature.shape[1],
+        classifier=cfg.classifier,
+        variance=cfg.pca_variance,
+        features=cfg.feature_set,
+        rate=rate,
+        seed=cfg.seed,
     ).fit(
         signature[split.train],
         success[split.train],

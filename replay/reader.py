@@ -77,6 +77,11 @@ class GraspRecord:
     def grasp_duration(self) -> float:
         return float(self.metadata["grasp_duration"])
 
+    @property
+    def scene_version(self) -> int:
+        """The recording's scene version (absent in files of version 1)."""
+        return int(self.metadata.get("scene_version", 1))
+
 
 def _pose7(transform) -> np.ndarray:
     tr, q = transform.translation, transform.rotation
@@ -305,6 +310,7 @@ class SessionData:
     grasp_duration: float  # T, seconds
     records: list[GraspRecord]
     damaged: list[tuple[Path, str]]  # files that could not be used, with the reason
+    scene_version: int = 1
 
     @property
     def success(self) -> np.ndarray:
@@ -338,8 +344,18 @@ def read_session(
     records: list[GraspRecord] = []
     damaged: list[tuple[Path, str]] = []
     files = []
+    seen: dict[str, Path] = {}
     for d in dirs:
-        load_session(d)  # clear error if not a session
+        session_id = load_session(d).get("session_id")  # clear error if not a session
+        if session_id in seen:
+            same = seen[session_id].resolve() == d.resolve()
+            what = (
+                f"{d} is given twice"
+                if same
+                else f"{seen[session_id]} and {d} hold the same session (id {session_id}, a copy?)"
+            )
+            raise SessionError(what + "; its grasps would count twice: name each session once")
+        seen[session_id] = d
         files += grasp_files(d)
     for i, path in enumerate(files):
         rec, problem = read_usable(path, images=images)
@@ -356,11 +372,11 @@ def read_session(
             + (f" ({len(damaged)} damaged)" if damaged else "")
             + f"; record some with 'grasplog record --out {dirs[0]}'"
         )
-    layout = {(r.grasp_duration, len(r.t), tuple(r.channels)) for r in records}
+    layout = {(r.scene_version, r.grasp_duration, len(r.t), tuple(r.channels)) for r in records}
     if len(layout) > 1:
         raise SessionError(
-            "sessions have different signature layouts (grasp duration, encoder rate or "
-            f"channels): {sorted(layout)}; replay them separately"
+            "sessions have different signature layouts (scene version, grasp duration, "
+            f"encoder rate or channels): {sorted(layout)}; replay them separately"
         )
     first = records[0]
     return SessionData(
@@ -373,6 +389,7 @@ def read_session(
         grasp_duration=first.grasp_duration,
         records=records,
         damaged=damaged,
+        scene_version=first.scene_version,
     )
 
 

@@ -568,6 +568,13 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         samples typically need a few hundred to two thousand), for ``"em"`` one
         update of all ``alpha``. A :class:`~sklearn.exceptions.ConvergenceWarning`
         is issued when it is reached.
+    max_basis : int or None, default=None
+        At most this many candidate basis functions: kernels centred on a subset of the
+        training points drawn with ``random_state`` (``None``: one per training point).
+        Each iteration of the fast solver scores every candidate, so this bounds the cost
+        of a fit on thousands of samples; relevance vectors stay a handful either way.
+    random_state : int, default=0
+        Seed of the ``max_basis`` subset.
     tol : float, default=1e-3
         Convergence tolerance on the largest change of ``log(alpha_i)`` among the
         basis functions in the model (and, for ``"fast"``, no add or delete left).
@@ -649,6 +656,8 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         predictive="moderated",
         max_iter=3000,
         tol=1e-3,
+        max_basis=None,
+        random_state=0,
     ):
         self.kernel = kernel
         self.kernel_width = kernel_width
@@ -656,6 +665,8 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         self.predictive = predictive
         self.max_iter = max_iter
         self.tol = tol
+        self.max_basis = max_basis
+        self.random_state = random_state
 
     # ------------------------------------------------------------------ fitting
 
@@ -715,6 +726,12 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"predictive must be 'moderated' or 'map', got {self.predictive!r}.")
         if not isinstance(self.max_iter, Integral) or self.max_iter < 1:
             raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}.")
+        if self.max_basis is not None and (
+            not isinstance(self.max_basis, Integral) or self.max_basis < 1
+        ):
+            raise ValueError(
+                f"max_basis must be None or a positive integer, got {self.max_basis!r}."
+            )
         if not isinstance(self.tol, Real) or not self.tol > 0:
             raise ValueError(f"tol must be a positive float, got {self.tol!r}.")
 
@@ -731,7 +748,11 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         return K
 
     def _fit_binary(self, X: np.ndarray, t: np.ndarray):
-        Phi = np.hstack([np.ones((X.shape[0], 1)), self._kernel(X, X)])
+        centres = np.arange(X.shape[0])
+        if self.max_basis is not None and X.shape[0] > self.max_basis:
+            rng = np.random.default_rng(self.random_state)
+            centres = np.sort(rng.choice(X.shape[0], self.max_basis, replace=False))
+        Phi = np.hstack([np.ones((X.shape[0], 1)), self._kernel(X, X[centres])])
         norms = np.linalg.norm(Phi, axis=0)
         norms[norms == 0.0] = 1.0
         # The loop runs thousands of small or skinny products; BLAS threads cost more
@@ -761,6 +782,7 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         alpha = np.full(rv.size + 1, np.inf)
         alpha[slots] = result.alpha * scale**2
 
+        rv = centres[rv]
         self.relevance_indices_ = rv
         self.relevance_vectors_ = X[rv].copy()
         self.bias_ = float(mean[0])

@@ -93,6 +93,7 @@ class _Objective:
         self.dt = _check_positive("dt", dt, strict=True)
         self.R = _check_positive("abort_cost", abort_cost, strict=False)
         self.evaluations = 0
+        self.min_support = 0  # grasps an abort point must abort, if it aborts any (exact search)
 
     def transition(self, cutoffs: np.ndarray) -> np.ndarray:
         cutoffs = np.atleast_2d(cutoffs)
@@ -187,7 +188,10 @@ def search_evolutionary(
     tol : float
         Relative convergence tolerance of differential evolution.
     x0 : array_like, shape (n,), optional
-        Optional initial guess placed in the population (the paper's ``ga`` had none).
+        Initial guess placed in the population; by default never aborting (all zeros).
+        The result is never worse on these grasps than ``x0`` or never aborting: with
+        many abort points nearly every random member aborts every grasp and all tie at
+        the penalty, which used to return such a member.
 
     Returns
     -------
@@ -201,11 +205,14 @@ def search_evolutionary(
         tau = f(np.asarray(x, dtype=float).reshape(f.n, -1).T)
         return np.where(np.isfinite(tau), tau, PENALTY)
 
+    never = np.zeros(f.n)
     if x0 is not None:
         x0 = _check_cutoffs(x0, f.n)
         if x0.ndim != 1:
             raise ValueError(f"x0 must have shape ({f.n},), got {x0.shape}")
         x0 = np.clip(x0, 0.0, 1.0)
+    else:
+        x0 = never  # the population holds never-aborting, so the search cannot end worse
     res = differential_evolution(
         cost,
         bounds=[(0.0, 1.0)] * f.n,
@@ -218,7 +225,9 @@ def search_evolutionary(
         updating="deferred",
         x0=x0,
     )
-    return f.result(res.x, "evolutionary", started)
+    points = np.array([res.x, x0, never])
+    best = points[int(np.argmin(f(points)))]  # ties keep the search's own result
+    return f.result(best, "evolutionary", started)
 
 
 # --------------------------------------------------------------------------- optimal stopping
@@ -326,14 +335,20 @@ def search_optimal_stopping(
 # functions of the free cut-off(s) that cumulative sums give for all candidates at once.
 
 
-def _coordinate_candidates(column: np.ndarray) -> np.ndarray:
+def _coordinate_candidates(column: np.ndarray, min_support: int = 0) -> np.ndarray:
     """Every distinct behaviour of rule (1) at one abort point on the recorded grasps.
 
     ``pi = 0`` never aborts; ``pi = u_j`` (a recorded value) aborts exactly the grasps below
     ``u_j``.  A value just above ``u_j`` behaves like ``u_{j+1}``, and just above the
-    largest one aborts every grasp (``tau = inf``), so they add nothing.
+    largest one aborts every grasp (``tau = inf``), so they add nothing.  With
+    ``min_support`` only cut-offs that abort none or at least that many of the grasps
+    reaching this point are candidates (an abort decided by one or two grasps is noise).
     """
-    return np.concatenate(([0.0], np.unique(column)))
+    values = np.unique(column)
+    if min_support > 0:
+        below = np.searchsorted(np.sort(column), values, side="left")
+        values = values[below >= min_support]
+    return np.concatenate(([0.0], values))
 
 
 def _abort_order(f: _Objective, x: np.ndarray, depth: int = 3) -> np.ndarray:
@@ -377,7 +392,7 @@ def _coordinate_taus(f: _Objective, order: np.ndarray, i: int):
     """Candidates for ``pi_i`` and tau for each, all other cut-offs fixed."""
     first = _first_abort_except(order, [i])
     length, won, d_len, d_won = _abort_deltas(f, first, i)
-    cand = _coordinate_candidates(f.p[first > i, i])
+    cand = _coordinate_candidates(f.p[first > i, i], f.min_support)
     at = _rank(cand, f.p[:, i]) + 1
     m = cand.size
     steps = length.sum() + np.cumsum(np.bincount(at, d_len, minlength=m + 1))[:m]
@@ -390,8 +405,8 @@ def _pair_taus(f: _Objective, order: np.ndarray, i: int, j: int):
     first = _first_abort_except(order, [i, j])
     length, won, dl_i, dw_i = _abort_deltas(f, first, i)
     _, _, dl_j, dw_j = _abort_deltas(f, first, j)
-    cand_i = _coordinate_candidates(f.p[first > i, i])
-    cand_j = _coordinate_candidates(f.p[first > j, j])
+    cand_i = _coordinate_candidates(f.p[first > i, i], f.min_support)
+    cand_j = _coordinate_candidates(f.p[first > j, j], f.min_support)
     mi, mj = cand_i.size, cand_j.size
     at_i = _rank(cand_i, f.p[:, i]) + 1
     at_j = _rank(cand_j, f.p[:, j]) + 1
@@ -487,6 +502,7 @@ def search_exact_coordinate(
     max_sweeps: int = 100,
     pair_window: int | None = None,
     centre: bool = True,
+    min_support: int = 0,
 ) -> SearchResult:
     """Coordinate descent on Eq. (2) with every coordinate minimised exactly.
 
@@ -524,6 +540,9 @@ def search_exact_coordinate(
     centre : bool
         Move each final cut-off to the middle of its plateau (same ``tau`` on these
         grasps, more margin on new ones).
+    min_support : int
+        Regularisation: a cut-off either aborts none of the grasps that reach its abort
+        point or at least this many (``0``: any cut-off).
 
     Returns
     -------
@@ -532,6 +551,7 @@ def search_exact_coordinate(
     """
     started = time.perf_counter()
     f = _Objective(p, success, dt, abort_cost)
+    f.min_support = int(min_support)
     window = f.n if pair_window is None else int(pair_window)
     if window < 0:
         raise ValueError(f"pair_window must be >= 0 or None, got {pair_window!r}")

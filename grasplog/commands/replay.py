@@ -55,20 +55,41 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}%" if np.isfinite(x) else "-"
 
 
+def _tau(x: float) -> str:
+    return f"{x:.3f}" if np.isfinite(x) else ("inf" if x > 0 else "-")
+
+
 def _fmt_ci(ev) -> str:
     lo, hi = ev.tau_ci
+    if not np.isfinite(ev.tau):
+        return "inf (no success reached)"
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return _tau(ev.tau) + (" [-, inf]" if np.isfinite(lo) or np.isinf(hi) else "")
     return f"{ev.tau:.3f} [{lo:.2f}, {hi:.2f}]"
 
 
-def _print_table(result, data, labels: str) -> None:
+def _never_line(tau: float, success: np.ndarray, R: float) -> str:
+    f = float(np.mean(success))
+    inv = f"1/f = {1 / f:.3f}" if f > 0 else "no success"
+    if R:
+        return f"tau = {_tau(tau)} (= (1 + R(1 - f))/f; {inv})"
+    return f"tau = 1/f = {_tau(tau)}"
+
+
+def _console():
     from rich.console import Console
+
+    return Console(width=max(140, Console().width))
+
+
+def _print_paper_table(result, labels: str, success) -> None:
     from rich.table import Table
 
     split = result.split
     search = result.config.search
     table = Table(
-        title=f"Table I for this data: normalised tau = expected time to success / T, "
-        f"R = {result.config.abort_cost} T, labels: {labels}, search: {search}",
+        title=f"Table I as the paper did it (--protocol paper): normalised tau = expected "
+        f"time to success / T, R = {result.config.abort_cost} T, labels: {labels}, search: {search}",
         title_justify="left",
     )
     columns = (
@@ -91,20 +112,128 @@ def _print_table(result, data, labels: str) -> None:
             _pct(row.improvement_tuned),
             _fmt_ci(h) if h else "-",
             _pct(row.improvement_holdout) if h else "-",
-            f"{row.stopping_tuned:.3f} / {row.stopping_holdout:.3f}",
-            f"{row.tau_monte_carlo:.3f}",
+            f"{_tau(row.stopping_tuned)} / {_tau(row.stopping_holdout)}",
+            _tau(row.tau_monte_carlo),
             f"{h.aborted}/{h.grasps}" if h else "-",
         )
-    console = Console(width=max(140, Console().width))
+    console = _console()
     console.print(table)
+    R = result.config.abort_cost
     console.print(
         f"grasps: {len(split.train)} train, {len(split.tune)} tune, {len(split.holdout)} "
-        f"held-out; never aborting: 1/f = {result.baseline_tau:.3f} (tune), "
-        f"{result.baseline_tau_holdout:.3f} (held-out). 'stopping' = the one-parameter "
-        "family pi_i = (T - t_i)/(c + R) tuned on the same grasps. tau MC = Monte Carlo of "
-        "the Fig. 5 chain with the tuned P_i. Paper (K = 200, tuned only): 2.17, 2.12, "
-        "1.98, 1.91, 1.58 for n = 1, 2, 4, 8, 16."
+        f"held-out; never aborting: {_never_line(result.baseline_tau, success[split.tune], R)} "
+        f"(tune), {_tau(result.baseline_tau_holdout)} (held-out). 'stopping' = the "
+        "one-parameter family pi_i = (T - t_i)/(c + R) tuned on the same grasps. tau MC = "
+        "Monte Carlo of the Fig. 5 chain with the tuned P_i. Paper (K = 200, tuned only): "
+        "2.17, 2.12, 1.98, 1.91, 1.58 for n = 1, 2, 4, 8, 16."
     )
+
+
+def _print_crossfit_table(result, labels: str, success) -> None:
+    from rich.table import Table
+
+    cfg = result.config
+    split = result.split
+    R = cfg.abort_cost
+    table = Table(
+        title=f"Table I for this data (cross-fitted, {cfg.folds} folds): normalised tau = "
+        f"expected time to success / T, R = {R} T, labels: {labels}, classifier: "
+        f"{cfg.classifier} on '{cfg.feature_set}' features",
+        title_justify="left",
+    )
+    for col in (
+        "n",
+        "policy",
+        "tau CV",
+        "improv.",
+        "tau held-out [95% CI]",
+        "improv.",
+        "CV: stopping / exact",
+        "tau MC",
+        "aborted (held-out)",
+    ):
+        table.add_column(col, justify="right")
+    for row in result.rows:
+        h = row.holdout
+        mark = " *" if row.n == result.recommended else ""
+        table.add_row(
+            f"{row.n}{mark}",
+            row.policy,
+            _tau(row.tau_cv),
+            _pct(row.improvement_tuned),
+            _fmt_ci(h) if h else "-",
+            _pct(row.improvement_holdout) if h else "-",
+            f"{_tau(row.cv.get('stopping', np.nan))} / {_tau(row.cv.get('exact', np.nan))}",
+            _tau(row.tau_monte_carlo),
+            f"{h.aborted}/{h.grasps}" if h else "-",
+        )
+    console = _console()
+    console.print(table)
+    console.print(
+        f"grasps: {len(split.train)} cross-fitted (each p_i from a model that did not train "
+        f"on it; policies tuned and chosen on these), {len(split.holdout)} held-out (used "
+        f"for nothing but the held-out column). Never aborting: "
+        f"{_never_line(result.baseline_tau, success[split.train], R)} (cross-fitted), "
+        f"{_tau(result.baseline_tau_holdout)} (held-out). tau CV = each fold's cut-offs "
+        "tuned on the other folds. policy: never / stopping (pi_i = (T - t_i)/(c + R)) / "
+        "exact (free search, >= 5 grasps behind each abort), chosen by tau CV and kept only "
+        "if it beats never aborting in 90% of bootstrap resamples. tau MC = Monte Carlo of "
+        "the Fig. 5 chain."
+    )
+    _print_information(result, console)
+    rec = result.recommended_row
+    if rec is None or rec.policy == "never":
+        console.print(
+            "[bold]recommended: never abort[/] -- no policy beat never aborting in "
+            "cross-validation (cutoffs.json says so)"
+        )
+    else:
+        h = rec.holdout
+        held = (
+            f"; held-out tau {_tau(h.tau)} vs never {_tau(result.baseline_tau_holdout)}"
+            if h
+            else ""
+        )
+        console.print(
+            f"[bold]recommended: n = {rec.n}, {rec.policy} policy[/] (tau CV {_tau(rec.tau_cv)} "
+            f"vs never {_tau(result.baseline_tau)}{held})"
+        )
+
+
+def _print_information(result, console) -> None:
+    from rich.table import Table
+
+    from replay.protocol import information_n
+
+    n = information_n(result.config.abort_points)
+    info = result.information.get(n)
+    if not info:
+        return
+    compare = result.information.get("compare", {}).get(n)
+    table = Table(
+        title=f"Information curve at the abort points of n = {n}: how well p_i tells "
+        "success from failure (AUC), squared error (Brier), calibration (ECE, 10 bins)",
+        title_justify="left",
+    )
+    name = result.config.classifier
+    cols = ["t_i / T", f"{name} AUC cv", "AUC held-out", "Brier cv", "ECE cv", "ECE held-out"]
+    if compare:
+        cols += [f"{result.config.compare} AUC cv", "AUC held-out", "ECE cv"]
+    for c in cols:
+        table.add_column(c, justify="right")
+    hold = info.get("holdout")
+
+    def num(x):
+        return f"{x:.3f}" if np.isfinite(x) else "-"
+
+    for i, q in enumerate(info["crossfit"]):
+        cells = [f"{q.t:.3f}", num(q.auc), num(hold[i].auc) if hold else "-", num(q.brier)]
+        cells += [num(q.ece), num(hold[i].ece) if hold else "-"]
+        if compare:
+            c, ch = compare["crossfit"][i], compare.get("holdout")
+            cells += [num(c.auc), num(ch[i].auc) if ch else "-", num(c.ece)]
+        table.add_row(*cells)
+    console.print(table)
 
 
 @click.command("replay")
@@ -127,40 +256,72 @@ def _print_table(result, data, labels: str) -> None:
     "--thresholds",
     type=click.Path(path_type=Path),
     default=None,
-    help="Re-apply these cut-offs (JSON) with the saved models instead of tuning.",
+    help="Evaluate a replay run's policy (its cutoffs.json or its directory, models "
+    "included) on these sessions instead of tuning.",
 )
+@click.option(
+    "--protocol",
+    type=click.Choice(["crossfit", "paper"]),
+    default="crossfit",
+    show_default=True,
+    help="crossfit: cross-fitted p_i, policy chosen by cross-validation, held-out grasps "
+    "apart; paper: Section V as the paper did it (train / tune / held-out split).",
+)
+@click.option(
+    "--holdout",
+    type=float,
+    default=0.25,
+    show_default=True,
+    help="crossfit: share of grasps held out of everything.",
+)
+@click.option("--folds", type=int, default=5, show_default=True, help="crossfit: folds.")
 @click.option(
     "--split",
     "split_text",
-    default="0.5,0.25,0.25",
-    show_default=True,
-    help="Train, tune, held-out fractions.",
+    default=None,
+    help="paper: train, tune, held-out fractions [default: 0.5,0.25,0.25].",
 )
 @click.option(
     "--search",
     "search_method",
     type=click.Choice(["exact", "evolutionary", "stopping"]),
-    default="exact",
-    show_default=True,
-    help="Cut-off search.",
+    default=None,
+    help="paper: cut-off search [default: exact].",
 )
 @click.option(
     "--classifier",
-    type=click.Choice(["rvm", "logistic"]),
+    type=click.Choice(["rvm", "logistic", "hgb"]),
     default="rvm",
     show_default=True,
-    help="Probabilistic classifier of M_i.",
+    help="Probabilistic classifier of M_i (rvm: the paper's; hgb: gradient boosting, a "
+    "non-paper reference).",
 )
 @click.option(
-    "--variance", type=float, default=0.95, show_default=True, help="PCA retained variance."
+    "--features",
+    type=click.Choice(["state", "prefix"]),
+    default=None,
+    help="What M_i sees: the hand's state at t_i (default for crossfit) or the raw "
+    "prefix (default for paper).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Split seed.")
+@click.option(
+    "--compare",
+    is_flag=True,
+    help="crossfit: also fit the reference classifier (hgb; rvm if --classifier hgb) "
+    "and show its information curve.",
+)
+@click.option(
+    "--variance",
+    type=float,
+    default=None,
+    help="PCA retained variance [default: 0.99 state, 0.95 prefix].",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Split and folds seed.")
 @click.option(
     "--bootstrap",
     type=int,
     default=1000,
     show_default=True,
-    help="Bootstrap resamples for the confidence intervals.",
+    help="Bootstrap resamples for the confidence intervals (0: none).",
 )
 @click.option(
     "--labels",
@@ -168,6 +329,14 @@ def _print_table(result, data, labels: str) -> None:
     default="sim",
     show_default=True,
     help="Ground truth from the simulator or from the vision system.",
+)
+@click.option(
+    "--workers",
+    "-j",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Processes fitting the models; 0 = one per core.",
 )
 @click.option(
     "--out",
@@ -180,39 +349,62 @@ def command(
     abort_points,
     abort_cost,
     thresholds,
+    protocol,
+    holdout,
+    folds,
     split_text,
     search_method,
     classifier,
+    features,
+    compare,
     variance,
     seed,
     bootstrap,
     labels,
+    workers,
     out,
 ) -> None:
-    """Train per-abort-point models, tune abort cut-offs offline, print Table I.
+    """Train per-abort-point models, choose abort cut-offs offline, print Table I.
 
-    With --thresholds, re-apply given cut-offs to the recorded grasps (no re-simulation).
+    With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
-    from replay.artifacts import derived_dir, load_models, load_thresholds, save_replay
+    from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
     from replay.protocol import ReplayConfig, run_protocol
     from replay.reader import read_session
 
     out = out or derived_dir(sessions[0])
     # check every argument before the (long) read of the sessions
+    if bootstrap < 0:
+        raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
+    if not np.isfinite(abort_cost) or abort_cost < 0:
+        raise DataError("--abort-cost must be a finite number >= 0 (in units of T)")
     if thresholds is not None:
-        saved = load_models(out)
-        cutoffs, file_cost = load_thresholds(thresholds)
-        R = abort_cost if abort_cost or file_cost is None else float(file_cost)
+        policy = load_policy(thresholds)
+        R = abort_cost if abort_cost or policy.abort_cost is None else float(policy.abort_cost)
     else:
+        if protocol == "crossfit" and (split_text or search_method):
+            raise DataError(
+                "--split and --search belong to --protocol paper; the cross-fitted protocol "
+                "takes --holdout and --folds and chooses the cut-off policy by cross-validation"
+            )
+        if out.exists() and not out.is_dir():
+            raise DataError(f"--out {out} exists and is not a directory")
+        reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
         cfg = ReplayConfig(
             abort_points=_ints(abort_points),
             abort_cost=abort_cost,
-            split=_floats(split_text, "--split"),
-            search=search_method,
+            split=_floats(split_text, "--split") if split_text else (0.5, 0.25, 0.25),
+            search=search_method or "exact",
             classifier=classifier,
             variance=variance,
             seed=seed,
             bootstrap=bootstrap,
+            protocol=protocol,
+            features=features,
+            holdout=holdout,
+            folds=folds,
+            compare=reference,
+            workers=workers,
         )
     with progress_bar(9) as bar:
         task = bar.add_task("reading", total=None)
@@ -227,55 +419,75 @@ def command(
             )
         success = _labels(data, sessions, labels)
         if thresholds is not None:
-            _reapply(data, success, saved, cutoffs, R, thresholds, bootstrap)
+            bar.stop()
+            _reapply(data, success, policy, R, bootstrap)
             return
         tasks = {}
+        names = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
 
         def progress(stage, k, m):
             if stage not in tasks:
-                tasks[stage] = bar.add_task("fitting M_i" if stage == "fit" else "tuning", total=m)
+                tasks[stage] = bar.add_task(names.get(stage, stage), total=m)
             bar.update(tasks[stage], completed=k, total=m)
 
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", ConvergenceWarning)
-            result = run_protocol(data.signature, success, cfg, progress=progress)
-    slow = sum(issubclass(w.category, ConvergenceWarning) for w in caught)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)  # counted below instead
+            rate = 1.0 / float(data.t[1] - data.t[0]) if len(data.t) > 1 else 100.0
+            result = run_protocol(data.signature, success, cfg, progress=progress, rate=rate)
+    slow = result.models.unconverged()
     if slow:
         click.echo(
-            f"note: {slow} of {len(result.models.models)} models stopped at max_iter before "
-            "the RVM's marginal likelihood fully converged (they are still usable)",
+            f"note: {slow} of the fitted RVMs stopped at max_iter before their marginal "
+            "likelihood fully converged (they are still usable)",
             err=True,
         )
-    save_replay(out, result, data.session_ids, data.grasp_ids, success, data.grasp_duration)
-    _print_table(result, data, labels)
-    click.echo(f"artefacts: {out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet)")
+    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data))
+    if cfg.protocol == "paper":
+        _print_paper_table(result, labels, success)
+    else:
+        _print_crossfit_table(result, labels, success)
+    click.echo(
+        f"artefacts: {out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet"
+        + (", information.json)" if result.information else ")")
+    )
 
 
-def _reapply(data, success, saved, cutoffs, R, thresholds, bootstrap) -> None:
+def _reapply(data, success, policy, R, bootstrap) -> None:
+    from replay.artifacts import layout_of
+    from replay.chain import baseline_expected_time
     from replay.protocol import evaluate_cutoffs
 
-    train = {tuple(k) for k in saved["split"]["train"]}
+    here = layout_of(data)
+    if here != policy.layout:
+        raise DataError(
+            f"{policy.path} was tuned on {policy.layout.describe()}; these grasps are "
+            f"{here.describe()}: record with the same scene, or re-run 'grasplog replay' on them"
+        )
+    trained = {tuple(k) for k in policy.saved["split"]["train"]}
     keys = [(str(s), int(g)) for s, g in zip(data.session_ids, data.grasp_ids, strict=True)]
-    evaluate = np.array([k not in train for k in keys])
+    evaluate = np.array([k not in trained for k in keys])
     if evaluate.sum() == 0:
         raise DataError("every grasp trained the models; record new grasps to evaluate on")
-    models = saved["models"]
-    if models.n_samples != data.signature.shape[1]:
-        raise DataError("the saved models were fitted on another signature layout; re-run replay")
-    sig = data.signature[evaluate]
     succ = success[evaluate]
+    if not succ.any():
+        raise DataError("no grasp to evaluate on succeeded: tau is infinite for every policy")
+    models = policy.saved["models"]
+    for n in policy.cutoffs:
+        models.check(n)  # every n has its models: fail before printing anything
+    sig = data.signature[evaluate]
+    never = baseline_expected_time(succ, 1.0, R)
     click.echo(
-        f"re-applying {thresholds} to {int(evaluate.sum())} grasps that did not train "
-        f"the models (R = {R} T); never aborting gives tau = {len(succ) / succ.sum():.3f}"
-        if succ.any()
-        else ""
+        f"evaluating {policy.path} ({len(policy.cutoffs)} policies) on {int(evaluate.sum())} "
+        f"grasps that did not train its models (R = {R} T); never aborting: "
+        f"{_never_line(never, succ, R)}"
     )
-    for n, pi in sorted(cutoffs.items()):
+    for n, pi in sorted(policy.cutoffs.items()):
         p = models.predict(sig, n)
         ev = evaluate_cutoffs(p, succ, pi, R, bootstrap)
         lo, hi = ev.tau_ci
+        name = policy.policies.get(n, "")
         click.echo(
-            f"n = {n:>3}: tau = {ev.tau:.3f} [95% CI {lo:.3f}, {hi:.3f}]  "
+            f"n = {n:>3} {name:>8}: tau = {_tau(ev.tau)} [95% CI {_tau(lo)}, {_tau(hi)}]  "
             f"aborted early {ev.aborted}/{ev.grasps}, successes wrongly aborted "
             f"{ev.wrongly_aborted}/{int(succ.sum())}, abort time saved {ev.time_saved:.1f} T"
         )
