@@ -1,20 +1,35 @@
-"""End-to-end replay on recorded sessions, and both cut-off searches on real probabilities.
+"""Wall time of ``grasplog replay`` on recorded sessions: cross-fitted vs paper protocol.
 
-    .venv/bin/python bench/bench_replay.py SESSION [SESSION ...] --K 200,2000
+    .venv/bin/python bench/bench_replay.py [SESSION ...] [--grasps K] [--seed 0]
 
-For each K (the first K usable grasps of the given sessions, read once):
-the seconds of the Section V protocol (fit M_i, predict, search, bootstrap) for
-n in --n-list; then, on the tuning grasps of the largest K, the evolutionary baseline and
-the exact search side by side per n (prints the table of ``bench_thresholds.run``).
-Prints only.
+Reads the sessions once (default ``sessions/s7`` and ``sessions/s11``: 2000 grasps), then
+times :func:`replay.protocol.run_protocol` on the first ``--grasps`` usable grasps (all by
+default) with the abort points of Table I (``--abort-points``, default 1..64), side by
+side in one run:
+
+* ``crossfit`` -- the default ``ReplayConfig()`` (cross-fitting of ``folds`` models per
+  abort point, policies chosen by cross-validation, information curve), model fits on
+  ``--workers`` processes (0 = one per core);
+* ``paper`` -- ``ReplayConfig(protocol="paper")`` on the same grasps (train / tune /
+  held-out split, one model per abort point, exact search).
+
+Prints the seconds of each, their stage breakdown (``result.seconds``), the models fitted
+and the ratio to the ``--target`` (120 s: a replay of 2000 grasps should take two
+minutes).  With ``--searches``, also the evolutionary vs exact cut-off searches of
+``bench_thresholds.run`` on the paper protocol's tuning grasps.  Prints only; never run as
+a test.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+import warnings
 from pathlib import Path
+
+from sklearn.exceptions import ConvergenceWarning
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_thresholds import format_table, run  # noqa: E402
@@ -22,47 +37,139 @@ from bench_thresholds import format_table, run  # noqa: E402
 from replay.protocol import ReplayConfig, run_protocol  # noqa: E402
 from replay.reader import read_session  # noqa: E402
 
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
+TARGET_S = 120.0
+
+
+def grid_rate(t) -> float:
+    """Samples per second of the signature grid (as ``grasplog replay`` computes it)."""
+    return 1.0 / float(t[1] - t[0]) if len(t) > 1 else 100.0
+
+
+def timed(signature, success, cfg: ReplayConfig, rate: float):
+    """``(seconds, result)`` of one ``run_protocol`` call."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        t0 = time.perf_counter()
+        result = run_protocol(signature, success, cfg, rate=rate)
+        return time.perf_counter() - t0, result
+
+
+def format_times(runs: dict, target: float) -> str:
+    """One line per protocol: total, stages, models, ratio to the target."""
+    stages = list(dict.fromkeys(k for _, r in runs.values() for k in r.seconds))
+    head = ["protocol", "total s", *(f"{k} s" for k in stages), "models", f"/ {target:.0f} s"]
+    lines = [head]
+    for name, (total, r) in runs.items():
+        n_models = sum(len(v) for v in r.models.models.values())
+        lines.append(
+            [
+                name,
+                f"{total:.1f}",
+                *(f"{r.seconds[k]:.1f}" if k in r.seconds else "-" for k in stages),
+                str(n_models),
+                f"{total / target:.2f}",
+            ]
+        )
+    widths = [max(len(row[j]) for row in lines) for j in range(len(head))]
+    return "\n".join(
+        "  ".join(c.rjust(w) if j else c.ljust(w) for j, (c, w) in enumerate(zip(row, widths)))
+        for row in lines
+    )
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sessions", nargs="+", type=Path)
-    ap.add_argument("--K", default="200,2000", help="grasp counts to time")
-    ap.add_argument("--n-list", default="1,2,4,8,16,32,64")
-    ap.add_argument("--bootstrap", type=int, default=1000)
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "sessions",
+        nargs="*",
+        type=Path,
+        default=DEFAULT_SESSIONS,
+        help="session directories, read together (default: sessions/s7 sessions/s11)",
+    )
+    ap.add_argument(
+        "--grasps", type=int, default=0, help="use the first K usable grasps (0 = all)"
+    )
+    ap.add_argument("--abort-points", default="1,2,4,8,16,32,64", help="the n of Table I")
+    ap.add_argument("--seed", type=int, default=0, help="split, fold and search seed")
+    ap.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (CIs)")
+    ap.add_argument("--workers", type=int, default=0, help="model-fitting processes (0 = cores)")
+    ap.add_argument(
+        "--protocols", default="crossfit,paper", help="which protocols to time (comma-separated)"
+    )
+    ap.add_argument("--target", type=float, default=TARGET_S, help="target seconds (ratio)")
+    ap.add_argument(
+        "--searches",
+        action="store_true",
+        help="also compare the evolutionary and exact searches on the paper's tuning grasps",
+    )
     args = ap.parse_args()
-    n_list = tuple(int(v) for v in args.n_list.split(","))
+    n_list = tuple(int(v) for v in args.abort_points.split(","))
+    protocols = [p.strip() for p in args.protocols.split(",") if p.strip()]
+
     t0 = time.perf_counter()
     data = read_session(args.sessions)
-    print(f"read {len(data)} grasps in {time.perf_counter() - t0:.1f} s")
-    last = None
-    for K in (int(v) for v in args.K.split(",")):
-        if K > len(data):
-            print(f"K = {K}: only {len(data)} grasps available, skipped")
-            continue
-        cfg = ReplayConfig(abort_points=n_list, bootstrap=args.bootstrap)
-        t0 = time.perf_counter()
-        result = run_protocol(data.signature[:K], data.success[:K], cfg)
-        total = time.perf_counter() - t0
-        parts = ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items())
-        print(
-            f"K = {K}: replay {total:.1f} s ({parts}); models fitted: {len(result.models.models)}"
-        )
-        last = (K, result)
-    if last is None:
-        return
-    K, result = last
-    tune = result.split.tune
-    p = {n: result.probabilities[n][tune] for n in n_list}
-    hold = result.split.holdout
-    rows = run(
-        p,
-        data.success[:K][tune],
-        n_list,
-        p_test={n: result.probabilities[n][hold] for n in n_list},
-        success_test=data.success[:K][hold],
+    read_s = time.perf_counter() - t0
+    K = len(data) if args.grasps <= 0 else min(args.grasps, len(data))
+    signature, success = data.signature[:K], data.success[:K]
+    rate = grid_rate(data.t)
+    print(
+        f"read {len(data)} grasps ({len(data.damaged)} damaged left out) from "
+        f"{', '.join(str(s) for s in args.sessions)} in {read_s:.1f} s; using K = {K} "
+        f"(success rate {success.mean():.3f}), signature {signature.shape[1:]} at {rate:g} Hz"
     )
-    print(f"\nsearches on the {len(tune)} tuning grasps of K = {K} (held-out: {len(hold)}):")
-    print(format_table(rows))
+    print(
+        f"abort points n = {','.join(map(str, n_list))}; seed {args.seed}; "
+        f"bootstrap {args.bootstrap}; workers {args.workers or os.cpu_count()} "
+        f"(crossfit fits only: the paper protocol fits in one process)\n"
+    )
+
+    runs = {}
+    for name in protocols:
+        cfg = ReplayConfig(
+            abort_points=n_list,
+            protocol=name,
+            seed=args.seed,
+            bootstrap=args.bootstrap,
+            workers=args.workers,
+        )
+        runs[name] = timed(signature, success, cfg, rate)
+        total, r = runs[name]
+        print(f"{name}: {total:.1f} s", flush=True)
+    print()
+    print(format_times(runs, args.target))
+    if "crossfit" in runs and "paper" in runs:
+        print(f"\ncrossfit / paper: {runs['crossfit'][0] / runs['paper'][0]:.2f}")
+
+    print("\nheld-out tau per n (the same numbers `grasplog replay` prints):")
+    head = "n".rjust(3) + "".join(f"  {name:>16}" for name in runs)
+    print(head)
+    for k, n in enumerate(sorted(n_list)):
+        cells = []
+        for _, r in runs.values():
+            row = r.rows[k]
+            tag = f" {row.policy[:5]}" if row.policy else ""
+            cells.append(f"{row.holdout.tau:.3f}{tag}" if row.holdout else "-")
+        print(f"{n:>3}" + "".join(f"  {c:>16}" for c in cells))
+    for name, (_, r) in runs.items():
+        print(f"baseline 1/f on {name} held-out grasps: {r.baseline_tau_holdout:.3f}")
+
+    if args.searches and "paper" in runs:
+        r = runs["paper"][1]
+        tune, hold = r.split.tune, r.split.holdout
+        rows = run(
+            {n: r.probabilities[n][tune] for n in n_list},
+            success[tune],
+            n_list,
+            seed=args.seed,
+            p_test={n: r.probabilities[n][hold] for n in n_list},
+            success_test=success[hold],
+        )
+        print(f"\nsearches on the paper's {len(tune)} tuning grasps (held-out: {len(hold)}):")
+        print(format_table(rows))
 
 
 if __name__ == "__main__":

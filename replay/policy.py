@@ -11,9 +11,11 @@ A *policy* is a way of turning recorded ``(p, success)`` into cut-offs pi_1..pi_
 Which policy (and which n) to recommend is chosen by cross-validation on the grasps the
 caller may use: each fold's cut-offs are tuned on the other folds and applied to it, and
 the pooled outcome gives the cross-validated tau of Eq. (2).  A policy is recommended over
-never aborting only when it is faster in at least :data:`CONFIDENCE` of paired bootstrap
-resamples of those grasps, so a signature that carries no information leads to "never
-abort".  Pure functions on arrays.
+never aborting only when its cross-validated tau is at least :data:`MIN_GAIN` lower and it
+is faster in at least :data:`CONFIDENCE` of paired bootstrap resamples of those grasps, so
+a signature that carries no information leads to "never abort" (on pure-noise p, 1 of 40
+seeded data sets of 200 grasps still passed: the guard is statistical, not absolute).
+Pure functions on arrays.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from replay.thresholds import search_exact_coordinate, search_optimal_stopping
 POLICIES = ("never", "stopping", "exact")
 MIN_SUPPORT = 5  # grasps behind every abort of the regularised free search
 PAIR_WINDOW = 2  # pair moves of the free search: abort points at most this far apart
-CONFIDENCE = 0.9  # share of paired bootstrap resamples in which a policy must beat never
+CONFIDENCE = 0.95  # share of paired bootstrap resamples in which a policy must beat never
+MIN_GAIN = 0.01  # ...and by at least this fraction of never's cross-validated tau
 BOOTSTRAP = 1000
 
 
@@ -124,7 +127,8 @@ def choose(
     never = judged.get("never") or cross_validate("never", p, success, folds, dt, R)
     best = min(judged.values(), key=lambda c: (c.tau, POLICIES.index(c.policy)))
     confidence = 0.0 if best.policy == "never" else beats(best, never, dt, R, seed)
-    chosen = best.policy if confidence >= CONFIDENCE else "never"
+    gain = 1.0 - best.tau / never.tau if np.isfinite(never.tau) else 1.0
+    chosen = best.policy if confidence >= CONFIDENCE and gain >= MIN_GAIN else "never"
     return Choice(
         policy=chosen,
         cv={name: c.tau for name, c in judged.items()},

@@ -163,24 +163,23 @@ def split_grasps(success: np.ndarray, fractions, seed: int) -> Split:
 
 
 def split_crossfit(success: np.ndarray, holdout: float, folds: int, seed: int) -> Split:
-    """Held-out grasps apart, the rest in ``folds`` cross-fitting folds; stratified, seeded.
+    """Held-out grasps apart, the rest in ``folds`` cross-fitting folds; seeded.
 
+    Which grasps are held out depends on the seed and the number of grasps only, never on
+    an outcome, so nothing about the held-out grasps (not even their labels) can move any
+    other part of the protocol; the folds are stratified by outcome within the rest.
     Raises :class:`DataError` when a fold or the held-out part would miss an outcome.
     """
     success = np.asarray(success, dtype=bool)
-    rng = np.random.default_rng([seed, 0x5C])
-    dev, hold, fold_of = [], [], {}
+    K = len(success)
+    order = np.random.default_rng([seed, 0x5C]).permutation(K)
+    cut = int(round(holdout * K))
+    hold_idx, dev_idx = np.sort(order[:cut]), np.sort(order[cut:])
+    rng = np.random.default_rng([seed, 0x5D])
+    fold = np.empty(len(dev_idx), dtype=np.int64)
     for cls in (True, False):
-        idx = rng.permutation(np.flatnonzero(success == cls))
-        cut = int(round(holdout * len(idx)))
-        hold.append(idx[:cut])
-        rest = idx[cut:]
-        dev.append(rest)
-        for j, k in enumerate(rest):
-            fold_of[int(k)] = j % folds
-    dev_idx = np.sort(np.concatenate(dev))
-    hold_idx = np.sort(np.concatenate(hold))
-    fold = np.array([fold_of[int(k)] for k in dev_idx], dtype=np.int64)
+        members = rng.permutation(np.flatnonzero(success[dev_idx] == cls))
+        fold[members] = np.arange(len(members)) % folds
     s_dev = success[dev_idx]
     need = folds * 2
     if s_dev.sum() < need or (~s_dev).sum() < need:

@@ -493,6 +493,20 @@ def _centre(f: _Objective, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _enforce_support(f: _Objective, x: np.ndarray) -> np.ndarray:
+    """Zero every cut-off that aborts fewer than ``f.min_support`` of the grasps reaching it
+    (in order of the abort points, since zeroing one changes who reaches the next)."""
+    x = x.copy()
+    if f.min_support <= 0:
+        return x
+    for i in range(f.n):
+        first = _first_aborts(f.p, x[None, :])[0]
+        aborted = int(np.count_nonzero(first == i))
+        if 0 < aborted < f.min_support:
+            x[i] = 0.0
+    return x
+
+
 def search_exact_coordinate(
     p,
     success,
@@ -555,7 +569,7 @@ def search_exact_coordinate(
     window = f.n if pair_window is None else int(pair_window)
     if window < 0:
         raise ValueError(f"pair_window must be >= 0 or None, got {pair_window!r}")
-    starts = [np.zeros(f.n), _search_stopping(f, grid=64, refine=2)[0]]
+    starts = [np.zeros(f.n), _enforce_support(f, _search_stopping(f, grid=64, refine=2)[0])]
     if init is not None:
         init = _check_cutoffs(init, f.n)
         if init.ndim != 1:
@@ -569,6 +583,7 @@ def search_exact_coordinate(
         centred = _centre(f, best)
         if f(centred)[0] <= taus.min():
             best = centred
+    best = _enforce_support(f, best)
     return f.result(best, "exact", started)
 
 

@@ -9,10 +9,20 @@ import pytest
 from helpers import run_cli
 
 from grasplog.errors import DataError
-from replay.artifacts import load_models, load_thresholds, save_replay
+from replay.artifacts import Layout, load_models, load_policy, load_thresholds, save_replay
 from replay.chain import abort_indices, baseline_expected_time
 from replay.models import AbortPointModels, prefix_features, prefix_length
-from replay.protocol import ReplayConfig, evaluate_cutoffs, run_protocol, split_grasps
+from replay.protocol import (
+    ReplayConfig,
+    evaluate_cutoffs,
+    run_protocol,
+    split_crossfit,
+    split_grasps,
+)
+
+LAYOUT = Layout(
+    scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")
+)
 
 
 def synthetic_signatures(K=200, S=40, C=5, seed=0):
@@ -32,23 +42,50 @@ def test_prefix_lengths_follow_abort_points():
     np.testing.assert_array_equal(prefix_features(sig, 2), sig[:, :2, :].reshape(2, 6))
 
 
-def test_reapplying_cutoffs_gives_the_same_decisions_as_running_the_models_live():
-    """Eq. (5) on the probability matrix == evaluating M_i on each prefix, in order."""
+@pytest.mark.parametrize("features", ["prefix", "state"])
+def test_reapplying_cutoffs_gives_the_same_decisions_as_running_the_models_live(features):
+    """Eq. (5) on the probability matrix == evaluating M_i on each prefix as it unfolds."""
     sig, success = synthetic_signatures()
-    models = AbortPointModels(n_samples=sig.shape[1], classifier="logistic", variance=0.95)
-    models.fit(sig[:100], success[:100], [4])
+    models = AbortPointModels(
+        n_samples=sig.shape[1], classifier="logistic", variance=0.95, features=features
+    )
+    folds = np.arange(100) % 3
+    models.fit(sig[:100], success[:100], [4], folds=folds)
     cutoffs = np.array([0.2, 0.35, 0.5, 0.5])
     p = models.predict(sig[100:], 4)
     offline = abort_indices(p, cutoffs)
     for k, g in enumerate(sig[100:]):
         live = 4
         for i, L in enumerate(models.lengths(4)):  # the grasp unfolds; stop at first abort
-            m = models.models[L]
-            p_i = m.predict_proba(g[None, :L, :].reshape(1, -1))[0, list(m.classes_).index(True)]
+            p_i = models.predict_abort_point(g[None, :L, :])[0]
+            assert abs(p_i - p[k, i]) <= 1e-12  # one code path (BLAS may differ by an ulp)
             if p_i < cutoffs[i]:
                 live = i
                 break
         assert offline[k] == live
+
+
+def test_cross_fitted_p_of_a_grasp_ignores_its_own_label():
+    sig, success = synthetic_signatures(K=150)
+    folds = np.arange(150) % 5
+    kw = dict(n_samples=sig.shape[1], classifier="rvm", variance=0.99, features="state")
+    a = AbortPointModels(**kw).fit(sig, success, [4], folds=folds, workers=1)
+    flipped = success.copy()
+    flipped[7] = not flipped[7]
+    b = AbortPointModels(**kw).fit(sig, flipped, [4], folds=folds, workers=2)
+    pa = a.predict_out_of_fold(sig, 4, folds)
+    pb = b.predict_out_of_fold(sig, 4, folds)
+    np.testing.assert_array_equal(pa[7], pb[7])  # its own fold's model never saw it
+    assert not np.array_equal(pa[folds != folds[7]], pb[folds != folds[7]])  # others did
+
+
+def test_parallel_fits_equal_serial_fits():
+    sig, success = synthetic_signatures(K=120)
+    folds = np.arange(120) % 4
+    kw = dict(n_samples=sig.shape[1], classifier="rvm", variance=0.99, features="state")
+    serial = AbortPointModels(**kw).fit(sig, success, [2], folds=folds, workers=1)
+    parallel = AbortPointModels(**kw).fit(sig, success, [2], folds=folds, workers=2)
+    np.testing.assert_array_equal(serial.predict(sig, 2), parallel.predict(sig, 2))
 
 
 def test_split_is_disjoint_stratified_and_seeded():
@@ -64,10 +101,26 @@ def test_split_is_disjoint_stratified_and_seeded():
     assert not np.array_equal(a.train, c.train)
 
 
+def test_crossfit_split_is_disjoint_stratified_balanced_and_seeded():
+    success = np.arange(400) % 3 == 0
+    a = split_crossfit(success, 0.25, 5, seed=1)
+    assert not set(a.train) & set(a.holdout)
+    assert set(a.train) | set(a.holdout) == set(range(400))
+    assert len(a.holdout) == 100 and len(a.folds) == len(a.train)
+    for f in range(5):
+        s = success[a.train[a.folds == f]]
+        assert abs(s.mean() - success[a.train].mean()) < 0.02 and 58 <= len(s) <= 62
+    b = split_crossfit(success, 0.25, 5, seed=1)
+    np.testing.assert_array_equal(a.folds, b.folds)
+    assert not np.array_equal(a.holdout, split_crossfit(success, 0.25, 5, seed=2).holdout)
+
+
 @pytest.fixture(scope="module")
 def replayed():
     sig, success = synthetic_signatures(K=240)
-    cfg = ReplayConfig(abort_points=(1, 2, 4, 8), classifier="rvm", bootstrap=200, seed=3)
+    cfg = ReplayConfig(
+        abort_points=(1, 2, 4, 8), classifier="rvm", bootstrap=200, seed=3, protocol="paper"
+    )
     return sig, success, cfg, run_protocol(sig, success, cfg)
 
 
@@ -99,7 +152,7 @@ def test_protocol_table_is_consistent(replayed):
 def test_artifacts_round_trip_and_thresholds_file(replayed, tmp_path):
     sig, success, cfg, result = replayed
     ids = np.arange(len(success))
-    save_replay(tmp_path, result, np.array(["s"] * len(ids)), ids, success, 2.5)
+    save_replay(tmp_path, result, np.array(["s"] * len(ids)), ids, success, LAYOUT)
     saved = load_models(tmp_path)
     assert len(saved["split"]["train"]) == len(result.split.train)
     cutoffs, cost = load_thresholds(tmp_path / "cutoffs.json")
@@ -110,7 +163,9 @@ def test_artifacts_round_trip_and_thresholds_file(replayed, tmp_path):
 
     probs = pl.read_parquet(tmp_path / "probabilities.parquet")
     assert probs.height == len(ids) * (1 + 2 + 4 + 8)
-    assert probs.filter(pl.col("aborted")).group_by("grasp_id", "n").len()["len"].max() == 1
+    stops = probs.filter(pl.col("aborted") | pl.col("rejected"))
+    assert stops.group_by("grasp_id", "n").len()["len"].max() == 1
+    assert not probs.filter(pl.col("aborted") & (pl.col("abort_point") == pl.col("n"))).height
     p8 = saved["models"].predict(sig, 8)
     np.testing.assert_allclose(p8, result.probabilities[8])
 
@@ -145,6 +200,13 @@ def test_degenerate_data_gets_clear_errors():
         run_protocol(sig, success, ReplayConfig(abort_points=(64,), classifier="logistic"))
     with pytest.raises(DataError, match="--split"):
         ReplayConfig(split=(0.5, 0.6, 0.1))
+    for bad in (float("nan"), float("inf"), -1.0):
+        with pytest.raises(DataError, match="--abort-cost"):
+            ReplayConfig(abort_cost=bad)
+    with pytest.raises(DataError, match="--bootstrap"):
+        ReplayConfig(bootstrap=-5)
+    with pytest.raises(DataError, match="cross-fitting"):
+        run_protocol(sig[:20], success[:20], ReplayConfig(abort_points=(1, 2)))
 
 
 def test_cli_replay_on_too_small_a_session_is_a_one_line_error(tiny_session):

@@ -220,3 +220,25 @@ def test_wrong_length_cutoffs():
         objective(P_OK, S_OK, [0.1], 0.5)
     with pytest.raises(ValueError, match="dt"):
         search_exact_coordinate(P_OK, S_OK, 0.0)
+
+
+def test_evolutionary_never_ends_worse_than_never_aborting():
+    """With many abort points nearly every random member aborts every grasp (tau = inf):
+    the search must still return something at least as good as never aborting."""
+    rng = np.random.default_rng(4)
+    p = rng.random((120, 16)) * 0.2 + 0.8 * (rng.random((120, 1)) < 0.5)
+    success = rng.random(120) < 0.4
+    res = search_evolutionary(p, success, 1 / 16, 0.0, seed=1, maxiter=3, popsize=2)
+    never = objective(p, success, np.zeros(16), 1 / 16)
+    assert np.isfinite(res.tau) and res.tau <= never
+
+
+def test_min_support_keeps_aborts_backed_by_enough_grasps():
+    rng = np.random.default_rng(2)
+    p = rng.random((300, 4))
+    success = rng.random(300) < (0.2 + 0.6 * p[:, 2])
+    res = search_exact_coordinate(p, success, 0.25, 0.0, min_support=10)
+    first = abort_indices(p, res.cutoffs)
+    counts = np.bincount(first, minlength=5)[:4]
+    assert all(c == 0 or c >= 10 for c in counts)
+    assert res.tau <= objective(p, success, np.zeros(4), 0.25)
