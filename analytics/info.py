@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 
 from analytics.stats import wilson_interval
 from grasplog.errors import RecordingError
-from recorder.scene import SceneParams
+from recorder.scene import SceneParams, session_scene_version
 from recorder.session import GRASP_DIR, load_session, pending_grasps
 from recorder.writer import PARTIAL_DIR
 from replay.reader import grasp_files, read_grasp
@@ -85,7 +85,9 @@ def session_info(session_dir: Path) -> SessionInfo:
         histogram=hist,
         success_rate=successes / k if k else float("nan"),
         success_ci=wilson_interval(successes, k),
-        grasp_duration=SceneParams.from_dict(scene).grasp_duration,
+        grasp_duration=SceneParams.from_dict(scene).signature_duration(
+            session_scene_version(session)
+        ),
         sim_seconds=float(np.mean(durations)) if durations else float("nan"),
         topics=_topic_table(first_ok) if first_ok else [],
         damaged=damaged,
@@ -117,7 +119,8 @@ def render_info(info: SessionInfo) -> str:
         f"schema v{s['schema_version']}, created {s.get('created', '?')})",
         f"grasps    {info.complete} complete of {info.planned} planned"
         + (f", {len(info.damaged)} damaged" if info.damaged else ""),
-        f"scene     {s['scene']['n_markers']} markers, T = {info.grasp_duration:.2f} s signature, "
+        f"scene     v{session_scene_version(s)}, {s['scene']['n_markers']} markers, "
+        f"T = {info.grasp_duration:.2f} s signature, "
         f"{info.sim_seconds:.2f} s simulated per grasp, "
         f"{info.complete * info.sim_seconds / 60:.1f} min in total",
     ]

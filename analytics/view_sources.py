@@ -215,6 +215,13 @@ def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
         return None, f"{REPLAY_TABLE} is unreadable ({type(e).__name__}: {e}): no tau plot"
     if bad or not rows:
         return None, f"{REPLAY_TABLE} rows lack {bad or 'rows'}: no tau-vs-n plot"
+    # JSON has no infinity: replay writes null and says why under "null_values"
+    for where, why in (table.get("null_values") or {}).items():
+        head, _, key = where.rpartition(".")
+        if str(why).startswith("infinite") and head.startswith("rows[") and head.endswith("]"):
+            i = int(head[5:-1])
+            if 0 <= i < len(rows) and isinstance(rows[i], dict) and rows[i].get(key) is None:
+                rows[i][key] = float("inf")
     table["rows"] = sorted(rows, key=lambda r: r["n"])
     return table, ""
 

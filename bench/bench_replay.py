@@ -74,7 +74,10 @@ def format_times(runs: dict, target: float) -> str:
         )
     widths = [max(len(row[j]) for row in lines) for j in range(len(head))]
     return "\n".join(
-        "  ".join(c.rjust(w) if j else c.ljust(w) for j, (c, w) in enumerate(zip(row, widths)))
+        "  ".join(
+            c.rjust(w) if j else c.ljust(w)
+            for j, (c, w) in enumerate(zip(row, widths, strict=True))
+        )
         for row in lines
     )
 
@@ -90,9 +93,7 @@ def main() -> None:
         default=DEFAULT_SESSIONS,
         help="session directories, read together (default: sessions/s7 sessions/s11)",
     )
-    ap.add_argument(
-        "--grasps", type=int, default=0, help="use the first K usable grasps (0 = all)"
-    )
+    ap.add_argument("--grasps", type=int, default=0, help="use the first K usable grasps (0 = all)")
     ap.add_argument("--abort-points", default="1,2,4,8,16,32,64", help="the n of Table I")
     ap.add_argument("--seed", type=int, default=0, help="split, fold and search seed")
     ap.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (CIs)")

@@ -9,7 +9,11 @@ Cross-fitting: with ``folds`` (a fold index per grasp) each abort point gets one
 per fold, trained on the other folds, so every training grasp has an out-of-fold p_i
 (:meth:`AbortPointModels.predict_out_of_fold`) from a model that never saw it; a new
 grasp gets the mean of the fold models (:meth:`AbortPointModels.predict`, the ensemble
-of scikit-learn's ``CalibratedClassifierCV(ensemble=True)``).
+of scikit-learn's ``CalibratedClassifierCV(ensemble=True)``).  With ``calibrate`` each
+model is Platt-scaled on out-of-fold scores of its own training grasps
+(:class:`PlattCalibrated`): the optimal-stopping rule pi_i = (T - t_i)/(tau + R) is only
+optimal for calibrated p, and an RBF model on a prefix that carries no information
+otherwise spreads p around the base rate.
 
 Models are keyed by prefix length in samples, so abort points that coincide for
 different ``n`` (e.g. ``t_2`` of n = 4 and ``t_4`` of n = 8) share one model.
@@ -37,7 +41,7 @@ from replay.rvm import RelevanceVectorClassifier
 #: ``rvm`` is the paper's; ``logistic`` a linear alternative; ``hgb`` (scikit-learn's
 #: HistGradientBoostingClassifier) a strong non-paper reference for the information limit.
 CLASSIFIERS = ("rvm", "logistic", "hgb")
-RVM_BASIS = 400  # candidate basis functions of one RVM fit (a seeded subset of the grasps)
+RVM_BASIS = 200  # candidate basis functions of one RVM fit (a seeded subset of the grasps)
 
 
 def prefix_length(i: int, n: int, n_samples: int) -> int:
@@ -100,20 +104,77 @@ def make_model(
     return make_pipeline(StandardScaler(), PCA(n_components=variance, svd_solver="full"), clf)
 
 
-def _positive_proba(model: Pipeline, X: np.ndarray) -> np.ndarray:
+def _logit(p: np.ndarray) -> np.ndarray:
+    p = np.clip(p, 1e-9, 1 - 1e-9)
+    return np.log(p / (1 - p))
+
+
+def _raw_proba(model, X: np.ndarray) -> np.ndarray:
     positive = list(model.classes_).index(True)
     return model.predict_proba(X)[:, positive]
 
 
-def _fit_one(task, signature, success, classifier, variance, features, rate, seed):
+@dataclass
+class PlattCalibrated:
+    """A fitted model whose log-odds are rescaled, ``p = sigmoid(a logit(p_model) + b)``.
+
+    Platt scaling with ``(a, b)`` fitted on out-of-fold scores *of the model's own
+    training grasps* (an inner two-fold split), so that a grasp scored later by this
+    model played no part in its calibration.  Where the prefix carries no information the
+    fit gives ``a ~ 0`` and p shrinks to the base rate instead of echoing noise.
+    """
+
+    model: Pipeline
+    a: float
+    b: float
+
+    @property
+    def classes_(self):
+        return self.model.classes_
+
+    def positive_proba(self, X: np.ndarray) -> np.ndarray:
+        z = self.a * _logit(_raw_proba(self.model, X)) + self.b
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+def _positive_proba(model, X: np.ndarray) -> np.ndarray:
+    if isinstance(model, PlattCalibrated):
+        return model.positive_proba(X)
+    return _raw_proba(model, X)
+
+
+def _inner_halves(y: np.ndarray, seed: int) -> np.ndarray:
+    """Seeded two-fold split of training rows, stratified by outcome: True = first half."""
+    rng = np.random.default_rng([seed, 0xCA1])
+    first = np.zeros(len(y), dtype=bool)
+    for cls in (True, False):
+        members = rng.permutation(np.flatnonzero(y == cls))
+        first[members[::2]] = True
+    return first
+
+
+def _fit_one(task, signature, success, classifier, variance, features, rate, seed, calibrate):
     """One model: abort-point prefix length ``L`` on the grasps ``rows`` (a worker task)."""
     L, fold, rows = task
     X = abort_point_features(signature[rows, :L, :], features, rate)
     y = success[rows]
+
+    def fit(X, y):
+        return make_model(X, classifier, variance, features=features, seed=seed).fit(X, y)
+
     with warnings.catch_warnings():  # counted by AbortPointModels.unconverged() instead
         warnings.simplefilter("ignore", ConvergenceWarning)
-        model = make_model(X, classifier, variance, features=features, seed=seed).fit(X, y)
-    return L, fold, model
+        model = fit(X, y)
+        if not calibrate:
+            return L, fold, model
+        half = _inner_halves(y, seed)
+        if min(y[half].sum(), (~y[half]).sum(), y[~half].sum(), (~y[~half]).sum()) < 2:
+            return L, fold, model  # too few grasps to calibrate: keep the model's own p
+        scores = np.empty(len(y))
+        for part in (half, ~half):
+            scores[part] = _raw_proba(fit(X[~part], y[~part]), X[part])
+    platt = LogisticRegression(C=1.0).fit(_logit(scores)[:, None], y)
+    return L, fold, PlattCalibrated(model, float(platt.coef_[0, 0]), float(platt.intercept_[0]))
 
 
 @dataclass
@@ -130,7 +191,8 @@ class AbortPointModels:
     features: str = "prefix"
     rate: float = 100.0  # samples per second of the signature grid
     seed: int = 0
-    models: dict[int, list[Pipeline]] = field(default_factory=dict)
+    calibrate: bool = False  # Platt scaling on inner out-of-fold scores (PlattCalibrated)
+    models: dict[int, list[Pipeline | PlattCalibrated]] = field(default_factory=dict)
 
     def lengths(self, n: int) -> list[int]:
         return [prefix_length(i, n, self.n_samples) for i in range(1, n + 1)]
@@ -180,16 +242,17 @@ class AbortPointModels:
         tasks = [(L, f, rows) for L in needed for f, rows in enumerate(parts)]
         fitted: dict[int, list] = {L: [None] * len(parts) for L in needed}
         args = (signature, success, self.classifier, self.variance, self.features, self.rate)
+        options = (self.seed, self.calibrate)
         if workers == 0:
             workers = os.cpu_count() or 1
         if workers > 1 and len(tasks) > 1:
             from joblib import Parallel, delayed
 
             results = Parallel(n_jobs=min(workers, len(tasks)), return_as="generator_unordered")(
-                delayed(_fit_one)(task, *args, self.seed) for task in tasks
+                delayed(_fit_one)(task, *args, *options) for task in tasks
             )
         else:
-            results = (_fit_one(task, *args, self.seed) for task in tasks)
+            results = (_fit_one(task, *args, *options) for task in tasks)
         for k, (L, f, model) in enumerate(results):
             fitted[L][f] = model
             if progress:
@@ -241,7 +304,7 @@ class AbortPointModels:
         count = 0
         for fold_models in self.models.values():
             for m in fold_models:
-                clf = m[-1]
+                clf = (m.model if isinstance(m, PlattCalibrated) else m)[-1]
                 if isinstance(clf, RelevanceVectorClassifier) and clf.n_iter_ >= clf.max_iter:
                     count += 1
         return count

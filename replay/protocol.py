@@ -1,12 +1,22 @@
-"""The Section V protocol on recorded grasps: train, tune the cut-offs, test on fresh grasps.
+"""The Section V protocol on recorded grasps: fit M_i, choose cut-offs, test on fresh grasps.
 
-The K grasps are split at random (seeded) into
+Two protocols (``ReplayConfig.protocol``):
 
-* **train** -- fits the per-abort-point models M_i (Sec. VI-C; the paper used K/2);
-* **tune** -- rule (1) is re-applied to its recorded signatures and the cut-offs
-  pi_1..pi_n are searched on Eq. (2) with the P_i of Eq. (5) (Sec. V);
-* **holdout** -- grasps that neither trained the models nor tuned the cut-offs: the same
-  cut-offs give an honest tau (tuned cut-offs always look better on the tuning set).
+``crossfit`` (the default) -- the K grasps are split (seeded, independent of outcomes) into
+
+* **held-out** grasps (``holdout``, 25%) that neither train, tune nor choose anything:
+  the chosen cut-offs are measured on them once, at the end;
+* the rest, in ``folds`` stratified folds.  Every abort point gets one model per fold,
+  trained on the other folds, so each of these grasps has a cross-fitted p_i from a model
+  that never saw it, and the cut-off search sees all of them (not a quarter).  For each
+  n the policies of :mod:`replay.policy` (never / stopping family / regularised free
+  search) are judged by cross-validation on those p_i, and one is kept only if it reliably
+  beats never aborting; the recommended n is the one whose policy cross-validated best.
+  Held-out grasps get p_i from the mean of the fold models, as a new grasp would live.
+
+``paper`` -- as the paper did it: **train** fits the models (Sec. VI-C; the paper used
+K/2), **tune** re-applies rule (1) to its recorded signatures and searches the cut-offs
+on Eq. (2) with the P_i of Eq. (5) (Sec. V), **holdout** measures the same cut-offs again.
 
 Every figure comes with a bootstrap confidence interval over the evaluation grasps
 (cut-offs held fixed).  Everything here is pure computation on arrays; loading sessions
@@ -68,6 +78,7 @@ class ReplayConfig:
     holdout: float = 0.25  # crossfit: share of grasps that neither train, tune nor choose
     folds: int = 5  # crossfit: cross-fitting folds
     compare: str | None = None  # crossfit: also fit this classifier for the information curve
+    calibration: str = "platt"  # crossfit: "platt" (inner out-of-fold Platt scaling) | "none"
     workers: int = 0  # processes fitting models (0 = one per core)
 
     def __post_init__(self) -> None:
@@ -97,6 +108,8 @@ class ReplayConfig:
             raise DataError("--holdout must be in [0, 1), e.g. 0.25")
         if not 2 <= self.folds <= 20:
             raise DataError("--folds must be between 2 and 20")
+        if self.calibration not in ("platt", "none"):
+            raise DataError("--calibration must be 'platt' or 'none'")
         if self.workers < 0:
             raise DataError("--workers must be >= 0 (0 = one per core)")
 
@@ -368,6 +381,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             features=cfg.feature_set,
             rate=rate,
             seed=cfg.seed,
+            calibrate=cfg.calibration == "platt",
         ).fit(
             signature[dev],
             success[dev],

@@ -132,13 +132,15 @@ def _print_paper_table(result, labels: str, success) -> None:
 def _print_crossfit_table(result, labels: str, success) -> None:
     from rich.table import Table
 
+    from replay.policy import CONFIDENCE, MIN_GAIN, MIN_SUPPORT
+
     cfg = result.config
     split = result.split
     R = cfg.abort_cost
     table = Table(
         title=f"Table I for this data (cross-fitted, {cfg.folds} folds): normalised tau = "
         f"expected time to success / T, R = {R} T, labels: {labels}, classifier: "
-        f"{cfg.classifier} on '{cfg.feature_set}' features",
+        f"{cfg.classifier} on '{cfg.feature_set}' features, calibration: {cfg.calibration}",
         title_justify="left",
     )
     for col in (
@@ -176,9 +178,10 @@ def _print_crossfit_table(result, labels: str, success) -> None:
         f"{_never_line(result.baseline_tau, success[split.train], R)} (cross-fitted), "
         f"{_tau(result.baseline_tau_holdout)} (held-out). tau CV = each fold's cut-offs "
         "tuned on the other folds. policy: never / stopping (pi_i = (T - t_i)/(c + R)) / "
-        "exact (free search, >= 5 grasps behind each abort), chosen by tau CV and kept only "
-        "if it beats never aborting in 90% of bootstrap resamples. tau MC = Monte Carlo of "
-        "the Fig. 5 chain."
+        f"exact (free search, >= {MIN_SUPPORT} grasps behind each abort), chosen by tau CV "
+        f"and kept only if it is {100 * MIN_GAIN:g}% faster than never aborting and faster "
+        f"in {100 * CONFIDENCE:g}% of bootstrap resamples. * = recommended. tau MC = Monte "
+        "Carlo of the Fig. 5 chain."
     )
     _print_information(result, console)
     rec = result.recommended_row
@@ -310,6 +313,14 @@ def _print_information(result, console) -> None:
     "and show its information curve.",
 )
 @click.option(
+    "--calibration",
+    type=click.Choice(["platt", "none"]),
+    default="platt",
+    show_default=True,
+    help="crossfit: Platt scaling of each model, fitted on out-of-fold scores of its own "
+    "training grasps.",
+)
+@click.option(
     "--variance",
     type=float,
     default=None,
@@ -357,6 +368,7 @@ def command(
     classifier,
     features,
     compare,
+    calibration,
     variance,
     seed,
     bootstrap,
@@ -404,6 +416,7 @@ def command(
             holdout=holdout,
             folds=folds,
             compare=reference,
+            calibration=calibration,
             workers=workers,
         )
     with progress_bar(9) as bar:

@@ -67,3 +67,26 @@ def test_compliant_coupling_blocked_finger_stops_while_motor_keeps_going():
     assert q["finger_0"] < 0.36  # the blocked finger stays at its (soft) stop
     tendon = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "couple_0")
     assert data.ten_length[tendon] > 0.6  # its spring is stretched: it still pushes
+
+
+def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
+    """Scene version 2: T runs to the imaging instant; a version-1 session (no key in its
+    session.json) keeps writing and reading T = descend + close + lift."""
+    import json
+    from types import SimpleNamespace
+
+    from recorder.scene import SCENE_VERSION, SceneParams, session_scene_version
+    from recorder.writer import grasp_metadata
+
+    p = SceneParams()
+    assert SCENE_VERSION == 2
+    assert p.grasp_duration == p.total_duration == pytest.approx(3.4)
+    assert p.signature_duration(1) == pytest.approx(2.5)
+    trace = SimpleNamespace(grasp_id=3, approach={})
+    session = {"session_id": "x", "seed": 1, "scene": p.to_dict(), "versions": {}}
+    old = grasp_metadata(trace, session)
+    assert old["scene_version"] == "1" and float(old["grasp_duration"]) == pytest.approx(2.5)
+    new = grasp_metadata(trace, {**session, "scene_version": 2})
+    assert new["scene_version"] == "2" and float(new["grasp_duration"]) == pytest.approx(3.4)
+    assert session_scene_version(session) == 1
+    assert json.loads(new["scene"]) == p.to_dict()

@@ -134,3 +134,18 @@ def test_infinite_tau_is_written_as_null_with_a_reason(early, tmp_path):
     table = json.loads((tmp_path / "table.json").read_text())
     assert table["rows"][-1]["tau_holdout"] is None
     assert table["null_values"]["rows[3].tau_holdout"].startswith("infinite")
+
+
+def test_calibration_shrinks_an_uninformative_prefix_to_the_base_rate():
+    """Before the signal's onset p should say "no idea": the base rate, not noise."""
+    from replay.models import AbortPointModels
+
+    sig, success = early_signal(K=300, seed=4, onset=0.8)
+    folds = np.arange(300) % 5
+    kw = dict(n_samples=40, classifier="rvm", variance=0.99, features="state")
+    spread = {}
+    for calibrate in (False, True):
+        m = AbortPointModels(**kw, calibrate=calibrate).fit(sig, success, [4], folds=folds)
+        p = m.predict_out_of_fold(sig, 4, folds)[:, 1]  # t = T/2: nothing to see yet
+        spread[calibrate] = np.abs(p - success.mean()).mean()
+    assert spread[True] < 0.5 * spread[False] and spread[True] < 0.05

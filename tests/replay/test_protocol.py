@@ -9,7 +9,7 @@ import pytest
 from helpers import run_cli
 
 from grasplog.errors import DataError
-from replay.artifacts import Layout, load_models, load_policy, load_thresholds, save_replay
+from replay.artifacts import Layout, load_models, load_thresholds, save_replay
 from replay.chain import abort_indices, baseline_expected_time
 from replay.models import AbortPointModels, prefix_features, prefix_length
 from replay.protocol import (
@@ -68,7 +68,9 @@ def test_reapplying_cutoffs_gives_the_same_decisions_as_running_the_models_live(
 def test_cross_fitted_p_of_a_grasp_ignores_its_own_label():
     sig, success = synthetic_signatures(K=150)
     folds = np.arange(150) % 5
-    kw = dict(n_samples=sig.shape[1], classifier="rvm", variance=0.99, features="state")
+    kw = dict(
+        n_samples=sig.shape[1], classifier="rvm", variance=0.99, features="state", calibrate=True
+    )
     a = AbortPointModels(**kw).fit(sig, success, [4], folds=folds, workers=1)
     flipped = success.copy()
     flipped[7] = not flipped[7]
@@ -237,3 +239,33 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
     counts = dict(zip(table["grasp_id"].to_list(), table["count"].to_list(), strict=True))
     labels = _labels(data, [copy], "vision")
     assert labels.tolist() == [counts[int(g)] == 1 for g in data.grasp_ids]
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--abort-cost", "nan"], "--abort-cost must be a finite number"),
+        (["--abort-cost", "inf"], "--abort-cost must be a finite number"),
+        (["--bootstrap", "-5"], "--bootstrap must be >= 0"),
+        (["--split", "0.5,0.5,0"], "belong to --protocol paper"),
+        (["--thresholds", "nowhere.json"], "no such thresholds file"),
+    ],
+)
+def test_cli_replay_bad_options_are_one_line_errors(tiny_session, args, match):
+    out = run_cli("replay", str(tiny_session), *args)
+    assert out.returncode != 0
+    err = out.stderr.strip()
+    assert err.startswith("grasplog: error:") and match in err, err
+    assert len(err.splitlines()) == 1
+
+
+def test_the_same_session_twice_is_refused(tiny_session, tmp_path):
+    import shutil
+
+    out = run_cli("replay", str(tiny_session), str(tiny_session))
+    assert out.returncode != 0 and "given twice" in out.stderr
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_session, copy)
+    out = run_cli("replay", str(tiny_session), str(copy))
+    assert out.returncode != 0 and "same session" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
