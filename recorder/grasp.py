@@ -19,6 +19,7 @@ import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from recorder.scene import (
+    BIN_HALF_INNER,
     BIN_WALL_TOP,
     HAND_HOME,
     ModelIndex,
@@ -57,6 +58,22 @@ class HeldMarker:
     tilt: float  # radians, angle between the marker axis and the palm plane
 
 
+@dataclass(frozen=True)
+class LiveDecision:
+    """Rule (1) at one abort point of a live attempt: abort at t_i if p_i < pi_i."""
+
+    t: float  # seconds, t_i
+    abort_point: int  # i, 1-based
+    n_abort_points: int
+    probability: float  # p_i
+    cutoff: float  # pi_i
+    abort: bool
+
+
+T_ABORT_BACK = 0.4  # seconds, an abort moves the closed hand back over the bin, up...
+T_ABORT_OPEN = 0.3  # seconds, ...then opens it: the abort motion, the abort cost R
+
+
 @dataclass
 class GraspTrace:
     """Everything the simulator observed during one grasp (arrays, no I/O)."""
@@ -77,6 +94,9 @@ class GraspTrace:
     image_time: float  # seconds
     camera_pose: np.ndarray  # (7,) camera frame in world (optical: +z forward, +y down)
     approach: dict = field(default_factory=dict)  # the noise drawn for this grasp
+    decisions: list[LiveDecision] = field(default_factory=list)  # live attempts only
+    aborted_at: float | None = None  # seconds, t_i of the abort (None: ran to the end)
+    abort_duration: float = 0.0  # seconds of the abort motion after aborted_at
 
     @property
     def n_held(self) -> int:
@@ -84,8 +104,13 @@ class GraspTrace:
 
     @property
     def success(self) -> bool:
-        """Singulation: exactly one marker held after the lift."""
-        return self.n_held == 1
+        """Singulation: exactly one marker held after the lift (never for an aborted attempt)."""
+        return self.n_held == 1 and self.aborted_at is None
+
+    @property
+    def duration(self) -> float:
+        """Simulated seconds the attempt took (up to imaging, or to the end of the abort)."""
+        return float(self.t[-1])
 
 
 def grasp_rng(seed: int, grasp_id: int) -> np.random.Generator:
@@ -212,33 +237,72 @@ class GraspSimulator:
         }
 
     # -- running ----------------------------------------------------------------------
-    def reset(self, approach: dict) -> None:
-        """Start from the drawn settled bin with the hand at home, fingers open."""
+    def reset(self, approach: dict, keep_bin: bool = False) -> None:
+        """Start from the drawn settled bin with the hand at home, fingers open.
+
+        With ``keep_bin`` the markers stay where they are (at rest: velocities are zeroed)
+        and only the hand goes home.
+        """
         m, d = self.model, self.data
+        markers = d.qpos[self.index.marker_qpos].copy()
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = _symmetry(self.bin_pool[approach["bin"]], self.index, approach["symmetry"])
+        if keep_bin:
+            d.qpos[self.index.marker_qpos] = markers
+        else:
+            d.qpos[:] = _symmetry(self.bin_pool[approach["bin"]], self.index, approach["symmetry"])
         arm_joints = m.actuator_trnid[self.index.arm_act, 0]
         d.qpos[m.jnt_qposadr[arm_joints]] = [approach["dx"], approach["dy"], 0.0, approach["yaw"]]
         d.ctrl[self.index.arm_act] = d.qpos[m.jnt_qposadr[arm_joints]]
         mujoco.mj_forward(m, d)
 
-    def run(self, grasp_id: int) -> GraspTrace:
-        """Simulate grasp ``grasp_id`` and return what was observed."""
+    def run(
+        self,
+        grasp_id: int,
+        decide=None,
+        checkpoints: tuple[int, ...] = (),
+        keep_bin: bool = False,
+    ) -> GraspTrace:
+        """Simulate grasp ``grasp_id`` and return what was observed.
+
+        Parameters
+        ----------
+        grasp_id : which grasp of the session (its random stream).
+        decide : live abort and retry: ``decide(i, prefix) -> (p_i, pi_i)`` is called at
+            each abort point, after ``checkpoints[i]`` encoder samples, with the encoded
+            signature so far ``prefix`` (1, L, C), exactly what the recorded file will
+            hold.  When ``p_i < pi_i`` the grasp is aborted: the closed hand moves back
+            over the bin and up (:data:`T_ABORT_BACK`), opens (:data:`T_ABORT_OPEN`), and
+            the attempt ends there.  Without ``decide`` the grasp runs to the end.
+        checkpoints : encoder samples at each abort point (increasing).
+        keep_bin : start from the markers as they are (a bin that is not reset between
+            attempts) instead of the drawn settled bin.
+        """
         rng = grasp_rng(self.seed, grasp_id)
         approach = self.draw_approach(rng)
-        self.reset(approach)
+        self.reset(approach, keep_bin=keep_bin)
         m, d, ix = self.model, self.data, self.index
         t, targets = self.schedule(approach)
         n = self.n_ticks
-        pos = np.empty((n, 5))
-        vel = np.empty((n, 5))
-        eff = np.empty((n, 5))
-        hand = np.empty((n, 7))
+        # The encoder noise of the whole grasp, drawn where the recorder always drew it
+        # (no other draw happens during the motion), so a live attempt that is never
+        # aborted is the plain recording of the same grasp, bit for bit.
+        noise = rng.normal(0.0, self.params.encoder_noise, (n, 5))
+        abort_ticks = int(round((T_ABORT_BACK + T_ABORT_OPEN) / self.control_dt))
+        cap = n + abort_ticks
+        pos = np.empty((cap, 5))
+        vel = np.empty((cap, 5))
+        eff = np.empty((cap, 5))
+        hand = np.empty((cap, 7))
         snap_every = max(1, int(round(0.1 / self.control_dt)))
         marker_t, marker_poses = [], []
         ctrl_ids = np.append(ix.arm_act, ix.motor_act)
         xquat = d.xquat
-        for k in range(n):
+        decisions: list[LiveDecision] = []
+        checks = {int(L): i for i, L in enumerate(checkpoints)} if decide is not None else {}
+        aborted_at = None
+        end = n
+        k = 0
+        while k < end:
             d.ctrl[ctrl_ids] = targets[k]
             mujoco.mj_step(m, d, nstep=self.substeps)
             pos[k] = d.sensordata[ix.sensor_adr]
@@ -252,16 +316,40 @@ class GraspSimulator:
                 marker_poses.append(
                     np.concatenate([d.xpos[ix.marker_body], xquat[ix.marker_body]], axis=1)
                 )
-        t = (np.arange(n) + 1) * self.control_dt
+            k += 1
+            i = checks.get(k)
+            if i is not None and aborted_at is None:
+                prefix = self._encode(pos[:k], noise[:k])[None]
+                p_i, pi_i = decide(i, prefix)
+                abort = bool(p_i < pi_i)
+                decisions.append(
+                    LiveDecision(k * self.control_dt, i + 1, len(checkpoints), p_i, pi_i, abort)
+                )
+                if abort and k < n:  # at t_n = T the grasp is over: rejected, not aborted
+                    aborted_at = k * self.control_dt
+                    targets = np.concatenate(
+                        [targets[:k], self._abort_targets(targets[k - 1], approach, abort_ticks)]
+                    )
+                    extra = rng.normal(0.0, self.params.encoder_noise, (abort_ticks, 5))
+                    noise = np.concatenate([noise, extra])
+                    end = k + abort_ticks
+        t = (np.arange(end) + 1) * self.control_dt
+        pos, vel, eff, hand = pos[:end], vel[:end], eff[:end], hand[:end]
         if marker_t[-1] < t[-1]:  # a last snapshot at the imaging time
             marker_t.append(float(t[-1]))
             marker_poses.append(
                 np.concatenate([d.xpos[ix.marker_body], xquat[ix.marker_body]], axis=1)
             )
-        pos = self._encode(pos, rng)
+        pos = self._encode(pos, noise[:end])
         held = self.held_markers()
         palm_pose = self._site_pose(ix.palm_site)
-        image = self.render_frame(approach, rng) if self._render else np.zeros((1, 1, 3), np.uint8)
+        if aborted_at is None and self._render:
+            image = self.render_frame(approach, rng)
+        else:
+            image = None if aborted_at is not None else np.zeros((1, 1, 3), np.uint8)
+        phases = self.phase_starts()
+        if aborted_at is not None:
+            phases = [(s, ph) for s, ph in phases if s < aborted_at]
         return GraspTrace(
             grasp_id=grasp_id,
             t=t,
@@ -271,7 +359,7 @@ class GraspSimulator:
             hand_pose=hand,
             palm_pose=palm_pose,
             palm_in_wrist=np.concatenate([m.site_pos[ix.palm_site], m.site_quat[ix.palm_site]]),
-            phases=self.phase_starts(),
+            phases=phases,
             marker_t=np.asarray(marker_t),
             marker_poses=np.asarray(marker_poses),
             held=held,
@@ -279,13 +367,59 @@ class GraspSimulator:
             image_time=float(t[-1]),
             camera_pose=self.camera_pose(),
             approach=approach,
+            decisions=decisions,
+            aborted_at=aborted_at,
+            abort_duration=0.0 if aborted_at is None else abort_ticks * self.control_dt,
         )
 
-    def _encode(self, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _abort_targets(self, last: np.ndarray, approach: dict, ticks: int) -> np.ndarray:
+        """Control targets of the abort motion from the last target ``last`` (x, y, z, yaw,
+        motor): back over the approach point and up to the lift height with the hand still
+        closed, then open the hand (markers fall back into the bin)."""
+        back = int(round(T_ABORT_BACK / self.control_dt))
+        s = (np.arange(ticks) + 1) / max(back, 1)
+        move = _min_jerk(s)[:, None]
+        goal = np.array([approach["dx"], approach["dy"], 0.02, approach["yaw"]])
+        arm = last[:4] + (goal - last[:4]) * move
+        opening = _min_jerk((np.arange(ticks) + 1 - back) / max(ticks - back, 1))
+        motor = last[4] * (1.0 - opening)
+        return np.column_stack([arm, motor])
+
+    def _encode(self, q: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Absolute encoders: additive noise, then quantisation to the encoder resolution."""
         res = 2 * np.pi / 2**self.params.encoder_resolution_bits
-        noisy = q + rng.normal(0.0, self.params.encoder_noise, q.shape)
-        return np.round(noisy / res) * res
+        return np.round((q + noise) / res) * res
+
+    # -- a bin that is not reset between attempts ---------------------------------------
+    def fill_bin(self, pool_index: int, symmetry: int) -> None:
+        """Put settled bin ``pool_index`` (under ``symmetry``) into the scene."""
+        qpos = _symmetry(self.bin_pool[pool_index], self.index, symmetry)
+        self.set_markers(qpos[self.index.marker_qpos])
+
+    def set_markers(self, marker_qpos: np.ndarray) -> None:
+        """Place every marker: (n_markers, 7) positions and quaternions (w x y z), at rest."""
+        self.data.qpos[self.index.marker_qpos] = marker_qpos
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def marker_qpos(self) -> np.ndarray:
+        return self.data.qpos[self.index.marker_qpos].copy()
+
+    def markers_in_bin(self) -> np.ndarray:
+        """Bool per marker: inside the bin's walls, below their top."""
+        p = self.data.xpos[self.index.marker_body]
+        return (
+            (np.abs(p[:, 0]) < BIN_HALF_INNER)
+            & (np.abs(p[:, 1]) < BIN_HALF_INNER)
+            & (p[:, 2] < BIN_WALL_TOP)
+        )
+
+    def set_aside(self, markers: np.ndarray) -> None:
+        """Move the given markers out of the world's way (a row on the floor beyond the bin)."""
+        q = self.marker_qpos()
+        for i in np.flatnonzero(markers):
+            q[i] = [0.6 + 0.03 * (i % 10), -0.5 + 0.12 * (i // 10), 0.01, 0.7071, 0.7071, 0, 0]
+        self.set_markers(q)
 
     # -- ground truth -------------------------------------------------------------------
     def _site_pose(self, site: int) -> np.ndarray:

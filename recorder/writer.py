@@ -36,7 +36,7 @@ from recorder.grasp import GraspTrace
 from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
 from schemas import SCHEMA_VERSION, topics
 from schemas.descriptors import file_descriptor_set
-from schemas.grasplog_pb2 import GraspOutcome, GraspPhase, HeldMarker
+from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker
 
 PARTIAL_DIR = ".partial"
 
@@ -153,7 +153,22 @@ def _messages(
                 poses=[_pose(p) for p in poses],
             ),
         )
-    yield trace.image_time, topics.PALM_IMAGE, _image(trace.image_time, image_jpeg)
+    for dec in trace.decisions:
+        yield (
+            dec.t,
+            topics.ABORT,
+            AbortDecision(
+                timestamp=stamp(dec.t),
+                grasp_id=trace.grasp_id,
+                abort_point=dec.abort_point,
+                n_abort_points=dec.n_abort_points,
+                probability=dec.probability,
+                cutoff=dec.cutoff,
+                abort=dec.abort,
+            ),
+        )
+    if image_jpeg is not None:  # an aborted attempt never reaches the camera
+        yield trace.image_time, topics.PALM_IMAGE, _image(trace.image_time, image_jpeg)
     yield (
         trace.image_time,
         topics.OUTCOME,
@@ -201,6 +216,7 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "scene": json.dumps(session["scene"], sort_keys=True),
         "versions": json.dumps(session["versions"], sort_keys=True),
         "approach": json.dumps(trace.approach, sort_keys=True),
+        **({"live": json.dumps(session["live"], sort_keys=True)} if "live" in session else {}),
     }
 
 
@@ -213,7 +229,7 @@ def write_grasp(
 ) -> Path:
     """Write ``trace`` to ``path`` atomically (via ``.partial/``) and return ``path``."""
     scene = session["scene"]
-    image_jpeg = encode_jpeg(trace.image, scene["jpeg_quality"])
+    image_jpeg = None if trace.image is None else encode_jpeg(trace.image, scene["jpeg_quality"])
     messages = sorted(
         _messages(
             trace, calibration_jpeg, image_jpeg, K, (scene["image_width"], scene["image_height"])
@@ -221,8 +237,10 @@ def write_grasp(
         key=lambda m: m[0],
     )
     library = f"grasplog {session['versions']['grasplog']}"
-    # decisions are written by live abort runs, not by plain recording
-    channel_topics = [t for t in topics.GRASP_TOPICS if t is not topics.ABORT]
+    # decisions are written by live abort runs (grasplog run), not by plain recording
+    channel_topics = [
+        t for t in topics.GRASP_TOPICS if t is not topics.ABORT or trace.decisions
+    ]
     return write_mcap_atomic(
         path, channel_topics, grasp_metadata(trace, session), messages, library
     )

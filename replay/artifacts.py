@@ -147,7 +147,13 @@ def layout_of(data) -> Layout:
 
 
 def save_replay(
-    out: Path, result: ReplayResult, session_ids, grasp_ids, success, layout: Layout
+    out: Path,
+    result: ReplayResult,
+    session_ids,
+    grasp_ids,
+    success,
+    layout: Layout,
+    scene: dict | None = None,
 ) -> Path:
     """Write every artefact of a replay run into ``out``; returns ``out``."""
     out = Path(out)
@@ -163,6 +169,7 @@ def save_replay(
         },
         "folds": None if split.folds is None else split.folds.tolist(),
         "layout": asdict(layout),
+        "scene": scene,  # the scene parameters of the grasps (a live run simulates them)
         "grasp_duration": T,
     }
     model_bytes = pickle.dumps(models)
@@ -273,6 +280,8 @@ class Policy:
     saved: dict  # load_models() of the models the cut-offs belong to
     layout: Layout
     policies: dict[int, str]
+    sha256: str = ""  # of the models file
+    recommended: dict | None = None  # {"n", "policy", "never_abort"} of the replay run
 
 
 def load_policy(path: Path) -> Policy:
@@ -304,7 +313,9 @@ def load_policy(path: Path) -> Policy:
     saved = _unpickle_models(model_path, raw)
     layout = Layout(**{**saved["layout"], "channels": tuple(saved["layout"]["channels"])})
     policies = {int(k): str(v) for k, v in (doc.get("policies") or {}).items()}
-    return Policy(path, cutoffs, cost, saved, layout, policies)
+    return Policy(
+        path, cutoffs, cost, saved, layout, policies, str(ref["sha256"]), doc.get("recommended")
+    )
 
 
 def load_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None]:

@@ -64,10 +64,13 @@ class GraspRecord:
     image_time: float | None = None  # seconds
     complete: bool = True
     problem: str = ""
+    #: live attempts (``grasplog run``): rule (1)'s decisions as (t, i, n, p_i, pi_i, abort)
+    decisions: list[tuple[float, int, int, float, float, bool]] = field(default_factory=list)
+    aborted_at: float | None = None  # seconds: a live attempt aborted at this t_i < T
 
     @property
     def success(self) -> bool:
-        return self.n_markers == 1
+        return self.n_markers == 1 and self.aborted_at is None
 
     @property
     def seed(self) -> int:
@@ -177,9 +180,16 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     last_wrist: bytes | None = None
     image_time = None
     problem = ""
+    decisions = []
     decode = {
         t.name: t.message_type
-        for t in (topics.ENCODERS, topics.OUTCOME, topics.CAMERA_INFO, topics.STATIC_TRANSFORMS)
+        for t in (
+            topics.ENCODERS,
+            topics.OUTCOME,
+            topics.CAMERA_INFO,
+            topics.STATIC_TRANSFORMS,
+            topics.ABORT,
+        )
     }
     if images:
         decode[topics.PALM_IMAGE.name] = topics.PALM_IMAGE.message_type
@@ -204,6 +214,17 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                     enc_eff.append([j.effort for j in msg.joints])
                 elif topic == topics.OUTCOME.name:
                     outcome = msg
+                elif topic == topics.ABORT.name:
+                    decisions.append(
+                        (
+                            t,
+                            msg.abort_point,
+                            msg.n_abort_points,
+                            msg.probability,
+                            msg.cutoff,
+                            msg.abort,
+                        )
+                    )
                 elif topic == topics.PALM_IMAGE.name:
                     image = bytes(msg.data)
                     image_time = t
@@ -237,7 +258,19 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     enc_t_arr = np.asarray(enc_t)
     enc_pos_arr = np.asarray(enc_pos, dtype=float).reshape(-1, len(channel_names))
     grid = signature_grid(float(meta["grasp_duration"]), float(meta["encoder_rate"]))
-    if len(enc_t_arr) >= 2 and enc_t_arr[-1] >= grid[-1] - 1e-9:
+    aborted_at = next((d[0] for d in decisions if d[5] and d[0] < grid[-1] - 1e-9), None)
+    if aborted_at is not None and len(enc_t_arr) >= 2:
+        # an aborted live attempt: its signature ends at the abort (NaN after it) by design
+        signature = np.full((len(grid), len(channel_names)), np.nan)
+        upto = grid <= aborted_at + 1e-9
+        signature[upto] = np.stack(
+            [
+                np.interp(grid[upto], enc_t_arr, enc_pos_arr[:, c])
+                for c in range(len(channel_names))
+            ],
+            axis=1,
+        )
+    elif len(enc_t_arr) >= 2 and enc_t_arr[-1] >= grid[-1] - 1e-9:
         signature = np.stack(
             [np.interp(grid, enc_t_arr, enc_pos_arr[:, c]) for c in range(len(channel_names))],
             axis=1,
@@ -279,6 +312,8 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
         image_time=image_time,
         complete=complete,
         problem=problem,
+        decisions=decisions,
+        aborted_at=aborted_at,
     )
 
 
@@ -311,6 +346,9 @@ class SessionData:
     records: list[GraspRecord]
     damaged: list[tuple[Path, str]]  # files that could not be used, with the reason
     scene_version: int = 1
+    #: live attempts aborted before T (``grasplog run``): their signature stops at the
+    #: abort, so they are not in the arrays (no model can be fitted on what never happened)
+    aborted: list[GraspRecord] = field(default_factory=list)
 
     @property
     def success(self) -> np.ndarray:
@@ -343,6 +381,7 @@ def read_session(
     dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
     records: list[GraspRecord] = []
     damaged: list[tuple[Path, str]] = []
+    aborted: list[GraspRecord] = []
     files = []
     seen: dict[str, Path] = {}
     for d in dirs:
@@ -361,6 +400,8 @@ def read_session(
         rec, problem = read_usable(path, images=images)
         if rec is None:
             damaged.append((path, problem))
+        elif rec.aborted_at is not None:
+            aborted.append(rec)
         else:
             records.append(rec)
         if progress:
@@ -390,6 +431,7 @@ def read_session(
         records=records,
         damaged=damaged,
         scene_version=first.scene_version,
+        aborted=aborted,
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
@@ -430,6 +431,13 @@ def command(
                 f"note: {len(data.damaged)} damaged grasp file(s) left out (see 'grasplog info')",
                 err=True,
             )
+        if data.aborted:
+            click.echo(
+                f"note: {len(data.aborted)} live attempts aborted before T left out (their "
+                "signature stops at the abort); the rest survived a policy, so they are not "
+                "a random sample of grasps",
+                err=True,
+            )
         success = _labels(data, sessions, labels)
         if thresholds is not None:
             bar.stop()
@@ -454,7 +462,8 @@ def command(
             "likelihood fully converged (they are still usable)",
             err=True,
         )
-    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data))
+    scene = json.loads(data.records[0].metadata.get("scene", "null"))
+    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data), scene)
     if cfg.protocol == "paper":
         _print_paper_table(result, labels, success)
     else:

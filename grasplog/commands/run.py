@@ -1,0 +1,171 @@
+"""``grasplog run``: live abort and retry in the simulator with a replay run's policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from grasplog.errors import DataError
+
+
+def _load(policy_arg: str, abort_points: int | None):
+    """``(ModelPolicy or None, description for session.json, Policy or None, n)``."""
+    from replay.artifacts import load_policy
+    from replay.live import ModelPolicy
+
+    if policy_arg == "never":
+        if abort_points not in (None, 1):
+            raise DataError("--policy never has no abort points; leave out --abort-points")
+        return None, {"kind": "never"}, None, 1
+    policy = load_policy(Path(policy_arg))
+    from recorder.scene import SCENE_VERSION, SceneParams
+
+    layout = policy.layout
+    here = SceneParams.from_dict(policy.saved.get("scene") or SceneParams().to_dict())
+    if layout.scene_version != SCENE_VERSION:
+        raise DataError(
+            f"{policy.path}: its models were trained on grasps of scene version "
+            f"{layout.scene_version}, this grasplog simulates scene version {SCENE_VERSION}; "
+            "record a session with this grasplog and run 'grasplog replay' on it"
+        )
+    if abs(layout.grasp_duration - here.grasp_duration) > 1e-9:
+        raise DataError(f"{policy.path}: its models expect T = {layout.grasp_duration} s")
+    rec = (policy.recommended or {}).get("n")
+    n = abort_points if abort_points is not None else rec
+    if n is None:
+        raise DataError(f"{policy.path} recommends no n; choose one with --abort-points")
+    if n not in policy.cutoffs:
+        raise DataError(
+            f"{policy.path} has cut-offs for n = {', '.join(map(str, sorted(policy.cutoffs)))}; "
+            f"not for --abort-points {n}"
+        )
+    cutoffs = policy.cutoffs[n]
+    models = policy.saved["models"]
+    live = ModelPolicy(models, n, cutoffs) if np.any(cutoffs > 0) else None
+    desc = {
+        "kind": "models" if live is not None else "never",
+        "path": str(policy.path),
+        "models_sha256": policy.sha256,
+        "n": int(n),
+        "cutoffs": [float(c) for c in cutoffs],
+        "name": policy.policies.get(n, ""),
+    }
+    return live, desc, policy, n
+
+
+def _prediction(policy, n: int, R: float, bootstrap: int):
+    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost R."""
+    import polars as pl
+
+    from replay.artifacts import PROBABILITIES_FILE
+    from replay.protocol import evaluate_cutoffs
+
+    path = policy.path.parent / PROBABILITIES_FILE
+    if not path.exists():
+        return None
+    frame = pl.read_parquet(path).filter((pl.col("n") == n) & (pl.col("split") == "holdout"))
+    if frame.is_empty():
+        return None
+    frame = frame.sort("session_id", "grasp_id", "abort_point")
+    p = frame["p"].to_numpy().reshape(-1, n)
+    success = frame["success"].to_numpy().reshape(-1, n)[:, 0]
+    return evaluate_cutoffs(p, success, policy.cutoffs[n], R, bootstrap)
+
+
+@click.command("run")
+@click.option(
+    "--policy",
+    "policy_arg",
+    required=True,
+    help="A replay run's directory (or its cutoffs.json), or 'never' (never abort).",
+)
+@click.option(
+    "--abort-points",
+    type=int,
+    default=None,
+    help="Which n of the policy to run [default: the one it recommends].",
+)
+@click.option("--successes", type=int, default=100, show_default=True, help="Stop after these.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Run seed.")
+@click.option("--out", "-o", type=click.Path(path_type=Path), required=True, help="Run directory.")
+@click.option(
+    "--bin",
+    "bin_mode",
+    type=click.Choice(["fresh", "sequential"]),
+    default="fresh",
+    show_default=True,
+    help="fresh: every attempt from a settled bin; sequential: the bin as the last attempt "
+    "left it (refilled when low).",
+)
+@click.option("--max-attempts", type=int, default=None, help="Give up after this many.")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run in --out.")
+@click.option("--bootstrap", type=int, default=1000, show_default=True, help="CI resamples.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def command(
+    policy_arg, abort_points, successes, seed, out, bin_mode, max_attempts, resume, bootstrap, quiet
+) -> None:
+    """Abort and retry live in the simulator until --successes grasps succeed.
+
+    At each abort point the policy's model gives p_i from the signature so far and the
+    attempt is aborted when p_i < pi_i; prints the measured expected time to success next
+    to Proposition 1's prediction from the replay's held-out grasps.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from recorder.scene import SceneParams
+    from replay.live import ABORT_COST, RunConfig, describe, measured_tau, prepare_run, run_live
+
+    if bootstrap < 0:
+        raise DataError("--bootstrap must be >= 0")
+    live, desc, policy, n = _load(policy_arg, abort_points)
+    scene = (
+        SceneParams.from_dict(policy.saved["scene"])
+        if policy and policy.saved.get("scene")
+        else SceneParams()
+    )
+    cfg = RunConfig(
+        out=out,
+        successes=successes,
+        seed=seed,
+        scene=scene,
+        policy=desc,
+        bin=bin_mode,
+        max_attempts=max_attempts,
+    )
+    run = prepare_run(cfg, resume)
+    T = scene.grasp_duration
+    columns = (
+        TextColumn("[bold]successes[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[line]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, disable=quiet, transient=False) as bar:
+        task = bar.add_task("run", total=successes, line="")
+
+        def progress(summary) -> None:
+            bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
+
+        summary = run_live(cfg, live, resume=resume, progress=progress, run=run)
+    R = ABORT_COST / T
+    tau, (lo, hi) = measured_tau(summary.attempts, T, ABORT_COST, bootstrap, seed)
+    aborted = sum(a.aborted_at is not None for a in summary.attempts)
+    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
+    click.echo(
+        f"{out}: {summary.successes} successes in {len(summary.attempts)} attempts "
+        f"({aborted} aborted; R = {ABORT_COST:.2f} s = {R:.3f} T), policy: {name}"
+        + (f", {summary.resumed} attempts resumed" if summary.resumed else "")
+    )
+    click.echo(f"measured   tau/T = {tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / successes)")
+    pred = _prediction(policy, n, R, bootstrap) if policy is not None else None
+    if pred is not None:
+        plo, phi = pred.tau_ci
+        click.echo(
+            f"predicted  tau/T = {pred.tau:.3f} [95% CI {plo:.3f}, {phi:.3f}] (Proposition 1 with "
+            f"the replay's held-out P_i, R = {R:.3f} T)"
+        )
+    elif policy is None:
+        click.echo("predicted  - (pass a replay run as --policy with --abort-points 1 for one)")

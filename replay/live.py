@@ -1,0 +1,345 @@
+"""Live abort and retry in the simulator: the robot of Sec. IV, measured instead of predicted.
+
+The hand grasps, and at each abort point t_i the replay's model M_i computes p_i from the
+signature so far -- :meth:`replay.models.AbortPointModels.predict_abort_point`, the very
+call that gives the offline p_i -- and rule (1) aborts when p_i < pi_i.  An abort moves
+the closed hand back over the bin, up, and opens it (:data:`recorder.grasp.T_ABORT_BACK` +
+:data:`recorder.grasp.T_ABORT_OPEN` of simulated motion: the abort cost R).  Then the next
+attempt starts.  The loop stops after the requested number of successes.
+
+Time accounting is that of Proposition 1 (Eq. 2): an attempt that succeeds costs T; one
+that is aborted at t_i costs t_i + R (both simulated); one that runs to the end and
+fails costs T + R (the hand returns with the same motion, which is not simulated: nothing
+depends on it).  The measured expected time to success is total time / successes, with a
+bootstrap CI over attempts.
+
+Every attempt is one MCAP file in ``OUT/grasps/`` like a recorded grasp (attempt ``a``
+draws from the random stream of grasp ``a`` of the run's seed, so a policy that never
+aborts reproduces ``grasplog record`` of the same seed), plus its ``AbortDecision``
+messages.  Bins: ``fresh`` starts every attempt from a settled bin (independent attempts,
+the Markov assumption); ``sequential`` keeps the bin as the last attempt left it: markers
+lifted out are set aside, dropped ones stay where they fell, and the bin is refilled with
+a settled one when fewer than :data:`REFILL_BELOW` of the markers remain.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from grasplog.errors import DataError, SessionError
+from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
+from recorder.scene import SCENE_VERSION, SceneParams
+from recorder.session import (
+    GRASP_DIR,
+    SESSION_FILE,
+    _write_json_atomic,
+    bin_pool_for,
+    clear_partials,
+    grasp_path,
+    load_session,
+    package_versions,
+)
+from schemas import SCHEMA_VERSION
+
+BIN_MODES = ("fresh", "sequential")
+REFILL_BELOW = 0.6  # share of the bin's markers below which a sequential bin is refilled
+ABORT_COST = T_ABORT_BACK + T_ABORT_OPEN  # seconds
+
+
+class ModelPolicy:
+    """Rule (1) with a replay run's models M_i and cut-offs pi_i for ``n`` abort points."""
+
+    def __init__(self, models, n: int, cutoffs: np.ndarray):
+        self.models = models
+        self.n = int(n)
+        self.cutoffs = np.asarray(cutoffs, dtype=float)
+        self.checkpoints = tuple(models.check(self.n))  # samples of g([0, t_i])
+
+    def decide(self, i: int, prefix: np.ndarray) -> tuple[float, float]:
+        """``(p_i, pi_i)`` for the encoded signature so far ``prefix`` (1, L, C)."""
+        return float(self.models.predict_abort_point(prefix)[0]), float(self.cutoffs[i])
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Options of ``grasplog run``."""
+
+    out: Path
+    successes: int
+    seed: int
+    scene: SceneParams
+    policy: dict  # what session.json records of the policy ({"kind": "never"} or models)
+    bin: str = "fresh"
+    max_attempts: int | None = None  # default: 20 per success + 100
+
+    def __post_init__(self) -> None:
+        if self.successes < 1:
+            raise DataError("--successes must be at least 1")
+        if self.bin not in BIN_MODES:
+            raise DataError(f"--bin must be one of {', '.join(BIN_MODES)}")
+        if self.max_attempts is not None and self.max_attempts < 1:
+            raise DataError("--max-attempts must be at least 1")
+
+    @property
+    def attempt_limit(self) -> int:
+        return self.max_attempts or 20 * self.successes + 100
+
+
+@dataclass
+class Attempt:
+    """One attempt as the loop accounts for it."""
+
+    attempt: int
+    duration: float  # simulated seconds of the attempt file
+    aborted_at: float | None
+    success: bool
+    n_held: int
+
+    def cost(self, T: float, R: float) -> float:
+        """Seconds charged by Eq. 2: T for a success, t_i + R aborted, T + R failed."""
+        if self.success:
+            return T
+        if self.aborted_at is not None:
+            return self.aborted_at + R
+        return T + R
+
+
+@dataclass
+class RunSummary:
+    attempts: list[Attempt] = field(default_factory=list)
+    seconds: float = 0.0
+    resumed: int = 0
+
+    @property
+    def successes(self) -> int:
+        return sum(a.success for a in self.attempts)
+
+
+def _new_run(cfg: RunConfig) -> dict:
+    import uuid
+
+    return {
+        "session_id": uuid.uuid4().hex[:16],
+        "kind": "run",
+        "seed": cfg.seed,
+        "grasps": 0,  # attempts recorded so far
+        "scene": cfg.scene.to_dict(),
+        "schema_version": SCHEMA_VERSION,
+        "scene_version": SCENE_VERSION,
+        "versions": package_versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "live": {
+            "policy": cfg.policy,
+            "bin": cfg.bin,
+            "successes": cfg.successes,
+            "abort_cost_seconds": ABORT_COST,
+        },
+    }
+
+
+def prepare_run(cfg: RunConfig, resume: bool) -> dict:
+    """Create the run directory, or check that ``--resume`` continues the same run."""
+    out = Path(cfg.out)
+    path = out / SESSION_FILE
+    if resume:
+        if not path.exists():
+            raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
+        run = load_session(out)
+        live = run.get("live")
+        if run.get("kind") != "run" or not live:
+            raise SessionError(f"{out} is a recorded session, not a run; use 'grasplog record'")
+        if live["policy"] != cfg.policy or live["bin"] != cfg.bin or run["seed"] != cfg.seed:
+            raise SessionError(
+                f"{out} was run with another policy, bin mode or seed; --resume continues "
+                "it as it was, so pass the same --policy, --abort-points, --bin and --seed"
+            )
+        if cfg.successes != live["successes"]:
+            live["successes"] = cfg.successes
+            _write_json_atomic(path, run)
+        return run
+    if path.exists():
+        raise SessionError(
+            f"{out} already holds a run or session; add --resume or choose another --out"
+        )
+    if out.exists() and not out.is_dir():
+        raise SessionError(f"{out} exists and is not a directory")
+    try:
+        (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SessionError(f"cannot create {out}: {e.strerror}") from e
+    run = _new_run(cfg)
+    _write_json_atomic(path, run)
+    return run
+
+
+def _recorded_attempts(out: Path) -> tuple[list[Attempt], np.ndarray | None]:
+    """The attempts already on disk, in order (stopping at the first gap), and the marker
+    poses at the end of the last one (for a sequential bin)."""
+    from replay.reader import read_grasp
+
+    attempts: list[Attempt] = []
+    last_markers = None
+    a = 0
+    while True:
+        path = grasp_path(out, a)
+        if not path.exists():
+            break
+        rec = read_grasp(path, images=False)
+        if not rec.complete:
+            raise SessionError(f"{path}: {rec.problem}; delete it and --resume to run it again")
+        attempts.append(
+            Attempt(a, float(rec.encoder_t[-1]), rec.aborted_at, rec.success, rec.n_markers or 0)
+        )
+        last_markers = path
+        a += 1
+    poses = _final_marker_poses(last_markers) if last_markers is not None else None
+    return attempts, poses
+
+
+def _final_marker_poses(path: Path) -> np.ndarray:
+    """(n_markers, 7) world poses (x y z qw qx qy qz) of the last ``/bin/markers`` message."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    from schemas import topics
+
+    channel = None
+    last = None
+    with open(path, "rb") as f:
+        for record in StreamReader(f).records:
+            if isinstance(record, Channel) and record.topic == topics.MARKER_POSES.name:
+                channel = record.id
+            elif isinstance(record, Message) and record.channel_id == channel:
+                last = record.data
+    msg = topics.MARKER_POSES.message_type.FromString(last)
+    return np.array(
+        [
+            [p.position.x, p.position.y, p.position.z]
+            + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
+            for p in msg.poses
+        ]
+    )
+
+
+def _after_attempt(sim, seed: int, attempt: int, n_markers: int) -> None:
+    """Sequential bin: set aside every marker outside the bin, refill when it runs low."""
+    outside = ~sim.markers_in_bin()
+    if outside.any():
+        sim.set_aside(outside)
+    if sim.markers_in_bin().sum() < REFILL_BELOW * n_markers:
+        rng = np.random.default_rng([seed, 0x8F, attempt])
+        sim.fill_bin(int(rng.integers(len(sim.bin_pool))), int(rng.integers(8)))
+
+
+def run_live(
+    cfg: RunConfig,
+    policy: ModelPolicy | None,
+    resume: bool = False,
+    progress: Callable[[RunSummary], None] | None = None,
+    run: dict | None = None,
+) -> RunSummary:
+    """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
+
+    Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
+    (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
+    """
+    from recorder.grasp import GraspSimulator
+    from recorder.writer import encode_jpeg, write_grasp
+
+    run = run or prepare_run(cfg, resume)
+    out = Path(cfg.out)
+    clear_partials(out)
+    summary = RunSummary()
+    done, final_markers = _recorded_attempts(out) if resume else ([], None)
+    summary.attempts = done
+    summary.resumed = len(done)
+    pool = bin_pool_for(out, run)
+    sim = GraspSimulator(cfg.scene, cfg.seed, pool)
+    K = sim.intrinsics()
+    calibration = encode_jpeg(sim.render_calibration(), cfg.scene.jpeg_quality)
+    keep = cfg.bin == "sequential"
+    if keep:
+        first = np.random.default_rng([cfg.seed, 0x8E])
+        sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
+        if final_markers is not None:
+            sim.set_markers(_marker_qpos(final_markers))
+            _after_attempt(sim, cfg.seed, len(done) - 1, cfg.scene.n_markers)
+    decide = policy.decide if policy is not None else None
+    checkpoints = policy.checkpoints if policy is not None else ()
+    t0 = time.perf_counter()
+    if progress:
+        progress(summary)
+    a = len(done)
+    while summary.successes < cfg.successes:
+        if a >= cfg.attempt_limit:
+            raise DataError(
+                f"{a} attempts gave {summary.successes} of {cfg.successes} successes "
+                f"({sum(x.aborted_at is not None for x in summary.attempts)} aborted): the "
+                "policy aborts (nearly) everything or the scene rarely succeeds; check the "
+                "cut-offs, or --resume with a higher --max-attempts"
+            )
+        trace = sim.run(a, decide=decide, checkpoints=checkpoints, keep_bin=keep)
+        write_grasp(grasp_path(out, a), trace, run, calibration, K)
+        summary.attempts.append(
+            Attempt(a, trace.duration, trace.aborted_at, trace.success, trace.n_held)
+        )
+        if keep:
+            _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
+        a += 1
+        run["grasps"] = a
+        _write_json_atomic(out / SESSION_FILE, run)
+        if progress:
+            progress(summary)
+    sim.close()
+    summary.seconds = time.perf_counter() - t0
+    return summary
+
+
+def _marker_qpos(poses: np.ndarray) -> np.ndarray:
+    """Marker free-joint qpos (n, 7) from world poses (n, 7): the same layout."""
+    return np.asarray(poses, dtype=float)
+
+
+def measured_tau(
+    attempts: list[Attempt], T: float, R: float, bootstrap: int = 1000, seed: int = 0
+) -> tuple[float, tuple[float, float]]:
+    """Total time / successes in units of T, with a bootstrap 95% CI over attempts."""
+    cost = np.array([a.cost(T, R) for a in attempts]) / T
+    wins = np.array([a.success for a in attempts], dtype=float)
+    tau = float(cost.sum() / wins.sum()) if wins.sum() else float("inf")
+    if not bootstrap or not len(attempts):
+        return tau, (float("nan"), float("nan"))
+    rng = np.random.default_rng([seed, 0xB7])
+    idx = rng.integers(0, len(attempts), size=(bootstrap, len(attempts)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        boot = cost[idx].sum(axis=1) / wins[idx].sum(axis=1)
+    boot = np.where(np.isfinite(boot), boot, np.inf)
+    return tau, (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+
+
+def describe(summary: RunSummary, T: float, R: float) -> str:
+    """One progress line: successes, attempts, aborts, running tau."""
+    n = len(summary.attempts)
+    aborted = sum(a.aborted_at is not None for a in summary.attempts)
+    tau, _ = measured_tau(summary.attempts, T, R, bootstrap=0)
+    shown = f"{tau:.3f}" if np.isfinite(tau) else "-"
+    return f"{n} attempts, {aborted} aborted, tau/T {shown}"
+
+
+__all__ = [
+    "ABORT_COST",
+    "Attempt",
+    "BIN_MODES",
+    "ModelPolicy",
+    "RunConfig",
+    "RunSummary",
+    "describe",
+    "measured_tau",
+    "prepare_run",
+    "run_live",
+]
