@@ -31,6 +31,8 @@ class SessionInfo:
     damaged: list[tuple[str, str]] = field(default_factory=list)
     missing: list[int] = field(default_factory=list)
     partials: int = 0
+    aborted: int = 0  # live runs: attempts aborted before T (not counted as grasps above)
+    run_seconds: float = 0.0  # live runs: simulated seconds of all attempts
 
 
 def _topic_table(path: Path) -> list[tuple[str, str, int]]:
@@ -54,6 +56,8 @@ def session_info(session_dir: Path) -> SessionInfo:
     damaged = []
     durations = []
     first_ok = None
+    aborted = 0
+    run_seconds = 0.0
     for path in grasp_files(session_dir):
         try:
             rec = read_grasp(path, images=False)
@@ -62,6 +66,10 @@ def session_info(session_dir: Path) -> SessionInfo:
             continue
         if not rec.complete:
             damaged.append((path.name, rec.problem))
+            continue
+        run_seconds += float(rec.encoder_t[-1]) if len(rec.encoder_t) else 0.0
+        if rec.aborted_at is not None:
+            aborted += 1
             continue
         counts.append(rec.n_markers)
         durations.append(rec.encoder_t[-1] if len(rec.encoder_t) else 0.0)
@@ -93,6 +101,8 @@ def session_info(session_dir: Path) -> SessionInfo:
         damaged=damaged,
         missing=pending_grasps(session_dir, session["grasps"]),
         partials=len(list(partial_dir.iterdir())) if partial_dir.is_dir() else 0,
+        aborted=aborted,
+        run_seconds=run_seconds,
     )
 
 
@@ -117,13 +127,30 @@ def render_info(info: SessionInfo) -> str:
     lines = [
         f"session   {info.path}  (id {s['session_id']}, seed {s['seed']}, "
         f"schema v{s['schema_version']}, created {s.get('created', '?')})",
-        f"grasps    {info.complete} complete of {info.planned} planned"
+        (
+            f"attempts  {info.complete + info.aborted}: {info.complete} ran to the end, "
+            f"{info.aborted} aborted"
+            if s.get("live")
+            else f"grasps    {info.complete} complete of {info.planned} planned"
+        )
         + (f", {len(info.damaged)} damaged" if info.damaged else ""),
         f"scene     v{session_scene_version(s)}, {s['scene']['n_markers']} markers, "
         f"T = {info.grasp_duration:.2f} s signature, "
         f"{info.sim_seconds:.2f} s simulated per grasp, "
         f"{info.complete * info.sim_seconds / 60:.1f} min in total",
     ]
+    live = s.get("live")
+    if live:
+        pol = live.get("policy", {})
+        what = (
+            "never abort"
+            if pol.get("kind") == "never"
+            else f"n = {pol.get('n')} {pol.get('name', '')} from {pol.get('path')}"
+        )
+        lines.append(
+            f"live run  policy: {what}; bin: {live.get('bin')}; {info.aborted} attempts aborted "
+            f"before T (not in the outcomes below); {info.run_seconds / 60:.1f} min simulated"
+        )
     if info.complete:
         lo, hi = info.success_ci
         h = info.histogram

@@ -845,6 +845,8 @@ class VisionRunner:
             return {}
         runs = {}
         for v in views:
+            if v.record.aborted_at is not None:
+                continue  # an aborted live attempt never reached the camera
             try:
                 calib = self.calibration(v.record)
                 if calib is None:

@@ -405,6 +405,11 @@ class GraspSimulator:
     def marker_qpos(self) -> np.ndarray:
         return self.data.qpos[self.index.marker_qpos].copy()
 
+    def marker_world_poses(self) -> np.ndarray:
+        """(n_markers, 7) world poses as ``/bin/markers`` records them (x y z qw qx qy qz)."""
+        ix = self.index
+        return np.concatenate([self.data.xpos[ix.marker_body], self.data.xquat[ix.marker_body]], 1)
+
     def markers_in_bin(self) -> np.ndarray:
         """Bool per marker: inside the bin's walls, below their top."""
         p = self.data.xpos[self.index.marker_body]

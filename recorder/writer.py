@@ -238,9 +238,7 @@ def write_grasp(
     )
     library = f"grasplog {session['versions']['grasplog']}"
     # decisions are written by live abort runs (grasplog run), not by plain recording
-    channel_topics = [
-        t for t in topics.GRASP_TOPICS if t is not topics.ABORT or trace.decisions
-    ]
+    channel_topics = [t for t in topics.GRASP_TOPICS if t is not topics.ABORT or trace.decisions]
     return write_mcap_atomic(
         path, channel_topics, grasp_metadata(trace, session), messages, library
     )

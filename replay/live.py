@@ -289,6 +289,9 @@ def run_live(
             Attempt(a, trace.duration, trace.aborted_at, trace.success, trace.n_held)
         )
         if keep:
+            # go on from the poses the file recorded (at rest), so that a resumed run
+            # continues exactly where an uninterrupted one would
+            sim.set_markers(sim.marker_world_poses())
             _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
         a += 1
         run["grasps"] = a
@@ -318,8 +321,9 @@ def measured_tau(
     idx = rng.integers(0, len(attempts), size=(bootstrap, len(attempts)))
     with np.errstate(divide="ignore", invalid="ignore"):
         boot = cost[idx].sum(axis=1) / wins[idx].sum(axis=1)
-    boot = np.where(np.isfinite(boot), boot, np.inf)
-    return tau, (float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975)))
+    boot = np.where(np.isfinite(boot), boot, np.inf)  # a resample without a success: inf
+    lo = float(np.quantile(boot, 0.025, method="lower"))
+    return tau, (lo, float(np.quantile(boot, 0.975, method="higher")))
 
 
 def describe(summary: RunSummary, T: float, R: float) -> str:

@@ -117,6 +117,15 @@ def signature_grid(grasp_duration: float, encoder_rate: float) -> np.ndarray:
     return np.arange(1, n + 1) / encoder_rate
 
 
+def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (S_raw, C) sampled at ``t`` resampled onto ``grid``: the samples themselves
+    when they were taken on the grid (every grasplog recording), else linear interpolation."""
+    m = len(grid)
+    if len(t) >= m and np.allclose(t[:m], grid, rtol=0.0, atol=1e-9):
+        return values[:m].copy()
+    return np.stack([np.interp(grid, t, values[:, c]) for c in range(values.shape[1])], axis=1)
+
+
 def check_schema_version(path: Path, meta: dict) -> None:
     """Refuse a file without grasplog metadata or of a schema version we do not read."""
     version = meta.get("schema_version")
@@ -263,18 +272,9 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
         # an aborted live attempt: its signature ends at the abort (NaN after it) by design
         signature = np.full((len(grid), len(channel_names)), np.nan)
         upto = grid <= aborted_at + 1e-9
-        signature[upto] = np.stack(
-            [
-                np.interp(grid[upto], enc_t_arr, enc_pos_arr[:, c])
-                for c in range(len(channel_names))
-            ],
-            axis=1,
-        )
+        signature[upto] = _on_grid(grid[upto], enc_t_arr, enc_pos_arr)
     elif len(enc_t_arr) >= 2 and enc_t_arr[-1] >= grid[-1] - 1e-9:
-        signature = np.stack(
-            [np.interp(grid, enc_t_arr, enc_pos_arr[:, c]) for c in range(len(channel_names))],
-            axis=1,
-        )
+        signature = _on_grid(grid, enc_t_arr, enc_pos_arr)
     else:
         signature = np.full((len(grid), len(channel_names)), np.nan)
         complete = False
