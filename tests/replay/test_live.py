@@ -153,7 +153,7 @@ def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
     compared = 0
     for path in files:
         rec = read_grasp(path, images=False)
-        for t, i, n, p_live, cutoff, abort in rec.decisions:
+        for _t, i, _n, p_live, cutoff, abort in rec.decisions:
             L = policy.checkpoints[i - 1]
             p_offline = models.predict_abort_point(rec.signature[None, :L])[0]
             assert abs(p_live - p_offline) <= 1e-12
