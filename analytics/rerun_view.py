@@ -475,14 +475,34 @@ def _cutoff_steps(rows: pl.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return np.append(0.0, t), np.append(cutoff[:1], cutoff)
 
 
+def _live_rows(view: GraspView) -> pl.DataFrame:
+    """The decisions a live attempt (``grasplog run``) recorded, as probability rows."""
+    d = view.record.decisions
+    return pl.DataFrame(
+        {
+            "t": [x[0] for x in d],
+            "p": [x[3] for x in d],
+            "cutoff": [x[4] for x in d],
+            "aborted": [bool(x[5]) and view.record.aborted_at is not None for x in d],
+        }
+    )
+
+
 def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> None:
-    """p(t) at the abort points, the cut-off pi(t), and the abort decision (Fig. 4)."""
-    if plan.probabilities is None:
+    """p(t) at the abort points, the cut-off pi(t), and the abort decision (Fig. 4).
+
+    A live attempt shows the p_i it saw and where it was aborted (its own decisions);
+    a recorded grasp shows replay's offline p_i."""
+    live = {v.grasp_id: _live_rows(v) for v in views if v.record.decisions}
+    if plan.probabilities is None and not live:
         return
-    ids = [v.grasp_id for v in views]
-    rows = plan.probabilities.filter(pl.col("grasp_id").is_in(ids))
-    parts = rows.partition_by("grasp_id", as_dict=True, maintain_order=True)
-    by_id = {int(k[0]): df for k, df in parts.items()}
+    by_id = {}
+    if plan.probabilities is not None:
+        ids = [v.grasp_id for v in views]
+        rows = plan.probabilities.filter(pl.col("grasp_id").is_in(ids))
+        parts = rows.partition_by("grasp_id", as_dict=True, maintain_order=True)
+        by_id = {int(k[0]): df for k, df in parts.items()}
+    by_id.update(live)
     have = [(v, by_id[v.grasp_id]) for v in views if v.grasp_id in by_id]
     _series(
         "grasps/probability/p", [(v, d["t"].to_numpy(), d["p"].to_numpy()) for v, d in have], rec

@@ -112,7 +112,8 @@ class ViewPlan:
 
     @property
     def has_probability(self) -> bool:
-        return self.probabilities is not None
+        """Replay's p_i exist, or this is a live run (its attempts carry their decisions)."""
+        return self.probabilities is not None or bool(self.session.get("live"))
 
 
 def session_slot(session: dict) -> float:
@@ -496,6 +497,9 @@ def plan_view(
     plan.probabilities, plan.abort_points, note = load_probabilities(
         session_dir, sid, ids, abort_points
     )
+    live = (session.get("live") or {}).get("policy") or {}
+    if plan.probabilities is None and live.get("n"):
+        plan.abort_points, note = int(live["n"]), ""  # the decisions are in the attempt files
     plan.notes += [note] if note else []
     plan.tau_table, note = load_tau_table(session_dir)
     plan.notes += [note] if note else []

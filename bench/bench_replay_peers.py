@@ -61,8 +61,12 @@ from replay.reader import read_session
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
-PEERS = ("threshold", "teaser")
-PEER_NAMES = {"threshold": "aeon ProbabilityThreshold", "teaser": "aeon TEASER"}
+PEERS = ("threshold", "teaser", "teaser-prefix")
+PEER_NAMES = {
+    "threshold": "aeon ProbabilityThreshold",
+    "teaser": "aeon TEASER",
+    "teaser-prefix": "aeon TEASER, prefix fix",
+}
 ESTIMATORS = ("tsf", "drcif", "summary", "default")
 SUCCESS, FAILURE = 1, 0  # aeon's class labels
 
@@ -326,7 +330,7 @@ def main() -> None:
                 ev = evaluate_first(first, success[hold], n, args)
                 mean_commit = (committed.mean() + 1) / n
                 extra = f"commits at {mean_commit:.2f} T on average; fit {fit_s:.0f} s"
-                if name == "teaser":
+                if name != "threshold":
                     extra += f"; {clf._consecutive_predictions} consecutive"
                 rows[n, name] = (ev, extra)
                 print(f"  {PEER_NAMES[name]} n = {n}: {time.perf_counter() - t0:.0f} s", flush=True)

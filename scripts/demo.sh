@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job on a built-in default: set up, record a short session, replay it
-# (Section V: fit the abort models, tune the cut-offs, print Table I), run the vision
+# (Section V: fit the abort models, choose the cut-offs, print Table I), run the vision
 # system on its frames, a small post-grasp run (second paper: belief, task trials in
 # MuJoCo recorded as MCAP, Eq. 3 decisions, Fig. 4 plots), and write a Rerun
 # recording of it.  Usage: bash scripts/demo.sh [OUT_DIR]   (default: sessions/demo)
@@ -19,6 +19,9 @@ $GL info "$OUT"
 $GL vision "$OUT" -q
 $GL replay "$OUT" --abort-points 1,2,4,8,16 --bootstrap 300
 $GL postgrasp run "$OUT" --sensing 100 --trials 100 --validation 10 -q
+# live abort and retry with the replay's recommended policy (a short run)
+if [ -f "$OUT/runs/live/session.json" ]; then RESUME=--resume; else RESUME=; fi
+$GL run --policy "$OUT/derived/replay" --successes 3 --seed 3 --out "$OUT/runs/live" -q $RESUME
 if $GL view --help >/dev/null 2>&1; then
   $GL view "$OUT" --save "$OUT/derived/session.rrd"
   echo "open it with: .venv/bin/rerun $OUT/derived/session.rrd"

@@ -1,0 +1,90 @@
+"""Live abort-and-retry loop vs plain recording, side by side on the same scene and seed.
+
+Three ways to produce the same N grasps of one seed, one process each (no pool):
+
+* ``record``  -- ``grasplog record``'s worker path (simulate + write);
+* ``live, never`` -- ``grasplog run --policy never`` (the loop, no model calls);
+* ``live, models`` -- the loop with a replay run's models called at every abort point
+  of n, with all cut-offs 0, so every attempt still runs to the end (same work as
+  record plus n model calls per attempt): the cost of deciding live.
+
+Prints attempts per second and the ratio to ``record`` (target >= 0.8x).
+
+    .venv/bin/python bench/bench_live.py --policy sessions/s7/derived/replay --n 16 --grasps 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--policy", type=Path, required=True, help="a replay run's directory")
+    ap.add_argument("--n", type=int, default=16, help="abort points of the live model calls")
+    ap.add_argument("--grasps", type=int, default=30, help="grasps per contender")
+    ap.add_argument("--seed", type=int, default=5)
+    args = ap.parse_args()
+
+    from recorder.scene import SceneParams
+    from recorder.session import RecordConfig, record_session
+    from replay.artifacts import load_policy
+    from replay.live import ModelPolicy, RunConfig, run_live
+
+    policy = load_policy(args.policy)
+    models = policy.saved["models"]
+    scene = SceneParams()
+    rates = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        # settle the bin pool once (cached per directory): copy it so no contender pays it
+        warm = tmp / "warm"
+        record_session(RecordConfig(out=warm, grasps=1, seed=args.seed, workers=1, scene=scene))
+        pool = warm / "bin_pool.npz"
+
+        def fresh(name: str) -> Path:
+            d = tmp / name
+            d.mkdir()
+            (d / "bin_pool.npz").write_bytes(pool.read_bytes())
+            return d
+
+        out = fresh("record")
+        t0 = time.perf_counter()
+        record_session(
+            RecordConfig(out=out, grasps=args.grasps, seed=args.seed, workers=1, scene=scene)
+        )
+        rates["record"] = args.grasps / (time.perf_counter() - t0)
+        for name, live in (
+            ("live, never", None),
+            ("live, models", ModelPolicy(models, args.n, np.zeros(args.n))),
+        ):
+            out = fresh(name.replace(", ", "_"))
+            cfg = RunConfig(
+                out=out,
+                successes=10**6,
+                seed=args.seed,
+                scene=scene,
+                policy={"kind": name},
+                max_attempts=args.grasps,
+            )
+            t0 = time.perf_counter()
+            try:
+                run_live(cfg, live)
+            except Exception as e:  # the attempt limit ends the loop by design
+                if "attempts gave" not in str(e):
+                    raise
+            rates[name] = args.grasps / (time.perf_counter() - t0)
+    base = rates["record"]
+    print(f"{args.grasps} grasps each, seed {args.seed}, one process, models: n = {args.n}")
+    for name, r in rates.items():
+        print(f"  {name:<14} {r:6.2f} attempts/s   {r / base:5.2f}x record")
+    print("target: live with models >= 0.8x record")
+
+
+if __name__ == "__main__":
+    main()
