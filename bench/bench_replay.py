@@ -111,6 +111,7 @@ def main() -> None:
     n_list = tuple(int(v) for v in args.abort_points.split(","))
     protocols = [p.strip() for p in args.protocols.split(",") if p.strip()]
 
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     data = read_session(args.sessions)
     read_s = time.perf_counter() - t0
@@ -142,10 +143,14 @@ def main() -> None:
         print(f"{name}: {total:.1f} s", flush=True)
     print()
     print(format_times(runs, args.target))
+    print(
+        f"load average (1 min): {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end "
+        f"({os.cpu_count()} cores; other work on the machine slows every stage)"
+    )
     if "crossfit" in runs and "paper" in runs:
         print(f"\ncrossfit / paper: {runs['crossfit'][0] / runs['paper'][0]:.2f}")
 
-    print("\nheld-out tau per n (the same numbers `grasplog replay` prints):")
+    print("\nheld-out tau per n (each protocol on its own held-out quarter; crossfit: its policy):")
     head = "n".rjust(3) + "".join(f"  {name:>16}" for name in runs)
     print(head)
     for k, n in enumerate(sorted(n_list)):

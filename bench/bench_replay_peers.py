@@ -2,6 +2,10 @@
 
     .venv/bin/python bench/bench_replay_peers.py [SESSION ...] [--abort-points 4,16] [--seed 0]
 
+aeon 1.6 needs numba < 0.64, and numba 0.63 needs numpy < 2.4: where the project's
+environment has a newer numpy, give aeon an environment of its own (``pip install
+.[peers]`` there resolves numpy 2.3) and run this file with ``PYTHONPATH=.`` from it.
+
 One set of signatures (default ``sessions/s7`` and ``sessions/s11`` read together), one
 held-out split -- the cross-fitted protocol's ``split_crossfit`` (``--seed``, 25% of the
 grasps, stratified) -- and for each ``n`` (default 4 and 16) the held-out ``tau`` of Eq. (2)
@@ -24,8 +28,10 @@ grasps, of:
     points; ``classification_points`` are the abort points' sample counts
     ``L_i = floor(i S / n)`` (:func:`replay.models.prefix_length`), so aeon's decision
     points are our t_i and its last point is the full grasp.  Both wrap one base
-    classifier per point (``--estimator``, default a 100-tree TimeSeriesForest, the same
+    classifier per point (``--estimator``, default a 50-tree TimeSeriesForest, the same
     for both); neither looks at tau -- they trade accuracy against earliness.
+    ``--peers teaser-prefix`` adds TEASER with its one-class SVMs trained on prefix
+    probabilities (aeon 1.6 trains them on full-series ones; see ``make_peer``).
 
 Mapping of an early classifier's decisions to rule (1): every held-out grasp is streamed
 through ``update_predict`` with the prefix ``g([0, t_i])`` at t_1, t_2, ...; a grasp the
@@ -46,6 +52,7 @@ held-out grasps' never-abort baseline ``1 / f``.  Prints only; never run as a te
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -62,6 +69,7 @@ from replay.reader import read_session
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
 PEERS = ("threshold", "teaser", "teaser-prefix")
+DEFAULT_PEERS = "threshold,teaser"
 PEER_NAMES = {
     "threshold": "aeon ProbabilityThreshold",
     "teaser": "aeon TEASER",
@@ -192,8 +200,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=0, help="processes / threads (0 = cores)")
     ap.add_argument(
         "--peers",
-        default=",".join(PEERS),
-        help=f"aeon early classifiers: {','.join(PEERS)} or none",
+        default=DEFAULT_PEERS,
+        help=f"aeon early classifiers, from {','.join(PEERS)}; or none (default {DEFAULT_PEERS})",
     )
     ap.add_argument(
         "--estimator",
@@ -201,7 +209,7 @@ def main() -> None:
         choices=ESTIMATORS,
         help="base classifier of both peers (default: each peer's own: DrCIF / MUSE)",
     )
-    ap.add_argument("--trees", type=int, default=100, help="trees of the base classifier")
+    ap.add_argument("--trees", type=int, default=50, help="trees of the base classifier")
     ap.add_argument(
         "--threshold",
         type=float,
@@ -216,9 +224,8 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.workers <= 0:
-        import os
-
         args.workers = os.cpu_count() or 1
+    load0 = os.getloadavg()[0]
     n_list = tuple(int(v) for v in args.abort_points.split(","))
     peers = [] if args.peers.strip() == "none" else [p.strip() for p in args.peers.split(",")]
     for p in peers:
@@ -355,6 +362,7 @@ def main() -> None:
         "abort = aborted before T, wrong = successes aborted"
     )
     print("seconds: " + ", ".join(f"{k} {v:.0f}" for k, v in seconds.items()))
+    print(f"load average (1 min): {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     if missing:
         sys.exit(missing)
 

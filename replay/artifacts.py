@@ -291,6 +291,10 @@ def load_policy(path: Path) -> Policy:
     in the file) or the directory of a replay run.
     """
     path = Path(path)
+    if not path.exists():
+        raise DataError(
+            f"{path}: no such replay run or cutoffs.json (run 'grasplog replay SESSION' to make one)"
+        )
     if path.is_dir():
         path = path / CUTOFFS_FILE
     cutoffs, cost, doc = _read_thresholds(path)

@@ -248,7 +248,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
         (["--abort-cost", "inf"], "--abort-cost must be a finite number"),
         (["--bootstrap", "-5"], "--bootstrap must be >= 0"),
         (["--split", "0.5,0.5,0"], "belong to --protocol paper"),
-        (["--thresholds", "nowhere.json"], "no such thresholds file"),
+        (["--thresholds", "nowhere.json"], "no such replay run"),
     ],
 )
 def test_cli_replay_bad_options_are_one_line_errors(tiny_session, args, match):
@@ -269,3 +269,20 @@ def test_the_same_session_twice_is_refused(tiny_session, tmp_path):
     out = run_cli("replay", str(tiny_session), str(copy))
     assert out.returncode != 0 and "same session" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_paper_protocol_is_the_papers_procedure(replayed):
+    """--protocol paper: one raw-prefix PCA + RVM per abort point on the train split, the
+    exact search on the tune split; rebuilt here from those pieces, the table is the same."""
+    from replay.thresholds import search
+
+    sig, success, cfg, result = replayed
+    s = result.split
+    models = AbortPointModels(n_samples=sig.shape[1], classifier="rvm", variance=0.95)
+    models.fit(sig[s.train], success[s.train], cfg.abort_points)
+    for row in result.rows:
+        p = models.predict(sig, row.n)
+        np.testing.assert_array_equal(p, result.probabilities[row.n])
+        res = search(p[s.tune], success[s.tune], 1.0 / row.n, 0.0, method="exact")
+        assert row.cutoffs == [float(c) for c in res.cutoffs]
+        assert row.tuned.tau == pytest.approx(res.tau)
