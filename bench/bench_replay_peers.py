@@ -177,8 +177,9 @@ def subsample(idx: np.ndarray, success: np.ndarray, size: int, seed: int) -> np.
 
 def tau_cell(ev: Evaluation) -> str:
     lo, hi = ev.tau_ci
-    ci = f"[{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) and np.isfinite(hi) else "[-]"
-    return f"{ev.tau:.3f} {ci}"
+    if np.isnan(lo) or np.isnan(hi):
+        return f"{ev.tau:.3f}"
+    return f"{ev.tau:.3f} [{lo:.3f}, {hi:.3f}]"  # inf: resamples without a success
 
 
 def main() -> None:

@@ -159,8 +159,11 @@ def _fit_one(task, signature, success, classifier, variance, features, rate, see
     X = abort_point_features(signature[rows, :L, :], features, rate)
     y = success[rows]
 
-    def fit(X, y):
-        return make_model(X, classifier, variance, features=features, seed=seed).fit(X, y)
+    def fit(X, y, inner=False):
+        model = make_model(X, classifier, variance, features=features, seed=seed)
+        if inner and classifier == "rvm":  # calibration scores only: a smaller basis does
+            model.set_params(relevancevectorclassifier__max_basis=RVM_BASIS // 2)
+        return model.fit(X, y)
 
     with warnings.catch_warnings():  # counted by AbortPointModels.unconverged() instead
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -172,7 +175,7 @@ def _fit_one(task, signature, success, classifier, variance, features, rate, see
             return L, fold, model  # too few grasps to calibrate: keep the model's own p
         scores = np.empty(len(y))
         for part in (half, ~half):
-            scores[part] = _raw_proba(fit(X[~part], y[~part]), X[part])
+            scores[part] = _raw_proba(fit(X[~part], y[~part], inner=True), X[part])
     platt = LogisticRegression(C=1.0).fit(_logit(scores)[:, None], y)
     return L, fold, PlattCalibrated(model, float(platt.coef_[0, 0]), float(platt.intercept_[0]))
 

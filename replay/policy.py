@@ -29,6 +29,10 @@ from replay.thresholds import search_exact_coordinate, search_optimal_stopping
 
 POLICIES = ("never", "stopping", "exact")
 MIN_SUPPORT = 5  # grasps behind every abort of the regularised free search
+#: The free search is a candidate up to this n only: beyond, its n free cut-offs on a few
+#: hundred grasps overfit (cross-validated tau on the default scene, 750 grasps, n = 32 /
+#: 64: exact 2.88 / 3.96 against stopping 2.60 / 2.59) and its search is what costs time.
+EXACT_MAX_N = 16
 PAIR_WINDOW = 2  # pair moves of the free search: abort points at most this far apart
 CONFIDENCE = 0.95  # share of paired bootstrap resamples in which a policy must beat never
 MIN_GAIN = 0.01  # ...and by at least this fraction of never's cross-validated tau
@@ -123,6 +127,8 @@ def choose(
     seed: int = 0,
 ) -> Choice:
     """Cross-validate every policy, keep the best if it reliably beats never aborting."""
+    if p.shape[1] > EXACT_MAX_N:
+        policies = [name for name in policies if name != "exact"]
     judged = {name: cross_validate(name, p, success, folds, dt, R) for name in policies}
     never = judged.get("never") or cross_validate("never", p, success, folds, dt, R)
     best = min(judged.values(), key=lambda c: (c.tau, POLICIES.index(c.policy)))

@@ -485,6 +485,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         success[split.train],
         cfg.abort_points,
         progress=(lambda k, m: progress("fit", k, m)) if progress else None,
+        workers=cfg.workers,
     )
     seconds = {"fit": time.perf_counter() - t0}
     t0 = time.perf_counter()

@@ -133,7 +133,7 @@ def _print_paper_table(result, labels: str, success) -> None:
 def _print_crossfit_table(result, labels: str, success) -> None:
     from rich.table import Table
 
-    from replay.policy import CONFIDENCE, MIN_GAIN, MIN_SUPPORT
+    from replay.policy import CONFIDENCE, EXACT_MAX_N, MIN_GAIN, MIN_SUPPORT
 
     cfg = result.config
     split = result.split
@@ -179,7 +179,8 @@ def _print_crossfit_table(result, labels: str, success) -> None:
         f"{_never_line(result.baseline_tau, success[split.train], R)} (cross-fitted), "
         f"{_tau(result.baseline_tau_holdout)} (held-out). tau CV = each fold's cut-offs "
         "tuned on the other folds. policy: never / stopping (pi_i = (T - t_i)/(c + R)) / "
-        f"exact (free search, >= {MIN_SUPPORT} grasps behind each abort), chosen by tau CV "
+        f"exact (free search up to n = {EXACT_MAX_N}, >= {MIN_SUPPORT} grasps behind each "
+        "abort), chosen by tau CV "
         f"and kept only if it is {100 * MIN_GAIN:g}% faster than never aborting and faster "
         f"in {100 * CONFIDENCE:g}% of bootstrap resamples. * = recommended. tau MC = Monte "
         "Carlo of the Fig. 5 chain."
