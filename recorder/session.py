@@ -144,7 +144,16 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
             session["grasps"] = cfg.grasps  # resuming may extend a session
             _write_json_atomic(existing, session)
         return session
-    if existing.exists():
+    create_session_dir(out)
+    session = _new_session(cfg)
+    _write_json_atomic(existing, session)
+    return session
+
+
+def create_session_dir(out: Path) -> None:
+    """Make ``out/grasps``: refused if ``out`` already holds a session or is a file."""
+    out = Path(out)
+    if (out / SESSION_FILE).exists():
         raise SessionError(
             f"{out} already holds a session; add --resume to continue it, or choose another --out"
         )
@@ -154,9 +163,6 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
         (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise SessionError(f"cannot create {out}: {e.strerror}") from e
-    session = _new_session(cfg)
-    _write_json_atomic(existing, session)
-    return session
 
 
 def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:

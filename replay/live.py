@@ -35,11 +35,11 @@ from grasplog.errors import DataError, SessionError
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.scene import SCENE_VERSION, SceneParams
 from recorder.session import (
-    GRASP_DIR,
     SESSION_FILE,
     _write_json_atomic,
     bin_pool_for,
     clear_partials,
+    create_session_dir,
     grasp_path,
     load_session,
     package_versions,
@@ -162,16 +162,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
             live["successes"] = cfg.successes
             _write_json_atomic(path, run)
         return run
-    if path.exists():
-        raise SessionError(
-            f"{out} already holds a run or session; add --resume or choose another --out"
-        )
-    if out.exists() and not out.is_dir():
-        raise SessionError(f"{out} exists and is not a directory")
-    try:
-        (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise SessionError(f"cannot create {out}: {e.strerror}") from e
+    create_session_dir(out)
     run = _new_run(cfg)
     _write_json_atomic(path, run)
     return run
