@@ -53,7 +53,7 @@ def _labels(data, sessions, labels: str) -> np.ndarray:
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:.1f}%" if np.isfinite(x) else "-"
+    return f"{round(100 * x, 1) + 0.0:.1f}%" if np.isfinite(x) else "-"  # never "-0.0%"
 
 
 def _tau(x: float) -> str:
