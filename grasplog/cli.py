@@ -55,7 +55,10 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         seed = session["seed"] if seed is None else seed
         grasps = session["grasps"] if grasps is None else grasps
     else:
-        scene = SceneParams() if markers is None else SceneParams(n_markers=markers)
+        try:
+            scene = SceneParams() if markers is None else SceneParams(n_markers=markers)
+        except ValueError as e:
+            _fail(f"--markers: {e}")
     cfg = RecordConfig(
         out=out,
         grasps=200 if grasps is None else grasps,

@@ -47,3 +47,10 @@ def test_info_reports_outcomes_and_topics(tiny_session):
     assert "6 complete of 6 planned" in out.stdout
     assert "/hand/encoders" in out.stdout and "foxglove.JointStates" in out.stdout
     assert "95% CI" in out.stdout or "f = 0" in out.stdout
+
+
+def test_record_with_no_markers_is_a_one_line_error(tmp_path):
+    out = run_cli("record", "--markers", "0", "--grasps", "2", "--out", str(tmp_path / "x"))
+    assert out.returncode != 0
+    assert out.stderr.strip() == "grasplog: error: --markers: n_markers must be at least 1"
+    assert not (tmp_path / "x").exists()
