@@ -67,12 +67,13 @@ def session_info(session_dir: Path) -> SessionInfo:
         if not rec.complete:
             damaged.append((path.name, rec.problem))
             continue
-        run_seconds += float(rec.encoder_t[-1]) if len(rec.encoder_t) else 0.0
+        seconds = float(rec.encoder_t[-1]) if len(rec.encoder_t) else 0.0
+        run_seconds += seconds
         if rec.aborted_at is not None:
             aborted += 1
             continue
         counts.append(rec.n_markers)
-        durations.append(rec.encoder_t[-1] if len(rec.encoder_t) else 0.0)
+        durations.append(seconds)
         first_ok = first_ok or path
     counts = np.asarray(counts, dtype=int)
     k = len(counts)

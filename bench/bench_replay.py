@@ -42,11 +42,6 @@ DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
 TARGET_S = 120.0
 
 
-def grid_rate(t) -> float:
-    """Samples per second of the signature grid (as ``grasplog replay`` computes it)."""
-    return 1.0 / float(t[1] - t[0]) if len(t) > 1 else 100.0
-
-
 def timed(signature, success, cfg: ReplayConfig, rate: float):
     """``(seconds, result)`` of one ``run_protocol`` call."""
     with warnings.catch_warnings():
@@ -117,7 +112,7 @@ def main() -> None:
     read_s = time.perf_counter() - t0
     K = len(data) if args.grasps <= 0 else min(args.grasps, len(data))
     signature, success = data.signature[:K], data.success[:K]
-    rate = grid_rate(data.t)
+    rate = data.rate
     print(
         f"read {len(data)} grasps ({len(data.damaged)} damaged left out) from "
         f"{', '.join(str(s) for s in args.sessions)} in {read_s:.1f} s; using K = {K} "

@@ -247,7 +247,7 @@ def main() -> None:
     data = read_session(args.sessions)
     K = len(data) if args.grasps <= 0 else min(args.grasps, len(data))
     signature, success = data.signature[:K], data.success[:K]
-    rate = 1.0 / float(data.t[1] - data.t[0]) if len(data.t) > 1 else 100.0
+    rate = data.rate
     S = signature.shape[1]
     print(
         f"read {len(data)} grasps from {', '.join(str(s) for s in args.sessions)} in "

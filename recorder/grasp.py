@@ -96,7 +96,6 @@ class GraspTrace:
     approach: dict = field(default_factory=dict)  # the noise drawn for this grasp
     decisions: list[LiveDecision] = field(default_factory=list)  # live attempts only
     aborted_at: float | None = None  # seconds, t_i of the abort (None: ran to the end)
-    abort_duration: float = 0.0  # seconds of the abort motion after aborted_at
 
     @property
     def n_held(self) -> int:
@@ -244,7 +243,7 @@ class GraspSimulator:
         and only the hand goes home.
         """
         m, d = self.model, self.data
-        markers = d.qpos[self.index.marker_qpos].copy()
+        markers = d.qpos[self.index.marker_qpos].copy() if keep_bin else None
         mujoco.mj_resetData(m, d)
         if keep_bin:
             d.qpos[self.index.marker_qpos] = markers
@@ -313,9 +312,7 @@ class GraspSimulator:
             hand[k, 3:] = xquat[ix.hand_body]
             if k % snap_every == 0:
                 marker_t.append((k + 1) * self.control_dt)
-                marker_poses.append(
-                    np.concatenate([d.xpos[ix.marker_body], xquat[ix.marker_body]], axis=1)
-                )
+                marker_poses.append(self.marker_world_poses())
             k += 1
             i = checks.get(k)
             if i is not None and aborted_at is None:
@@ -337,16 +334,15 @@ class GraspSimulator:
         pos, vel, eff, hand = pos[:end], vel[:end], eff[:end], hand[:end]
         if marker_t[-1] < t[-1]:  # a last snapshot at the imaging time
             marker_t.append(float(t[-1]))
-            marker_poses.append(
-                np.concatenate([d.xpos[ix.marker_body], xquat[ix.marker_body]], axis=1)
-            )
+            marker_poses.append(self.marker_world_poses())
         pos = self._encode(pos, noise[:end])
         held = self.held_markers()
         palm_pose = self._site_pose(ix.palm_site)
-        if aborted_at is None and self._render:
-            image = self.render_frame(approach, rng)
-        else:
-            image = None if aborted_at is not None else np.zeros((1, 1, 3), np.uint8)
+        image = None  # an aborted attempt never reaches the camera
+        if aborted_at is None:
+            image = (
+                self.render_frame(approach, rng) if self._render else np.zeros((1, 1, 3), np.uint8)
+            )
         phases = self.phase_starts()
         if aborted_at is not None:
             phases = [(s, ph) for s, ph in phases if s < aborted_at]
@@ -369,7 +365,6 @@ class GraspSimulator:
             approach=approach,
             decisions=decisions,
             aborted_at=aborted_at,
-            abort_duration=0.0 if aborted_at is None else abort_ticks * self.control_dt,
         )
 
     def _abort_targets(self, last: np.ndarray, approach: dict, ticks: int) -> np.ndarray:
@@ -402,9 +397,6 @@ class GraspSimulator:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
-    def marker_qpos(self) -> np.ndarray:
-        return self.data.qpos[self.index.marker_qpos].copy()
-
     def marker_world_poses(self) -> np.ndarray:
         """(n_markers, 7) world poses as ``/bin/markers`` records them (x y z qw qx qy qz)."""
         ix = self.index
@@ -421,7 +413,7 @@ class GraspSimulator:
 
     def set_aside(self, markers: np.ndarray) -> None:
         """Move the given markers out of the world's way (a row on the floor beyond the bin)."""
-        q = self.marker_qpos()
+        q = self.data.qpos[self.index.marker_qpos].copy()
         for i in np.flatnonzero(markers):
             q[i] = [0.6 + 0.03 * (i % 10), -0.5 + 0.12 * (i // 10), 0.01, 0.7071, 0.7071, 0, 0]
         self.set_markers(q)

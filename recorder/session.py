@@ -108,7 +108,8 @@ def load_session(session_dir: Path) -> dict:
         raise SessionError(f"{path}: damaged session file ({e})") from e
 
 
-def _write_json_atomic(path: Path, obj: dict) -> None:
+def write_json_atomic(path: Path, obj: dict) -> None:
+    """Write ``obj`` as JSON to a temporary name and move it into place."""
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, path)
@@ -142,11 +143,11 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
             )
         if cfg.grasps > session["grasps"]:
             session["grasps"] = cfg.grasps  # resuming may extend a session
-            _write_json_atomic(existing, session)
+            write_json_atomic(existing, session)
         return session
     create_session_dir(out)
     session = _new_session(cfg)
-    _write_json_atomic(existing, session)
+    write_json_atomic(existing, session)
     return session
 
 

@@ -200,17 +200,14 @@ def _messages(
 
 def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
     """The metadata record that lets a grasp file stand alone (all values are strings)."""
+    version = session_scene_version(session)
     return {
         "schema_version": str(SCHEMA_VERSION),
         "session_id": session["session_id"],
         "grasp_id": str(trace.grasp_id),
         "seed": str(session["seed"]),
-        "scene_version": str(session_scene_version(session)),
-        "grasp_duration": repr(
-            SceneParams.from_dict(session["scene"]).signature_duration(
-                session_scene_version(session)
-            )
-        ),
+        "scene_version": str(version),
+        "grasp_duration": repr(SceneParams.from_dict(session["scene"]).signature_duration(version)),
         "encoder_rate": repr(session["scene"]["encoder_rate"]),
         "signature_channels": json.dumps(list(SIGNATURE_JOINTS)),
         "scene": json.dumps(session["scene"], sort_keys=True),

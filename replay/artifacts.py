@@ -120,6 +120,14 @@ def _row_dict(row: TableRow) -> dict:
     return d
 
 
+def _curves(by_n: dict) -> dict:
+    """``{n: {part: [PointQuality]}}`` as JSON-ready dicts."""
+    return {
+        str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
+        for n, parts in by_n.items()
+    }
+
+
 @dataclass(frozen=True)
 class Layout:
     """What a policy's models were fitted on; grasps evaluated with them must match."""
@@ -170,7 +178,6 @@ def save_replay(
         "folds": None if split.folds is None else split.folds.tolist(),
         "layout": asdict(layout),
         "scene": scene,  # the scene parameters of the grasps (a live run simulates them)
-        "grasp_duration": T,
     }
     model_bytes = pickle.dumps(models)
     _atomic_bytes(out / MODELS_FILE, model_bytes)
@@ -191,15 +198,8 @@ def save_replay(
             "format": FORMAT_VERSION,
             "classifier": result.config.classifier,
             "compare": result.config.compare,
-            "curves": {
-                str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
-                for n, parts in result.information.items()
-                if n != "compare"
-            },
-            "compare_curves": {
-                str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
-                for n, parts in result.information.get("compare", {}).items()
-            },
+            "curves": _curves({n: v for n, v in result.information.items() if n != "compare"}),
+            "compare_curves": _curves(result.information.get("compare", {})),
         }
         _atomic_bytes(out / INFORMATION_FILE, _json_bytes(info))
     rec = result.recommended_row

@@ -26,17 +26,6 @@ FEATURE_SETS = ("state", "prefix")
 WINDOW = 0.1  # seconds, the recent change of each encoder in the "state" features
 
 
-def feature_names(kind: str, channels: list[str]) -> list[str]:
-    """Column names of :func:`abort_point_features` for ``"state"`` (``[]`` for prefix)."""
-    if kind != "state":
-        return []
-    return (
-        [f"q_{c}" for c in channels]
-        + [f"stretch_{f}" for f in channels[1:]]
-        + [f"dq_{c}" for c in channels]
-    )
-
-
 def abort_point_features(prefix: np.ndarray, kind: str, rate: float) -> np.ndarray:
     """Features of the signature prefixes ``prefix`` (K, L, C), ending at ``t_i``.
 

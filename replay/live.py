@@ -36,13 +36,13 @@ from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.scene import SCENE_VERSION, SceneParams
 from recorder.session import (
     SESSION_FILE,
-    _write_json_atomic,
     bin_pool_for,
     clear_partials,
     create_session_dir,
     grasp_path,
     load_session,
     package_versions,
+    write_json_atomic,
 )
 from schemas import SCHEMA_VERSION
 
@@ -63,6 +63,64 @@ class ModelPolicy:
     def decide(self, i: int, prefix: np.ndarray) -> tuple[float, float]:
         """``(p_i, pi_i)`` for the encoded signature so far ``prefix`` (1, L, C)."""
         return float(self.models.predict_abort_point(prefix)[0]), float(self.cutoffs[i])
+
+
+def live_policy(policy, abort_points: int | None):
+    """What ``grasplog run`` runs of a replay run's policy (:class:`replay.artifacts.Policy`).
+
+    Returns ``(ModelPolicy or None, description for session.json, scene, n)``: ``n`` is
+    ``abort_points`` or the replay's recommendation; all-zero cut-offs are never aborting
+    and need no model calls (None).  Refuses models of another scene version or T.
+    """
+    layout = policy.layout
+    scene = SceneParams.from_dict(policy.saved.get("scene") or SceneParams().to_dict())
+    if layout.scene_version != SCENE_VERSION:
+        raise DataError(
+            f"{policy.path}: its models were trained on grasps of scene version "
+            f"{layout.scene_version}, this grasplog simulates scene version {SCENE_VERSION}; "
+            "record a session with this grasplog and run 'grasplog replay' on it"
+        )
+    if abs(layout.grasp_duration - scene.grasp_duration) > 1e-9:
+        raise DataError(f"{policy.path}: its models expect T = {layout.grasp_duration} s")
+    n = abort_points if abort_points is not None else (policy.recommended or {}).get("n")
+    if n is None:
+        raise DataError(f"{policy.path} recommends no n; choose one with --abort-points")
+    if n not in policy.cutoffs:
+        raise DataError(
+            f"{policy.path} has cut-offs for n = {', '.join(map(str, sorted(policy.cutoffs)))}; "
+            f"not for --abort-points {n}"
+        )
+    cutoffs = policy.cutoffs[n]
+    live = ModelPolicy(policy.saved["models"], n, cutoffs) if np.any(cutoffs > 0) else None
+    desc = {
+        "kind": "models" if live is not None else "never",
+        "path": str(policy.path),
+        "models_sha256": policy.sha256,
+        "n": int(n),
+        "cutoffs": [float(c) for c in cutoffs],
+        "name": policy.policies.get(n, ""),
+    }
+    return live, desc, scene, int(n)
+
+
+def predicted_tau(policy, n: int, R: float, bootstrap: int):
+    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost ``R``
+    (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
+    import polars as pl
+
+    from replay.artifacts import PROBABILITIES_FILE
+    from replay.protocol import evaluate_cutoffs
+
+    path = policy.path.parent / PROBABILITIES_FILE
+    if not path.exists():
+        return None
+    frame = pl.read_parquet(path).filter((pl.col("n") == n) & (pl.col("split") == "holdout"))
+    if frame.is_empty():
+        return None
+    frame = frame.sort("session_id", "grasp_id", "abort_point")
+    p = frame["p"].to_numpy().reshape(-1, n)
+    success = frame["success"].to_numpy().reshape(-1, n)[:, 0]
+    return evaluate_cutoffs(p, success, policy.cutoffs[n], R, bootstrap)
 
 
 @dataclass(frozen=True)
@@ -160,11 +218,11 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
             )
         if cfg.successes != live["successes"]:
             live["successes"] = cfg.successes
-            _write_json_atomic(path, run)
+            write_json_atomic(path, run)
         return run
     create_session_dir(out)
     run = _new_run(cfg)
-    _write_json_atomic(path, run)
+    write_json_atomic(path, run)
     return run
 
 
@@ -174,47 +232,21 @@ def _recorded_attempts(out: Path) -> tuple[list[Attempt], np.ndarray | None]:
     from replay.reader import read_grasp
 
     attempts: list[Attempt] = []
-    last_markers = None
-    a = 0
-    while True:
-        path = grasp_path(out, a)
-        if not path.exists():
-            break
+    rec = None
+    while (path := grasp_path(out, len(attempts))).exists():
         rec = read_grasp(path, images=False)
         if not rec.complete:
             raise SessionError(f"{path}: {rec.problem}; delete it and --resume to run it again")
         attempts.append(
-            Attempt(a, float(rec.encoder_t[-1]), rec.aborted_at, rec.success, rec.n_markers or 0)
+            Attempt(
+                len(attempts),
+                float(rec.encoder_t[-1]),
+                rec.aborted_at,
+                rec.success,
+                rec.n_markers or 0,
+            )
         )
-        last_markers = path
-        a += 1
-    poses = _final_marker_poses(last_markers) if last_markers is not None else None
-    return attempts, poses
-
-
-def _final_marker_poses(path: Path) -> np.ndarray:
-    """(n_markers, 7) world poses (x y z qw qx qy qz) of the last ``/bin/markers`` message."""
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
-
-    from schemas import topics
-
-    channel = None
-    last = None
-    with open(path, "rb") as f:
-        for record in StreamReader(f).records:
-            if isinstance(record, Channel) and record.topic == topics.MARKER_POSES.name:
-                channel = record.id
-            elif isinstance(record, Message) and record.channel_id == channel:
-                last = record.data
-    msg = topics.MARKER_POSES.message_type.FromString(last)
-    return np.array(
-        [
-            [p.position.x, p.position.y, p.position.z]
-            + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
-            for p in msg.poses
-        ]
-    )
+    return attempts, None if rec is None else rec.final_marker_poses
 
 
 def _after_attempt(sim, seed: int, attempt: int, n_markers: int) -> None:
@@ -258,7 +290,7 @@ def run_live(
         first = np.random.default_rng([cfg.seed, 0x8E])
         sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
         if final_markers is not None:
-            sim.set_markers(_marker_qpos(final_markers))
+            sim.set_markers(final_markers)  # a free joint's qpos is its world pose
             _after_attempt(sim, cfg.seed, len(done) - 1, cfg.scene.n_markers)
     decide = policy.decide if policy is not None else None
     checkpoints = policy.checkpoints if policy is not None else ()
@@ -286,17 +318,12 @@ def run_live(
             _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
         a += 1
         run["grasps"] = a
-        _write_json_atomic(out / SESSION_FILE, run)
+        write_json_atomic(out / SESSION_FILE, run)
         if progress:
             progress(summary)
     sim.close()
     summary.seconds = time.perf_counter() - t0
     return summary
-
-
-def _marker_qpos(poses: np.ndarray) -> np.ndarray:
-    """Marker free-joint qpos (n, 7) from world poses (n, 7): the same layout."""
-    return np.asarray(poses, dtype=float)
 
 
 def measured_tau(
@@ -334,7 +361,9 @@ __all__ = [
     "RunConfig",
     "RunSummary",
     "describe",
+    "live_policy",
     "measured_tau",
+    "predicted_tau",
     "prepare_run",
     "run_live",
 ]

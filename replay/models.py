@@ -61,9 +61,9 @@ def n_components_for(X: np.ndarray, variance: float, max_components: int) -> int
     return int(min(limit, np.searchsorted(ratio, variance - 1e-12) + 1))
 
 
-def _classifier(classifier: str, seed: int):
+def _classifier(classifier: str, seed: int, rvm_basis: int | None):
     if classifier == "rvm":
-        return RelevanceVectorClassifier(max_basis=RVM_BASIS, random_state=seed)
+        return RelevanceVectorClassifier(max_basis=rvm_basis, random_state=seed)
     if classifier == "logistic":
         return LogisticRegression(max_iter=2000)
     if classifier == "hgb":
@@ -78,6 +78,7 @@ def make_model(
     max_components: int = 20,
     features: str = "prefix",
     seed: int = 0,
+    rvm_basis: int | None = None,
 ) -> Pipeline:
     """Unfitted model for the features ``X`` of one abort point (``X`` sizes the PCA).
 
@@ -90,13 +91,14 @@ def make_model(
     the stretches are linear in the angles, PCA removes that redundancy, and unwhitened
     scores keep the RBF kernel's distance dominated by the directions that vary. The
     gradient-boosting reference is used on the features as they are.
+
+    ``rvm_basis`` caps the RVM's candidate basis functions (``None``: one per grasp, as
+    the paper protocol keeps it).
     """
     if features not in FEATURE_SETS:
         raise DataError(f"unknown feature set {features!r}; choose one of {FEATURE_SETS}")
-    clf = _classifier(classifier, seed)
+    clf = _classifier(classifier, seed, rvm_basis)
     if features == "prefix":
-        if classifier == "rvm":
-            clf = RelevanceVectorClassifier()  # the paper protocol keeps its full basis
         k = n_components_for(X, variance, max_components)
         return make_pipeline(PCA(n_components=k, whiten=True, svd_solver="full"), clf)
     if classifier == "hgb":
@@ -159,10 +161,12 @@ def _fit_one(task, signature, success, classifier, variance, features, rate, see
     X = abort_point_features(signature[rows, :L, :], features, rate)
     y = success[rows]
 
-    def fit(X, y, inner=False):
-        model = make_model(X, classifier, variance, features=features, seed=seed)
-        if inner and classifier == "rvm":  # calibration scores only: a smaller basis does
-            model.set_params(relevancevectorclassifier__max_basis=RVM_BASIS // 2)
+    # the paper's raw-prefix models keep the full basis; calibration scores need less
+    basis = None if features == "prefix" else RVM_BASIS
+    inner_basis = None if basis is None else basis // 2
+
+    def fit(X, y, basis=basis):
+        model = make_model(X, classifier, variance, features=features, seed=seed, rvm_basis=basis)
         return model.fit(X, y)
 
     with warnings.catch_warnings():  # counted by AbortPointModels.unconverged() instead
@@ -175,7 +179,7 @@ def _fit_one(task, signature, success, classifier, variance, features, rate, see
             return L, fold, model  # too few grasps to calibrate: keep the model's own p
         scores = np.empty(len(y))
         for part in (half, ~half):
-            scores[part] = _raw_proba(fit(X[~part], y[~part], inner=True), X[part])
+            scores[part] = _raw_proba(fit(X[~part], y[~part], inner_basis), X[part])
     platt = LogisticRegression(C=1.0).fit(_logit(scores)[:, None], y)
     return L, fold, PlattCalibrated(model, float(platt.coef_[0, 0]), float(platt.intercept_[0]))
 
@@ -199,10 +203,6 @@ class AbortPointModels:
 
     def lengths(self, n: int) -> list[int]:
         return [prefix_length(i, n, self.n_samples) for i in range(1, n + 1)]
-
-    @property
-    def n_folds(self) -> int:
-        return len(next(iter(self.models.values()))) if self.models else 0
 
     def fit(
         self,

@@ -53,6 +53,20 @@ MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
 PROTOCOLS = ("crossfit", "paper")
 
 
+def check_abort_cost(R: float) -> None:
+    """R must be a finite number >= 0 (``--abort-cost``, in units of T)."""
+    if not np.isfinite(R) or R < 0:
+        raise DataError(
+            "--abort-cost must be a finite number >= 0 (in units of the grasp duration T)"
+        )
+
+
+def check_bootstrap(resamples: int) -> None:
+    """``--bootstrap`` must be >= 0."""
+    if resamples < 0:
+        raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
+
+
 @dataclass(frozen=True)
 class ReplayConfig:
     """Options of ``grasplog replay``.
@@ -86,10 +100,7 @@ class ReplayConfig:
             raise DataError(f"--protocol must be one of {', '.join(PROTOCOLS)}")
         if not self.abort_points or any(int(n) != n or n < 1 for n in self.abort_points):
             raise DataError("--abort-points must be positive integers, e.g. 1,2,4,8")
-        if not np.isfinite(self.abort_cost) or self.abort_cost < 0:
-            raise DataError(
-                "--abort-cost must be a finite number >= 0 (in units of the grasp duration T)"
-            )
+        check_abort_cost(self.abort_cost)
         if (
             len(self.split) != 3
             or any(not np.isfinite(f) or f < 0 for f in self.split)
@@ -102,8 +113,7 @@ class ReplayConfig:
             raise DataError("--split needs training and tuning grasps (first two fractions > 0)")
         if self.variance is not None and not 0 < self.variance <= 1:
             raise DataError("--variance must be in (0, 1]")
-        if self.bootstrap < 0:
-            raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
+        check_bootstrap(self.bootstrap)
         if not 0 <= self.holdout < 1:
             raise DataError("--holdout must be in [0, 1), e.g. 0.25")
         if not 2 <= self.folds <= 20:
@@ -348,15 +358,21 @@ def run_protocol(
     return _run_crossfit(signature, success, cfg, progress, rate)
 
 
-def _information(models, signature, success, split, n) -> dict:
-    dev, hold = split.train, split.holdout
-    out = {
-        "crossfit": information_curve(
-            models.predict_out_of_fold(signature[dev], n, split.folds), success[dev]
-        )
-    }
-    if len(hold):
-        out["holdout"] = information_curve(models.predict(signature[hold], n), success[hold])
+def _cross_fitted(models, signature, split, n) -> np.ndarray:
+    """p (K, n) of every grasp: out-of-fold for the cross-fitted ones, the mean of the fold
+    models for the held-out ones (as a new grasp gets it)."""
+    p = np.empty((signature.shape[0], n))
+    p[split.train] = models.predict_out_of_fold(signature[split.train], n, split.folds)
+    if len(split.holdout):
+        p[split.holdout] = models.predict(signature[split.holdout], n)
+    return p
+
+
+def _information(p, success, split) -> dict:
+    """The information curve of ``p`` (K, n) on the cross-fitted and held-out grasps."""
+    out = {"crossfit": information_curve(p[split.train], success[split.train])}
+    if len(split.holdout):
+        out["holdout"] = information_curve(p[split.holdout], success[split.holdout])
     return out
 
 
@@ -368,7 +384,6 @@ def information_n(abort_points) -> int:
 
 
 def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
-    K = len(success)
     split = split_crossfit(success, cfg.holdout, cfg.folds, cfg.seed)
     dev, hold = split.train, split.holdout
     t0 = time.perf_counter()
@@ -394,13 +409,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
     models = fit(cfg.classifier, cfg.abort_points, "fit")
     seconds = {"fit": time.perf_counter() - t0}
     t0 = time.perf_counter()
-    probabilities = {}
-    for n in cfg.abort_points:
-        p = np.empty((K, n))
-        p[dev] = models.predict_out_of_fold(signature[dev], n, split.folds)
-        if len(hold):
-            p[hold] = models.predict(signature[hold], n)
-        probabilities[n] = p
+    probabilities = {n: _cross_fitted(models, signature, split, n) for n in cfg.abort_points}
     seconds["predict"] = time.perf_counter() - t0
     R = cfg.abort_cost
     base = baseline_expected_time(success[dev], 1.0, R)
@@ -446,12 +455,11 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
     seconds["search"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     n_info = information_n(cfg.abort_points)
-    information = {n: _information(models, signature, success, split, n) for n in cfg.abort_points}
+    information = {n: _information(p, success, split) for n, p in probabilities.items()}
     if cfg.compare:
         reference = fit(cfg.compare, [n_info], "compare")
-        information["compare"] = {
-            n_info: _information(reference, signature, success, split, n_info)
-        }
+        p_ref = _cross_fitted(reference, signature, split, n_info)
+        information["compare"] = {n_info: _information(p_ref, success, split)}
     seconds["information"] = time.perf_counter() - t0
     best = min(rows, key=lambda r: (r.tau_cv, r.n))
     return ReplayResult(

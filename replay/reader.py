@@ -67,6 +67,8 @@ class GraspRecord:
     #: live attempts (``grasplog run``): rule (1)'s decisions as (t, i, n, p_i, pi_i, abort)
     decisions: list[tuple[float, int, int, float, float, bool]] = field(default_factory=list)
     aborted_at: float | None = None  # seconds: a live attempt aborted at this t_i < T
+    #: (n_markers, 7) world poses (x y z qw qx qy qz) in the last ``/bin/markers`` message
+    final_marker_poses: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -187,6 +189,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     image = calibration = None
     camera_k = camera_pose = palm_in_wrist = None
     last_wrist: bytes | None = None
+    last_markers: bytes | None = None
     image_time = None
     problem = ""
     decisions = []
@@ -211,6 +214,9 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                     continue
                 if topic == topics.WRIST_POSE.name:
                     last_wrist = record.data  # only the last one is decoded
+                    continue
+                if topic == topics.MARKER_POSES.name:
+                    last_markers = record.data  # likewise
                     continue
                 msg_type = decode.get(topic)
                 if msg_type is None:
@@ -254,6 +260,16 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
         palm_pose = compose(
             _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist)), palm_in_wrist
+        )
+    final_markers = None
+    if last_markers is not None:
+        poses = topics.MARKER_POSES.message_type.FromString(last_markers).poses
+        final_markers = np.array(
+            [
+                [p.position.x, p.position.y, p.position.z]
+                + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
+                for p in poses
+            ]
         )
     if meta is None:
         raise RecordingError(
@@ -314,6 +330,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
         problem=problem,
         decisions=decisions,
         aborted_at=aborted_at,
+        final_marker_poses=final_markers,
     )
 
 
@@ -349,6 +366,11 @@ class SessionData:
     #: live attempts aborted before T (``grasplog run``): their signature stops at the
     #: abort, so they are not in the arrays (no model can be fitted on what never happened)
     aborted: list[GraspRecord] = field(default_factory=list)
+
+    @property
+    def rate(self) -> float:
+        """Samples per second of the signature grid (the encoder rate)."""
+        return float(self.records[0].metadata["encoder_rate"])
 
     @property
     def success(self) -> np.ndarray:

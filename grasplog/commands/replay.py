@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import click
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
 
 from grasplog.errors import DataError
 from grasplog.options import progress_bar
@@ -383,15 +381,13 @@ def command(
     With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
     from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
-    from replay.protocol import ReplayConfig, run_protocol
+    from replay.protocol import ReplayConfig, check_abort_cost, check_bootstrap, run_protocol
     from replay.reader import read_session
 
     out = out or derived_dir(sessions[0])
     # check every argument before the (long) read of the sessions
-    if bootstrap < 0:
-        raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
-    if not np.isfinite(abort_cost) or abort_cost < 0:
-        raise DataError("--abort-cost must be a finite number >= 0 (in units of T)")
+    check_bootstrap(bootstrap)
+    check_abort_cost(abort_cost)
     if thresholds is not None:
         policy = load_policy(thresholds)
         R = abort_cost if abort_cost or policy.abort_cost is None else float(policy.abort_cost)
@@ -452,10 +448,7 @@ def command(
                 tasks[stage] = bar.add_task(names.get(stage, stage), total=m)
             bar.update(tasks[stage], completed=k, total=m)
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)  # counted below instead
-            rate = 1.0 / float(data.t[1] - data.t[0]) if len(data.t) > 1 else 100.0
-            result = run_protocol(data.signature, success, cfg, progress=progress, rate=rate)
+        result = run_protocol(data.signature, success, cfg, progress=progress, rate=data.rate)
     slow = result.models.unconverged()
     if slow:
         click.echo(

@@ -5,73 +5,22 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-import numpy as np
 
 from grasplog.errors import DataError
 
 
 def _load(policy_arg: str, abort_points: int | None):
-    """``(ModelPolicy or None, description for session.json, Policy or None, n)``."""
+    """``(ModelPolicy or None, description for session.json, scene, n, Policy or None)``."""
+    from recorder.scene import SceneParams
     from replay.artifacts import load_policy
-    from replay.live import ModelPolicy
+    from replay.live import live_policy
 
     if policy_arg == "never":
         if abort_points not in (None, 1):
             raise DataError("--policy never has no abort points; leave out --abort-points")
-        return None, {"kind": "never"}, None, 1
+        return None, {"kind": "never"}, SceneParams(), 1, None
     policy = load_policy(Path(policy_arg))
-    from recorder.scene import SCENE_VERSION, SceneParams
-
-    layout = policy.layout
-    here = SceneParams.from_dict(policy.saved.get("scene") or SceneParams().to_dict())
-    if layout.scene_version != SCENE_VERSION:
-        raise DataError(
-            f"{policy.path}: its models were trained on grasps of scene version "
-            f"{layout.scene_version}, this grasplog simulates scene version {SCENE_VERSION}; "
-            "record a session with this grasplog and run 'grasplog replay' on it"
-        )
-    if abs(layout.grasp_duration - here.grasp_duration) > 1e-9:
-        raise DataError(f"{policy.path}: its models expect T = {layout.grasp_duration} s")
-    rec = (policy.recommended or {}).get("n")
-    n = abort_points if abort_points is not None else rec
-    if n is None:
-        raise DataError(f"{policy.path} recommends no n; choose one with --abort-points")
-    if n not in policy.cutoffs:
-        raise DataError(
-            f"{policy.path} has cut-offs for n = {', '.join(map(str, sorted(policy.cutoffs)))}; "
-            f"not for --abort-points {n}"
-        )
-    cutoffs = policy.cutoffs[n]
-    models = policy.saved["models"]
-    live = ModelPolicy(models, n, cutoffs) if np.any(cutoffs > 0) else None
-    desc = {
-        "kind": "models" if live is not None else "never",
-        "path": str(policy.path),
-        "models_sha256": policy.sha256,
-        "n": int(n),
-        "cutoffs": [float(c) for c in cutoffs],
-        "name": policy.policies.get(n, ""),
-    }
-    return live, desc, policy, n
-
-
-def _prediction(policy, n: int, R: float, bootstrap: int):
-    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost R."""
-    import polars as pl
-
-    from replay.artifacts import PROBABILITIES_FILE
-    from replay.protocol import evaluate_cutoffs
-
-    path = policy.path.parent / PROBABILITIES_FILE
-    if not path.exists():
-        return None
-    frame = pl.read_parquet(path).filter((pl.col("n") == n) & (pl.col("split") == "holdout"))
-    if frame.is_empty():
-        return None
-    frame = frame.sort("session_id", "grasp_id", "abort_point")
-    p = frame["p"].to_numpy().reshape(-1, n)
-    success = frame["success"].to_numpy().reshape(-1, n)[:, 0]
-    return evaluate_cutoffs(p, success, policy.cutoffs[n], R, bootstrap)
+    return (*live_policy(policy, abort_points), policy)
 
 
 @click.command("run")
@@ -114,17 +63,19 @@ def command(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from recorder.scene import SceneParams
-    from replay.live import ABORT_COST, RunConfig, describe, measured_tau, prepare_run, run_live
-
-    if bootstrap < 0:
-        raise DataError("--bootstrap must be >= 0")
-    live, desc, policy, n = _load(policy_arg, abort_points)
-    scene = (
-        SceneParams.from_dict(policy.saved["scene"])
-        if policy and policy.saved.get("scene")
-        else SceneParams()
+    from replay.live import (
+        ABORT_COST,
+        RunConfig,
+        describe,
+        measured_tau,
+        predicted_tau,
+        prepare_run,
+        run_live,
     )
+    from replay.protocol import check_bootstrap
+
+    check_bootstrap(bootstrap)
+    live, desc, scene, n, policy = _load(policy_arg, abort_points)
     cfg = RunConfig(
         out=out,
         successes=successes,
@@ -160,7 +111,7 @@ def command(
         + (f", {summary.resumed} attempts resumed" if summary.resumed else "")
     )
     click.echo(f"measured   tau/T = {tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / successes)")
-    pred = _prediction(policy, n, R, bootstrap) if policy is not None else None
+    pred = predicted_tau(policy, n, R, bootstrap) if policy is not None else None
     if pred is not None:
         plo, phi = pred.tau_ci
         click.echo(
