@@ -211,10 +211,19 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
         live = run.get("live")
         if run.get("kind") != "run" or not live:
             raise SessionError(f"{out} is a recorded session, not a run; use 'grasplog record'")
-        if live["policy"] != cfg.policy or live["bin"] != cfg.bin or run["seed"] != cfg.seed:
+        differs = [
+            name
+            for name, was, now in (
+                ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
+                ("--bin", live["bin"], cfg.bin),
+                ("--seed", run["seed"], cfg.seed),
+            )
+            if was != now
+        ]
+        if differs:
             raise SessionError(
-                f"{out} was run with another policy, bin mode or seed; --resume continues "
-                "it as it was, so pass the same --policy, --abort-points, --bin and --seed"
+                f"{out} was run with another {', '.join(differs)}; --resume continues it as "
+                "it was, so pass the same options"
             )
         if cfg.successes != live["successes"]:
             live["successes"] = cfg.successes
