@@ -331,7 +331,9 @@ def _trial_dir(directory: Path | None, prefix: str):
         yield Path(tmp)
 
 
-def _record(directory: Path, specs, params, workers: int, progress, stage: str) -> list:
+def _record(
+    directory: Path, specs, params, workers: int, progress, stage: str, backend=None
+) -> list:
     """Record the trials (re-using identical ones already there) and read them back."""
     from recorder.trials import record_trials
     from replay.trials import read_trials
@@ -342,6 +344,7 @@ def _record(directory: Path, specs, params, workers: int, progress, stage: str) 
         params,
         workers,
         None if progress is None else (lambda d, n: progress(stage, d, n)),
+        backend=backend,
     )
     by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
     missing = [s.trial_id for s in specs if s.trial_id not in by_id]
@@ -360,6 +363,7 @@ def run_task_trials(
     progress: Progress | None = None,
     directory: Path | None = None,
     workers: int = 0,
+    backend=None,
 ) -> TaskTrials:
     """Run and record the paper's perturbed task trials (Sec. II-B).
 
@@ -384,6 +388,8 @@ def run_task_trials(
         Where the trial files go (a temporary directory if not given).
     workers : int
         Processes for the simulation; 0 = one per core.
+    backend : recorder.pool.Backend, optional
+        Where the trials run (default: a local pool of ``workers``; Ray: ``--backend ray``).
 
     Returns
     -------
@@ -424,7 +430,7 @@ def run_task_trials(
         for i, k in enumerate(pick)
     ]
     with _trial_dir(directory, "grasplog-trials-") as where:
-        records = _record(where, specs, params, workers, progress, task)
+        records = _record(where, specs, params, workers, progress, task, backend)
     outcomes = np.array([r.success for r in records], dtype=bool)
     labels = states.label[pick]
     return TaskTrials(
@@ -533,6 +539,7 @@ def validate_task(
     progress: Progress | None = None,
     directory: Path | None = None,
     workers: int = 0,
+    backend=None,
 ) -> tuple[RuleResult, RuleResult]:
     """Choose, execute and record actions for validation grasps (Eq. 3; Sec. III, Fig. 4).
 
@@ -577,7 +584,13 @@ def validate_task(
                 for i, d in enumerate(decisions)
             ]
             records = _record(
-                where / rule_name, specs, params, workers, progress, f"{task} val {rule_name}"
+                where / rule_name,
+                specs,
+                params,
+                workers,
+                progress,
+                f"{task} val {rule_name}",
+                backend,
             )
             out.append(
                 _score(
@@ -700,6 +713,7 @@ def evaluate_states(
     progress: Progress | None = None,
     out: Path | None = None,
     workers: int = 0,
+    backend=None,
 ) -> PostgraspEvaluation:
     """Fit and validate the framework on single-marker grasps.
 
@@ -715,6 +729,8 @@ def evaluate_states(
         Output directory; trial files go to ``out/trials`` (temporary if not given).
     workers : int
         Processes for the task simulations; 0 = one per core.
+    backend : recorder.pool.Backend, optional
+        Where the task trials run (default: a local pool of ``workers``).
 
     Returns
     -------
@@ -757,6 +773,7 @@ def evaluate_states(
         trials = run_task_trials(
             task, sensing_set, config.seed, config.n_trials, config.eps_half_width, params,
             progress, None if trials_dir is None else trials_dir / task / "perturbed", workers,
+            backend,
         )  # fmt: skip
         timings[f"{task}_trials_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -770,7 +787,7 @@ def evaluate_states(
             task, posteriors, req, grid, validation, config.seed,
             threshold=config.threshold, bins=config.bins, params=params, progress=progress,
             directory=None if trials_dir is None else trials_dir / task / "validation",
-            workers=workers,
+            workers=workers, backend=backend,
         )  # fmt: skip
         timings[f"{task}_validation_s"] = time.perf_counter() - t
         results[task] = TaskEvaluation(
@@ -800,6 +817,7 @@ def evaluate(
     progress: Progress | None = None,
     out: Path | None = None,
     workers: int = 0,
+    backend=None,
 ) -> PostgraspEvaluation:
     """Evaluate the post-grasp framework on recorded sessions (Sec. II, Sec. III / Fig. 4).
 
@@ -815,7 +833,9 @@ def evaluate(
     dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
     data = read_session(dirs, progress=lambda d, n: _tick(progress, "read grasps", d, n))
     states = grasp_states(data, config.labels, dirs)
-    result = evaluate_states(states, config, progress=progress, out=out, workers=workers)
+    result = evaluate_states(
+        states, config, progress=progress, out=out, workers=workers, backend=backend
+    )
     result.sessions = [str(d) for d in dirs]
     result.seconds = time.perf_counter() - t0
     return result

@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -411,6 +410,7 @@ def run_session(
     workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
     grasp_ids: Sequence[int] | None = None,
+    backend=None,
 ) -> SessionVision:
     """Run the pipeline on every complete grasp of a session (optionally in parallel).
 
@@ -420,6 +420,7 @@ def run_session(
     workers : worker processes; 0 means one per core.
     progress : called with (done, total) after each grasp.
     grasp_ids : only these grasps (default: all).
+    backend : a :class:`recorder.pool.Backend` (default: a local pool of ``workers``).
     """
     import time
 
@@ -437,20 +438,16 @@ def run_session(
             f"{session_dir}: no grasp recordings; record some with "
             f"'grasplog record --out {session_dir}'"
         )
-    n_workers = (os.cpu_count() or 1) if workers == 0 else max(1, workers)
+    from recorder.pool import InProcessBackend, LocalBackend, WorkerJob
+
+    if backend is None:
+        n_workers = (os.cpu_count() or 1) if workers == 0 else max(1, workers)
+        backend = InProcessBackend() if n_workers == 1 else LocalBackend(n_workers)
     t0 = time.perf_counter()
     rows, damaged = [], []
-    paths = [str(f) for f in files]
-    if n_workers == 1:
-        results = map(_evaluate_path, paths)
-        _collect(results, rows, damaged, progress, len(paths))
-    else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn")) as pool:
-            _collect(
-                pool.map(_evaluate_path, paths, chunksize=4), rows, damaged, progress, len(paths)
-            )
+    paths = [str(f.resolve()) for f in files]
+    results = backend.run(WorkerJob(_evaluate_path), paths, chunk=4, ordered=True)
+    _collect(results, rows, damaged, progress, len(paths))
     if not rows:
         raise SessionError(
             f"{session_dir}: no grasp could be read by the vision system "

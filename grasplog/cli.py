@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import GrasplogError
-from grasplog.options import workers_option
+from grasplog.options import backend_options, workers_option
 
 EXIT_USAGE = 2
 EXIT_ERROR = 1
@@ -39,11 +39,13 @@ def cli() -> None:
     "--out", "-o", type=click.Path(path_type=Path), required=True, help="Session directory."
 )
 @workers_option
+@backend_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted session in --out.")
 @click.option("--markers", type=int, default=None, help="Markers in the bin [default: 30].")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
+def record(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
+    from recorder.pool import make_backend
     from recorder.scene import SceneParams
     from recorder.session import RecordConfig, load_session, prepare_session, record_session
 
@@ -82,6 +84,7 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         TimeRemainingColumn(),
     )
     session = prepare_session(cfg, resume)  # errors before the progress bar appears
+    pool = make_backend(backend, cfg.n_workers if backend == "local" else workers, address)
     hist = [0, 0, 0]
     with Progress(*columns, disable=quiet, transient=False) as bar:
         task = bar.add_task("record", total=cfg.grasps, rate="")
@@ -97,7 +100,9 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
             )
 
         bar.update(task, completed=0)
-        summary = record_session(cfg, resume=resume, progress=progress, session=session)
+        summary = record_session(
+            cfg, resume=resume, progress=progress, session=session, backend=pool
+        )
     s = summary["session"]
     msg = f"{out}: {summary['recorded']} grasps recorded"
     if summary["skipped"]:

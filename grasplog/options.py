@@ -50,3 +50,24 @@ def workers_option(f):
         show_default=True,
         help="Worker processes; 0 = one per core.",
     )(f)
+
+
+def backend_options(f):
+    """``--backend local|ray`` and ``--address``: where the worker tasks run."""
+    import click
+
+    f = click.option(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="--backend ray: the Ray cluster to join (host:port or 'auto') "
+        "[default: a Ray instance on this machine].",
+    )(f)
+    return click.option(
+        "--backend",
+        type=click.Choice(["local", "ray"]),
+        default="local",
+        show_default=True,
+        help="Where worker tasks run: a local process pool, or a Ray cluster "
+        "(pip install 'grasplog[ray]').",
+    )(f)

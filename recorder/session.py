@@ -15,20 +15,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing as mp
 import os
 import platform
-import signal
 import time
 import uuid
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from grasplog.errors import SessionError
+from recorder.pool import Backend, LocalBackend, WorkerJob
 from recorder.scene import HAND_XML, SCENE_VERSION, SCENE_XML, SceneParams, settle_bin_pool
 from recorder.writer import PARTIAL_DIR
 from schemas import SCHEMA_VERSION
@@ -210,28 +208,8 @@ def clear_partial_writes(directory: Path) -> int:
 _worker: dict = {}
 
 
-def _exit_with_parent(parent: int) -> None:
-    """End this worker when the recording process dies (e.g. ``kill -9``), not linger."""
-    import threading
-
-    try:  # Linux: the kernel signals us when the parent goes
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-    def watch() -> None:  # portable fallback: poll the parent id
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
-def _init_worker(session_dir: str, session: dict, pool: np.ndarray, parent: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    _exit_with_parent(parent)
+def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
+    """Set up a recording worker (any backend): the simulator and the calibration image."""
     from recorder.grasp import GraspSimulator
     from recorder.writer import encode_jpeg
 
@@ -266,12 +244,15 @@ def record_session(
     resume: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
     session: dict | None = None,
+    backend: Backend | None = None,
 ) -> dict:
     """Record (or resume) a session; returns a summary dict.
 
     ``progress(done, total, n_markers)`` is called after every completed grasp.
     ``session`` is the result of :func:`prepare_session` when the caller already ran it
     (the CLI does, so that a bad ``--out`` fails before any progress bar appears).
+    ``backend`` runs the grasps (default: a local pool of ``cfg.workers`` processes);
+    on Ray every worker writes its files into ``cfg.out`` (shared storage).
     """
     session = session or prepare_session(cfg, resume)
     out = Path(cfg.out)
@@ -284,50 +265,12 @@ def record_session(
     pool = bin_pool_for(out, session)
     t0 = time.perf_counter()
     done = already
-    for _grasp_id, n_held, _ in _run_pool(out, session, pool, todo, cfg.n_workers):
+    backend = backend or LocalBackend(cfg.n_workers)
+    job = WorkerJob(_record_one, _init_worker, (str(out.resolve()), session, pool))
+    for _grasp_id, n_held, _ in backend.run(job, todo, in_flight=2 * backend.workers):
         done += 1
         summary["recorded"] += 1
         if progress:
             progress(done, session["grasps"], n_held)
     summary["seconds"] = time.perf_counter() - t0
     return summary
-
-
-def _run_pool(out: Path, session: dict, pool: np.ndarray, todo: Iterable[int], workers: int):
-    todo = list(todo)
-    workers = max(1, min(workers, len(todo)))
-    ctx = mp.get_context("spawn")  # no GL or MuJoCo state shared across fork
-    with ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=ctx,
-        initializer=_init_worker,
-        initargs=(str(out), session, pool, os.getpid()),
-    ) as ex:
-        # keep a bounded number of tasks in flight so a kill loses at most those
-        yield from bounded_results(ex, _record_one, todo, 2 * workers)
-
-
-def bounded_results(executor, fn, items: Iterable, in_flight: int):
-    """``fn(item)`` for every item on ``executor``, at most ``in_flight`` at a time.
-
-    Yields results as they finish (any order); on an error or interruption the tasks
-    not yet started are cancelled, so a kill loses at most those in flight.
-    """
-    queue = iter(items)
-    running = set()
-    for _ in range(in_flight):
-        item = next(queue, None)
-        if item is not None:
-            running.add(executor.submit(fn, item))
-    try:
-        while running:
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                yield fut.result()
-                item = next(queue, None)
-                if item is not None:
-                    running.add(executor.submit(fn, item))
-    except BaseException:
-        for fut in running:
-            fut.cancel()
-        raise

@@ -18,11 +18,8 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import os
-import signal
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -179,23 +176,18 @@ def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> b
     return bool(result.success)
 
 
-# -- worker pool ----------------------------------------------------------------------------
+# -- workers --------------------------------------------------------------------------------
 _worker: dict = {}
 
 
-def _init_worker(directory: str, params, versions: dict, parent: int) -> None:
-    from recorder.session import _exit_with_parent
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    _exit_with_parent(parent)
+def _init_worker(directory: str, params, versions: dict) -> None:
     _worker.update(dir=Path(directory), params=params, versions=versions)
 
 
-def _run_chunk(chunk: list[TrialSpec]) -> list[tuple[int, bool]]:
-    return [
-        (s.trial_id, run_and_write(s, _worker["dir"], _worker["params"], _worker["versions"]))
-        for s in chunk
-    ]
+def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
+    return spec.trial_id, run_and_write(
+        spec, _worker["dir"], _worker["params"], _worker["versions"]
+    )
 
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
@@ -246,6 +238,7 @@ def record_trials(
     params=None,
     workers: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    backend=None,
 ) -> dict[int, bool]:
     """Run and record the trials of ``specs`` not yet in ``directory``.
 
@@ -260,13 +253,16 @@ def record_trials(
         Worker processes; 0 = one per core (small batches run in this process).
     progress : callable, optional
         ``progress(done, total)`` after every trial (re-used files count as done).
+    backend : recorder.pool.Backend, optional
+        Where the trials run (default: a local pool of ``workers``).
 
     Returns
     -------
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`replay.trials.read_trials`).
     """
-    from recorder.session import bounded_results, clear_partial_writes, package_versions
+    from recorder.pool import InProcessBackend, LocalBackend, WorkerJob
+    from recorder.session import clear_partial_writes, package_versions
     from recorder.tasks import TASKS, TaskParams
 
     params = TaskParams() if params is None else params
@@ -285,25 +281,14 @@ def record_trials(
         progress(done, len(specs))
     versions = package_versions()
     results: dict[int, bool] = {}
-    workers = workers or os.cpu_count() or 1
-    if workers == 1 or len(todo) <= 40:
-        for spec in todo:
-            results[spec.trial_id] = run_and_write(spec, directory, params, versions)
-            done += 1
-            if progress:
-                progress(done, len(specs))
-        return results
-    chunks = [list(todo[i : i + 16]) for i in range(0, len(todo), 16)]
-    with ProcessPoolExecutor(
-        max_workers=min(workers, len(chunks)),
-        mp_context=mp.get_context("spawn"),
-        initializer=_init_worker,
-        initargs=(str(directory), params, versions, os.getpid()),
-    ) as ex:
-        for chunk_results in bounded_results(ex, _run_chunk, chunks, 2 * workers):
-            for trial_id, ok in chunk_results:
-                results[trial_id] = ok
-                done += 1
-                if progress:
-                    progress(done, len(specs))
+    if backend is None:
+        workers = workers or os.cpu_count() or 1
+        small = workers == 1 or len(todo) <= 40  # a pool would only slow these down
+        backend = InProcessBackend() if small else LocalBackend(workers)
+    job = WorkerJob(_run_spec, _init_worker, (str(directory.resolve()), params, versions))
+    for trial_id, ok in backend.run(job, todo, chunk=16 if backend.workers > 1 else 1):
+        results[trial_id] = ok
+        done += 1
+        if progress:
+            progress(done, len(specs))
     return results

@@ -155,6 +155,17 @@ def _inner_halves(y: np.ndarray, seed: int) -> np.ndarray:
     return first
 
 
+_fit_args: dict = {}  # a backend worker's fit arguments, shared by all its tasks
+
+
+def _fit_setup(*args) -> None:
+    _fit_args["args"] = args
+
+
+def _fit_task(task):
+    return _fit_one(task, *_fit_args["args"])
+
+
 def _fit_one(task, signature, success, classifier, variance, features, rate, seed, calibrate):
     """One model: abort-point prefix length ``L`` on the grasps ``rows`` (a worker task)."""
     L, fold, rows = task
@@ -212,6 +223,7 @@ class AbortPointModels:
         progress: Callable[[int, int], None] | None = None,
         folds: np.ndarray | None = None,
         workers: int = 1,
+        backend=None,
     ) -> AbortPointModels:
         """Fit every model needed by the given numbers of abort points ``n``.
 
@@ -224,6 +236,9 @@ class AbortPointModels:
         folds : ndarray of int, shape (K,), optional
             Cross-fitting fold of each grasp (``0..F-1``): ``F`` models per abort point.
         workers : processes fitting models side by side (0 = one per core).
+        backend : recorder.pool.Backend, optional
+            Fit on this backend instead (e.g. Ray: the signature goes into the object
+            store once); by default joblib's process pool on this machine.
         """
         success = np.asarray(success, dtype=bool)
         if success.all() or not success.any():
@@ -248,7 +263,12 @@ class AbortPointModels:
         options = (self.seed, self.calibrate)
         if workers == 0:
             workers = os.cpu_count() or 1
-        if workers > 1 and len(tasks) > 1:
+        if backend is not None:
+            from recorder.pool import WorkerJob
+
+            job = WorkerJob(_fit_task, _fit_setup, (*args, *options))
+            results = backend.run(job, tasks)
+        elif workers > 1 and len(tasks) > 1:
             from joblib import Parallel, delayed
 
             results = Parallel(n_jobs=min(workers, len(tasks)), return_as="generator_unordered")(

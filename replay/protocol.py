@@ -94,6 +94,8 @@ class ReplayConfig:
     compare: str | None = None  # crossfit: also fit this classifier for the information curve
     calibration: str = "platt"  # crossfit: "platt" (inner out-of-fold Platt scaling) | "none"
     workers: int = 0  # processes fitting models (0 = one per core)
+    backend: str = "local"  # "local" (joblib processes) | "ray" (tasks on a Ray cluster)
+    address: str | None = None  # ray: the cluster to join (None: a local Ray instance)
 
     def __post_init__(self) -> None:
         if self.protocol not in PROTOCOLS:
@@ -122,6 +124,10 @@ class ReplayConfig:
             raise DataError("--calibration must be 'platt' or 'none'")
         if self.workers < 0:
             raise DataError("--workers must be >= 0 (0 = one per core)")
+        if self.backend not in ("local", "ray"):
+            raise DataError("--backend must be 'local' or 'ray'")
+        if self.address and self.backend != "ray":
+            raise DataError("--address names a Ray cluster; add --backend ray")
 
     @property
     def feature_set(self) -> str:
@@ -383,6 +389,15 @@ def information_n(abort_points) -> int:
     return under[-1] if under else points[0]
 
 
+def _backend(cfg: ReplayConfig):
+    """The Ray backend of ``--backend ray`` (None: joblib's local processes)."""
+    if cfg.backend != "ray":
+        return None
+    from recorder.pool import make_backend
+
+    return make_backend("ray", cfg.workers, cfg.address)
+
+
 def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
     split = split_crossfit(success, cfg.holdout, cfg.folds, cfg.seed)
     dev, hold = split.train, split.holdout
@@ -403,6 +418,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             points,
             folds=split.folds,
             workers=cfg.workers,
+            backend=_backend(cfg),
             progress=(lambda k, m: progress(stage, k, m)) if progress else None,
         )
 
@@ -494,6 +510,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         cfg.abort_points,
         progress=(lambda k, m: progress("fit", k, m)) if progress else None,
         workers=cfg.workers,
+        backend=_backend(cfg),
     )
     seconds = {"fit": time.perf_counter() - t0}
     t0 = time.perf_counter()

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import DataError
-from grasplog.options import parse_grasp_ids, progress_bar, workers_option
+from grasplog.options import backend_options, parse_grasp_ids, progress_bar, workers_option
 
 TASK_NAMES = ("place", "drop", "insert")
 FULL = {"trials": 1000, "validation": 500, "sensing": 2000}
@@ -118,10 +118,11 @@ def command() -> None:
 )
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @workers_option
+@backend_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def run(
     sessions, tasks, trials, validation, sensing, threshold, seed, eps, grid, labels,
-    gp_samples, quick, out, no_plots, workers, quiet,
+    gp_samples, quick, out, no_plots, workers, backend, address, quiet,
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
@@ -149,6 +150,11 @@ def run(
         if not Path(s).is_dir():
             raise DataError(f"{s}: no such session directory")
     out = out or default_out(sessions[0])
+    pool = None
+    if backend == "ray" or address:
+        from recorder.pool import make_backend
+
+        pool = make_backend(backend, workers, address)
     config = EvalConfig(
         tasks=names,
         n_sensing=sensing,
@@ -171,7 +177,7 @@ def run(
                 ids[stage] = bar.add_task(stage, total=total)
             bar.update(ids[stage], completed=done)
 
-        result = evaluate(list(sessions), config, progress, out=out, workers=workers)
+        result = evaluate(list(sessions), config, progress, out=out, workers=workers, backend=pool)
     click.echo(render_report(result))
     paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
     if not no_plots:

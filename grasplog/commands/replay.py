@@ -9,7 +9,7 @@ import click
 import numpy as np
 
 from grasplog.errors import DataError
-from grasplog.options import progress_bar
+from grasplog.options import backend_options, progress_bar
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -349,6 +349,7 @@ def _print_information(result, console) -> None:
     show_default=True,
     help="Processes fitting the models; 0 = one per core.",
 )
+@backend_options
 @click.option(
     "--out",
     type=click.Path(path_type=Path),
@@ -374,6 +375,8 @@ def command(
     bootstrap,
     labels,
     workers,
+    backend,
+    address,
     out,
 ) -> None:
     """Train per-abort-point models, choose abort cut-offs offline, print Table I.
@@ -416,6 +419,8 @@ def command(
             compare=reference,
             calibration=calibration,
             workers=workers,
+            backend=backend,
+            address=address,
         )
     with progress_bar(9) as bar:
         task = bar.add_task("reading", total=None)

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import GrasplogError
-from grasplog.options import parse_grasp_ids, workers_option
+from grasplog.options import backend_options, parse_grasp_ids, workers_option
 
 
 def _progress(quiet: bool):
@@ -55,8 +55,9 @@ def _progress(quiet: bool):
     help="Where the table and report go [default: SESSION/derived/vision].",
 )
 @workers_option
+@backend_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def command(session, grasps, save_dir, out, workers, quiet) -> None:
+def command(session, grasps, save_dir, out, workers, backend, address, quiet) -> None:
     """Count the held markers in every grasp's palm image and compare with the simulator.
 
     Prints the confusion matrices for {0, 1, 2+} and {2, 3, 4+}, the accuracies next
@@ -75,11 +76,17 @@ def command(session, grasps, save_dir, out, workers, quiet) -> None:
                 f"{row.truth_count}, confidence {row.confidence:.2f})"
             )
         return
+    pool = None
+    if backend == "ray" or address:
+        from recorder.pool import make_backend
+
+        pool = make_backend(backend, workers, address)
     with _progress(quiet) as bar:
         task = bar.add_task("vision", total=None)
         result = ve.run_session(
             session,
             workers=workers,
+            backend=pool,
             progress=lambda done, total: bar.update(task, completed=done, total=total),
         )
     report = ve.build_report(result)

@@ -1,0 +1,312 @@
+"""One way to run many independent tasks: a local process pool or a Ray cluster.
+
+Recording grasps, post-grasp task trials, the vision pipeline and the replay model fits
+are all "set up a worker once, then run a task per item".  A :class:`WorkerJob` says
+what that is; a :class:`Backend` runs it:
+
+``local``
+    A process pool on this machine (``spawn``: no GL or MuJoCo state crosses a fork).
+    Workers ignore Ctrl-C (the driver handles it) and end when the driver dies, even by
+    ``kill -9``.
+``ray``
+    Tasks on a Ray cluster (``ray.init(address=...)``, or a local Ray instance).  The
+    setup arguments go into the object store once; each worker process runs the setup
+    the first time it meets a job.  A task whose worker process dies is run again
+    (``max_retries``), so as long as a task writes its file atomically a killed worker
+    loses nothing.
+
+Either way at most ``in_flight`` tasks are submitted at a time (two per worker by
+default), so an interruption loses at most those, and results come back as they finish
+(or in item order with ``ordered=True``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from typing import Any
+
+from grasplog.errors import GrasplogError
+
+BACKENDS = ("local", "ray")
+RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
+
+
+@dataclass(frozen=True)
+class WorkerJob:
+    """What each worker runs: ``setup(*setup_args)`` once per process, then ``task(item)``.
+
+    ``setup`` and ``task`` must be module-level functions (they are pickled by name);
+    ``setup`` usually keeps its state in a module-level dict that ``task`` reads.
+    """
+
+    task: Callable[[Any], Any]
+    setup: Callable[..., None] | None = None
+    setup_args: tuple = ()
+
+
+def exit_with_parent(parent: int) -> None:
+    """End this worker when the driver process dies (e.g. ``kill -9``), not linger."""
+    import threading
+
+    try:  # Linux: the kernel signals us when the parent goes
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:  # portable fallback: poll the parent id
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _chunks(items: Sequence, size: int) -> list[tuple[int, list]]:
+    """``(index of the first item, items)`` per chunk of ``size``."""
+    size = max(1, int(size))
+    return [(i, list(items[i : i + size])) for i in range(0, len(items), size)]
+
+
+def _run_chunk(task: Callable, chunk: list) -> list:
+    return [task(item) for item in chunk]
+
+
+def _in_order(tagged: Iterator[tuple[int, list]], n_items: int, ordered: bool) -> Iterator:
+    """Flatten chunk results; with ``ordered``, hold them back until all earlier ones came."""
+    if not ordered:
+        for _, results in tagged:
+            yield from results
+        return
+    pending: dict[int, list] = {}
+    nxt = 0
+    for start, results in tagged:
+        pending[start] = results
+        while nxt in pending:
+            results = pending.pop(nxt)
+            yield from results
+            nxt += len(results)
+    assert nxt == n_items or not n_items
+
+
+class Backend:
+    """Runs a :class:`WorkerJob` over items; subclasses say where."""
+
+    name = ""
+    workers = 1
+
+    def run(
+        self,
+        job: WorkerJob,
+        items: Iterable,
+        *,
+        chunk: int = 1,
+        ordered: bool = False,
+        in_flight: int | None = None,
+    ) -> Iterator:
+        """``job.task(item)`` for every item: results as they finish, or in item order.
+
+        ``chunk`` items go to a worker together (less overhead for short tasks);
+        ``in_flight`` chunks are submitted at a time (default: two per worker).
+        """
+        items = list(items)
+        if not items:
+            return iter(())
+        chunks = _chunks(items, chunk)
+        bound = max(1, in_flight or 2 * self.workers)
+        return _in_order(self._run_chunks(job, chunks, bound), len(items), ordered)
+
+    def _run_chunks(self, job: WorkerJob, chunks, in_flight: int) -> Iterator:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release what the backend holds (nothing for most)."""
+
+
+class InProcessBackend(Backend):
+    """This process, one item after the other: small batches that a pool would only slow."""
+
+    name = "local"
+    workers = 1
+
+    def _run_chunks(self, job, chunks, in_flight):
+        if job.setup is not None:
+            job.setup(*job.setup_args)
+        for start, chunk in chunks:
+            yield start, _run_chunk(job.task, chunk)
+
+
+def _local_worker_init(parent: int, setup: Callable | None, setup_args: tuple) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    exit_with_parent(parent)
+    if setup is not None:
+        setup(*setup_args)
+
+
+class LocalBackend(Backend):
+    """A process pool of ``workers`` on this machine (0 = one per core)."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 0):
+        if workers < 0:
+            raise GrasplogError(f"--workers must be 0 (one per core) or more (got {workers})")
+        self.workers = workers or os.cpu_count() or 1
+
+    def _run_chunks(self, job, chunks, in_flight):
+        n = max(1, min(self.workers, len(chunks)))
+        with ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context("spawn"),
+            initializer=_local_worker_init,
+            initargs=(os.getpid(), job.setup, job.setup_args),
+        ) as ex:
+            yield from bounded_results(ex, _run_tagged, [(job.task, c) for c in chunks], in_flight)
+
+
+def _run_tagged(arg: tuple) -> tuple[int, list]:
+    task, (start, chunk) = arg
+    return start, _run_chunk(task, chunk)
+
+
+def bounded_results(executor, fn, items: Iterable, in_flight: int):
+    """``fn(item)`` for every item on ``executor``, at most ``in_flight`` at a time.
+
+    Yields results as they finish (any order); on an error or interruption the tasks
+    not yet started are cancelled, so a kill loses at most those in flight.
+    """
+    queue = iter(items)
+    running = set()
+    for _ in range(in_flight):
+        item = next(queue, None)
+        if item is not None:
+            running.add(executor.submit(fn, item))
+    try:
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+                item = next(queue, None)
+                if item is not None:
+                    running.add(executor.submit(fn, item))
+    except BaseException:
+        for fut in running:
+            fut.cancel()
+        raise
+
+
+# -- Ray ------------------------------------------------------------------------------------
+_ray_state: dict = {"job": None}  # in a Ray worker process: the job last set up here
+_ray_remote = None
+
+
+def _ray_task(job_key: str, job: WorkerJob, setup_args: tuple, start: int, chunk: list):
+    """Runs in a Ray worker: set the job up on first sight, then run the chunk."""
+    if _ray_state["job"] != job_key:
+        if job.setup is not None:
+            job.setup(*setup_args)
+        _ray_state["job"] = job_key
+    return start, _run_chunk(job.task, chunk)
+
+
+def import_ray():
+    """``ray``, or a one-line error that says how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise GrasplogError(
+            "--backend ray needs Ray: pip install 'grasplog[ray]' (or pip install ray)"
+        ) from None
+    return ray
+
+
+class RayBackend(Backend):
+    """Tasks on a Ray cluster.
+
+    Parameters
+    ----------
+    address : str, optional
+        A running cluster (``ray start --head`` prints it; ``auto`` finds a local one).
+        Without it a Ray instance is started on this machine with ``workers`` CPUs
+        (0 = every core) -- unless this process is already connected to one.
+    workers : int
+        Tasks running at once; 0 = every CPU of the cluster.
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, workers: int = 0):
+        if workers < 0:
+            raise GrasplogError(f"--workers must be 0 (all CPUs) or more (got {workers})")
+        ray = import_ray()
+        if not ray.is_initialized():
+            kwargs: dict = {"include_dashboard": False, "logging_level": "ERROR"}
+            if address:
+                kwargs["address"] = address
+            else:
+                kwargs["num_cpus"] = workers or os.cpu_count() or 1
+            try:
+                ray.init(**kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as e:
+                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+                first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                raise GrasplogError(f"cannot start or reach {where}: {first}") from None
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.workers = min(workers, cpus) if workers else max(1, cpus)
+        self._ray = ray
+
+    def _run_chunks(self, job, chunks, in_flight):
+        global _ray_remote
+        ray = self._ray
+        if _ray_remote is None:
+            _ray_remote = ray.remote(num_cpus=1, max_retries=RAY_TASK_RETRIES)(_ray_task)
+        key = uuid.uuid4().hex
+        args_ref = ray.put(job.setup_args)  # once for all tasks, not once per task
+        bare = WorkerJob(job.task, job.setup, ())
+        queue = iter(chunks)
+        running = []
+
+        def submit() -> None:
+            nxt = next(queue, None)
+            if nxt is not None:
+                running.append(_ray_remote.remote(key, bare, args_ref, nxt[0], nxt[1]))
+
+        for _ in range(in_flight):
+            submit()
+        try:
+            while running:
+                ready, rest = ray.wait(running, num_returns=1)
+                running[:] = rest
+                for ref in ready:
+                    try:
+                        yield ray.get(ref)
+                    except ray.exceptions.RayTaskError as e:  # the task's own error, as is
+                        cause = getattr(e, "cause", None)
+                        if isinstance(cause, Exception):
+                            raise cause from None
+                        raise
+                    submit()
+        except BaseException:
+            for ref in running:
+                ray.cancel(ref, force=True)
+            raise
+
+
+def make_backend(name: str = "local", workers: int = 0, address: str | None = None) -> Backend:
+    """The backend named by ``--backend`` (``local`` or ``ray``), with a one-line error
+    for a bad name or an ``--address`` that only Ray takes."""
+    if name not in BACKENDS:
+        raise GrasplogError(f"--backend must be one of {', '.join(BACKENDS)} (got {name!r})")
+    if name == "local":
+        if address:
+            raise GrasplogError("--address names a Ray cluster; add --backend ray")
+        return LocalBackend(workers)
+    return RayBackend(address, workers)
