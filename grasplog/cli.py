@@ -83,8 +83,8 @@ def record(grasps, seed, out, workers, backend, address, resume, markers, quiet)
         TextColumn("{task.fields[rate]}"),
         TimeRemainingColumn(),
     )
-    session = prepare_session(cfg, resume)  # errors before the progress bar appears
     pool = make_backend(backend, cfg.n_workers if backend == "local" else workers, address)
+    session = prepare_session(cfg, resume)  # errors before the progress bar appears
     hist = [0, 0, 0]
     with Progress(*columns, disable=quiet, transient=False) as bar:
         task = bar.add_task("record", total=cfg.grasps, rate="")

@@ -293,6 +293,12 @@ class RayBackend(Backend):
                         if isinstance(cause, Exception):
                             raise cause from None
                         raise
+                    except ray.exceptions.RayError as e:  # lost workers, nodes, objects
+                        raise GrasplogError(
+                            f"Ray gave up on a task ({type(e).__name__}, after "
+                            f"{RAY_TASK_RETRIES} retries); finished files are kept, "
+                            "run the command again to do the rest"
+                        ) from None
                     submit()
         except BaseException:
             for ref in running:

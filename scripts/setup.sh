@@ -19,6 +19,6 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
-.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev]" 2>&1 | grep -v '^WARNING: Location' || true
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,ray]" 2>&1 | grep -v '^WARNING: Location' || true
 .venv/bin/python -c "import grasplog.cli, mujoco, mcap, rerun" # fail loudly if the install did not work
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
