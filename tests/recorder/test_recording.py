@@ -226,3 +226,29 @@ def test_workers_do_not_outlive_a_killed_recording(tmp_path):
             and "zombie" not in Path(f"/proc/{p}/status").read_text().lower()
         ]
     assert not alive, f"workers still running after the recorder was killed: {alive}"
+
+
+V2_SESSION = Path(__file__).resolve().parents[1] / "data" / "scene_v2"
+
+
+def test_a_version_2_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
+    """``record --resume`` of a scene-version-2 session (the file was recorded by the
+    recorder of version 2) simulates version 2 exactly: bin settling and grasp alike."""
+    copy = tmp_path / "v2"
+    shutil.copytree(V2_SESSION, copy)
+    (copy / "bin_pool.npz").unlink()  # settled again, as a resume on another machine does
+    (copy / "grasps" / "grasp_000000.mcap").unlink()
+    session = load_session(copy)
+    assert session["scene_version"] == 2
+    res = run_cli("record", "--out", str(copy), "--resume", "--quiet", "--workers", "1")
+    assert res.returncode == 0, res.stderr
+    old = read_grasp(V2_SESSION / "grasps" / "grasp_000000.mcap")
+    new = read_grasp(copy / "grasps" / "grasp_000000.mcap")
+    assert new.metadata["scene_version"] == "2"
+    assert new.metadata["scene"] == old.metadata["scene"]
+    for field in ("encoder_t", "encoder_position", "encoder_effort", "final_marker_poses"):
+        np.testing.assert_array_equal(getattr(new, field), getattr(old, field), err_msg=field)
+    assert new.n_markers == old.n_markers
+    for a, b in zip(new.held, old.held, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_array_equal(new.palm_pose, old.palm_pose)
