@@ -267,7 +267,10 @@ def record_session(
     done = already
     backend = backend or LocalBackend(cfg.n_workers)
     job = WorkerJob(_record_one, _init_worker, (str(out.resolve()), session, pool))
-    for _grasp_id, n_held, _ in backend.run(job, todo, in_flight=2 * backend.workers):
+    # a task per grasp keeps a kill's loss small; on a big cluster several grasps per
+    # task keep the driver's task rate (about a thousand a second) from limiting it
+    chunk = max(1, backend.workers // 128)
+    for _grasp_id, n_held, _ in backend.run(job, todo, chunk=chunk):
         done += 1
         summary["recorded"] += 1
         if progress:
