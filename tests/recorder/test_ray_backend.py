@@ -120,3 +120,46 @@ def test_backend_options_are_checked_in_one_line(tmp_path):
     assert res.returncode != 0 and not out.exists()
     assert res.stderr.strip().count("\n") == 0, res.stderr
     assert "add --backend ray" in res.stderr
+
+
+def test_vision_on_ray_gives_the_local_rows(tiny_session, ray_backend):
+    from analytics.vision_eval import run_session
+
+    local = run_session(tiny_session, workers=1)
+    remote = run_session(tiny_session, backend=ray_backend)
+    assert remote.table().equals(local.table()) and len(remote.rows) == 6
+
+
+def test_task_trials_on_ray_are_the_in_process_trials(tmp_path, ray_backend):
+    from recorder.trials import TrialSpec, record_trials
+    from replay.trials import read_trials
+
+    rng = np.random.default_rng(0)
+    specs = [
+        TrialSpec(i, "drop", "perturbed", (0.0, 0.0, 1.0), tuple(rng.normal(0, 0.01, 3)), i)
+        for i in range(3)
+    ]
+    here = record_trials(tmp_path / "here", specs, workers=1)
+    there = record_trials(tmp_path / "there", specs, backend=ray_backend)
+    assert len(here) == 3 and here == there
+    for a, b in zip(read_trials(tmp_path / "here"), read_trials(tmp_path / "there"), strict=True):
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+
+
+def test_model_fits_on_ray_are_the_local_fits(ray_backend):
+    from replay.models import AbortPointModels
+
+    rng = np.random.default_rng(1)
+    success = rng.random(120) < 0.4
+    signature = (
+        rng.normal(size=(120, 20, 5))
+        + success[:, None, None] * np.linspace(0, 1, 20)[None, :, None]
+    )
+    folds = np.arange(120) % 3
+    kw = dict(n_samples=20, classifier="logistic", variance=0.95, features="state")
+    local = AbortPointModels(**kw).fit(signature, success, [2], folds=folds, workers=1)
+    remote = AbortPointModels(**kw).fit(signature, success, [2], folds=folds, backend=ray_backend)
+    np.testing.assert_array_equal(
+        remote.predict_out_of_fold(signature, 2, folds),
+        local.predict_out_of_fold(signature, 2, folds),
+    )
