@@ -50,7 +50,7 @@ def main() -> None:
     params = SceneParams()
     pool = settle_bin_pool(params, args.seed)
     t0 = time.perf_counter()
-    ray.init(num_cpus=args.workers, include_dashboard=False, logging_level="ERROR")
+    ray.init(address="local", num_cpus=args.workers, include_dashboard=False, logging_level="ERROR")
     ray_start = time.perf_counter() - t0
     backends = {"pool": LocalBackend(args.workers), "ray": RayBackend(workers=args.workers)}
     times = {"pool": 0.0, "ray": 0.0}

@@ -251,8 +251,8 @@ class RayBackend(Backend):
             kwargs: dict = {"include_dashboard": False, "logging_level": "ERROR"}
             if address:
                 kwargs["address"] = address
-            else:
-                kwargs["num_cpus"] = workers or os.cpu_count() or 1
+            else:  # a new instance, never one that happens to run here already
+                kwargs.update(address="local", num_cpus=workers or os.cpu_count() or 1)
             try:
                 ray.init(**kwargs)
             except (ConnectionError, RuntimeError, ValueError) as e:

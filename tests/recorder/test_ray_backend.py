@@ -27,7 +27,7 @@ TASK_TITLE = "ray::_ray_task"  # the process title of a Ray worker running a poo
 @pytest.fixture(scope="module")
 def ray_backend():
     """One local Ray instance with 2 CPUs for the whole module."""
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="ERROR")
     try:
         yield RayBackend(workers=2)
     finally:
@@ -163,3 +163,16 @@ def test_model_fits_on_ray_are_the_local_fits(ray_backend):
         remote.predict_out_of_fold(signature, 2, folds),
         local.predict_out_of_fold(signature, 2, folds),
     )
+
+
+def test_record_command_on_ray_then_resume_locally(tmp_path):
+    out = tmp_path / "cli"
+    res = run_cli(
+        "record", "--grasps", "2", "--seed", "3", "--backend", "ray", "--workers", "2",
+        "--out", str(out), "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "2 grasps recorded" in res.stdout
+    res = run_cli("record", "--grasps", "3", "--out", str(out), "--resume", "--quiet")
+    assert res.returncode == 0 and "1 grasps recorded, 2 already there" in res.stdout, res.stdout
+    assert pending_grasps(out, 3) == [] and not read_session(out).damaged
