@@ -52,3 +52,22 @@ def wait_for_grasp_files(out, n: int, proc: subprocess.Popen, timeout: float = 3
         if len(list((out / "grasps").glob("*.mcap"))) >= n:
             return
         time.sleep(0.2)
+
+
+# -- tasks for the worker-pool tests (importable by spawned workers) ------------------------
+_pool_state: dict = {"setups": 0}
+
+
+def pool_setup(tag: str) -> None:
+    """A job's per-worker setup: counts how often this process was set up."""
+    _pool_state["setups"] += 1
+    _pool_state["tag"] = tag
+
+
+def pool_task(item: int) -> tuple[int, int, int, str]:
+    """``(item squared, worker pid, setups of this worker, tag)``; fails on item 13."""
+    import os
+
+    if item == 13:
+        raise ValueError("item 13 is unlucky")
+    return item * item, os.getpid(), _pool_state["setups"], _pool_state["tag"]
