@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 
 from grasplog.errors import RecordingError, SchemaVersionError, SessionError
 from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, load_session
+from replay import mcap_records
 from schemas import SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, topics
 from schemas.grasplog_pb2 import GraspOutcome
 
@@ -154,7 +154,7 @@ def stream_records(f, path: Path):
     grasplog metadata record (schema version checked) and ``(None, topic, message)`` for
     each message, up to the point of damage, where the reader's exception propagates."""
     channels: dict[int, str] = {}
-    for record in StreamReader(f, validate_crcs=True).records:
+    for record in mcap_records.records(f):  # chunks broken up fast, CRCs checked
         if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
             meta = dict(record.metadata)
             check_schema_version(path, meta)

@@ -1,0 +1,74 @@
+"""Reading a session: mcap's record walk vs the fast one, and the signature matrix (prints).
+
+1. the records of the same grasp files walked by mcap's ``StreamReader`` and by
+   :func:`replay.mcap_records.records`, file by file alternately (same CRC checks);
+2. ``read_session`` (the signature matrix) over the whole session with each walk, per
+   grasp and extrapolated to 8000 grasps (target < 15 s), and ``session_info``
+   (``grasplog info``, which checks every file) with the fast one.
+
+    .venv/bin/python bench/bench_reader.py sessions/s7
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from mcap.stream_reader import StreamReader
+
+from analytics.info import session_info
+from replay import mcap_records
+from replay.reader import grasp_files, read_session
+
+
+def _library_records(f):
+    """mcap's walk, as the reader used it before :mod:`replay.mcap_records`."""
+    return StreamReader(f, validate_crcs=True).records
+
+
+def _walk(path: Path, fast: bool) -> int:
+    with open(path, "rb") as f:
+        it = mcap_records.records(f) if fast else _library_records(f)
+        return sum(1 for _ in it)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("session", type=Path)
+    ap.add_argument("--walk", type=int, default=200, help="files in the record-walk comparison")
+    args = ap.parse_args()
+    files = grasp_files(args.session)[: args.walk]
+    spent = {False: 0.0, True: 0.0}
+    for path in files:
+        for fast in (False, True):
+            t0 = time.perf_counter()
+            _walk(path, fast)
+            spent[fast] += time.perf_counter() - t0
+    n = len(files)
+    print(
+        f"record walk, {n} files: mcap {spent[False] / n * 1e3:.2f} ms/file, "
+        f"fast {spent[True] / n * 1e3:.2f} ms/file, speed-up {spent[False] / spent[True]:.2f}x"
+    )
+    fast_walk = mcap_records.records
+    for name, walk in (("mcap walk", _library_records), ("fast walk", fast_walk)):
+        mcap_records.records = walk  # what replay.reader reads the files with
+        try:
+            t0 = time.perf_counter()
+            data = read_session(args.session)
+            seconds = time.perf_counter() - t0
+        finally:
+            mcap_records.records = fast_walk
+        k = len(data) + len(data.damaged)
+        print(
+            f"read_session, {name}: {k} grasps in {seconds:.1f} s ({seconds / k * 1e3:.2f} "
+            f"ms/grasp; 8000 grasps ~ {seconds / k * 8000:.0f} s, target < 15 s)"
+        )
+    t0 = time.perf_counter()
+    session_info(args.session)
+    seconds = time.perf_counter() - t0
+    print(f"session_info: {seconds:.1f} s ({seconds / k * 1e3:.2f} ms/grasp)")
+
+
+if __name__ == "__main__":
+    main()
