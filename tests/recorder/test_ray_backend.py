@@ -34,18 +34,26 @@ def ray_backend():
         ray.shutdown()
 
 
+def _parent(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("PPid:"):
+            return int(line.split()[1])
+    return 0
+
+
 def _task_workers() -> list[int]:
-    """Pids of Ray worker processes busy with a pool task right now."""
+    """Pids of this test's Ray workers (children of the raylet this process started) busy
+    with a pool task right now."""
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
             title = (entry / "cmdline").read_bytes().split(b"\0")[0].decode()
-        except OSError:
-            continue
-        if title == TASK_TITLE:
-            pids.append(int(entry.name))
+            if title == TASK_TITLE and _parent(_parent(int(entry.name))) == os.getpid():
+                pids.append(int(entry.name))
+        except (OSError, ValueError):
+            continue  # the process ended meanwhile
     return pids
 
 
