@@ -176,6 +176,13 @@ class GraspStates:
         )
 
 
+def inhand_state(held) -> np.ndarray:
+    """The state ``x = (x_palm, y_palm, theta)`` of one held marker (a recorded
+    ``HeldPose`` or the simulator's ``HeldMarker``): its centre in the palm plane and the
+    direction of its axis there (:mod:`grasplog.inhand`)."""
+    return np.array([held.position[0], held.position[1], held.axis_angle], dtype=float)
+
+
 def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
     """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
     from analytics.vision_eval import load_vision_labels
@@ -233,10 +240,7 @@ def grasp_states(
         notes["truly_one_but_vision_not_one"] = before - len(rows)
     if not rows:
         raise DataError("no single-marker grasps: record more grasps")
-    x = np.array(
-        [[r.held[0].position[0], r.held[0].position[1], r.held[0].axis_angle] for r in rows],
-        dtype=float,
-    )
+    x = np.array([inhand_state(r.held[0]) for r in rows], dtype=float)
     ids = [(str(r.metadata["session_id"]), int(r.grasp_id)) for r in rows]
     if vision is None:
         label = x.copy()
@@ -874,13 +878,18 @@ class GraspDecision:
     most_likely_probability: float
 
 
-def decide_grasp(models: dict, z: np.ndarray, threshold: float = 0.5) -> dict[str, GraspDecision]:
-    """Eq. 3 for one end-of-grasp reading ``z``: per task the best ``p``, its success
-    probability, abort or not; and the most likely pose with its Eq. 3 probability."""
+def decide_grasp(
+    models: dict, z: np.ndarray, threshold: float = 0.5, tasks: Sequence[str] | None = None
+) -> dict[str, GraspDecision]:
+    """Eq. 3 for one end-of-grasp reading ``z``: per task (all, or ``tasks``) the best ``p``,
+    its success probability, abort or not; and the most likely pose with its Eq. 3
+    probability."""
     grid, sensing = models["grid"], models["sensing"]
     post = sensing.posterior(np.asarray(z, dtype=float))
     out = {}
     for task, req in models["requirements"].items():
+        if tasks is not None and task not in tasks:
+            continue
         probs = success_probabilities(post, req, grid)
         d = decide(post, req, grid, threshold, probs)
         m = most_likely_decision(post, req, grid, threshold, probs)

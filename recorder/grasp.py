@@ -70,6 +70,24 @@ class LiveDecision:
     abort: bool
 
 
+@dataclass(frozen=True)
+class LiveTaskDecision:
+    """The post-grasp stage of a live attempt that held one marker (``grasplog run --task``).
+
+    Post-grasp paper, Sec. II-C: the action ``p_best`` of Eq. 3 is executed, or the task is
+    aborted when its success probability is below ``threshold``.
+    """
+
+    task: str
+    action: tuple[float, float, float]  # p_best (x_palm m, y_palm m, theta rad)
+    probability: float  # Eq. 3 success probability of p_best
+    threshold: float
+    execute: bool
+    success: bool  # outcome of the executed action (False when aborted)
+    trial_seed: int
+    duration: float  # seconds of simulated task motion (0 when aborted)
+
+
 T_ABORT_BACK = 0.4  # seconds, an abort moves the closed hand back over the bin, up...
 T_ABORT_OPEN = 0.3  # seconds, ...then opens it: the abort motion, the abort cost R
 
@@ -95,6 +113,7 @@ class GraspTrace:
     camera_pose: np.ndarray  # (7,) camera frame in world (optical: +z forward, +y down)
     approach: dict = field(default_factory=dict)  # the noise drawn for this grasp
     decisions: list[LiveDecision] = field(default_factory=list)  # live attempts only
+    task: LiveTaskDecision | None = None  # live attempts with a post-grasp task only
     aborted_at: float | None = None  # seconds, t_i of the abort (None: ran to the end)
 
     @property

@@ -158,6 +158,11 @@ def _messages(spec: TrialSpec, result) -> list:
 
 def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> bool:
     """Run one trial, write its file atomically; returns the outcome."""
+    return bool(execute_and_write(spec, directory, params, versions).success)
+
+
+def execute_and_write(spec: TrialSpec, directory: Path, params, versions: dict):
+    """Run one trial, write its file atomically; returns its ``TrialResult``."""
     from recorder.tasks import run_trial
     from recorder.writer import write_mcap_atomic
 
@@ -176,7 +181,7 @@ def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> b
         _messages(spec, result),
         library=f"grasplog {versions.get('grasplog', '')}",
     )
-    return bool(result.success)
+    return result
 
 
 # -- worker pool ----------------------------------------------------------------------------

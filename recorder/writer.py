@@ -36,7 +36,13 @@ from recorder.grasp import GraspTrace
 from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
 from schemas import SCHEMA_VERSION, topics
 from schemas.descriptors import file_descriptor_set
-from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker
+from schemas.grasplog_pb2 import (
+    AbortDecision,
+    GraspOutcome,
+    GraspPhase,
+    HeldMarker,
+    TaskDecision,
+)
 
 PARTIAL_DIR = ".partial"
 
@@ -196,6 +202,24 @@ def _messages(
             ],
         ),
     )
+    if trace.task is not None:  # live runs with a post-grasp task (grasplog run --task)
+        d = trace.task
+        yield (
+            trace.image_time,
+            topics.TASK_DECISION,
+            TaskDecision(
+                timestamp=stamp(trace.image_time),
+                grasp_id=trace.grasp_id,
+                task=d.task,
+                action=list(d.action),
+                probability=d.probability,
+                threshold=d.threshold,
+                execute=d.execute,
+                success=d.success,
+                trial_seed=d.trial_seed,
+                duration=d.duration,
+            ),
+        )
 
 
 def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
@@ -235,7 +259,8 @@ def write_grasp(
     )
     library = f"grasplog {session['versions']['grasplog']}"
     # decisions are written by live abort runs (grasplog run), not by plain recording
-    channel_topics = [t for t in topics.GRASP_TOPICS if t is not topics.ABORT or trace.decisions]
+    absent = {topics.ABORT.name: not trace.decisions, topics.TASK_DECISION.name: trace.task is None}
+    channel_topics = [t for t in topics.GRASP_TOPICS if not absent.get(t.name, False)]
     return write_mcap_atomic(
         path, channel_topics, grasp_metadata(trace, session), messages, library
     )

@@ -20,13 +20,19 @@ messages.  Bins: ``fresh`` starts every attempt from a settled bin (independent 
 the Markov assumption); ``sequential`` keeps the bin as the last attempt left it: markers
 lifted out are set aside, dropped ones stay where they fell, and the bin is refilled with
 a settled one when fewer than :data:`REFILL_BELOW` of the markers remain.
+
+With a post-grasp task (``--task``, :mod:`analytics.live_task`) a grasp that succeeds is
+followed by the second paper's decision: the action of Eq. 3 is executed (a trial file in
+``OUT/trials/<task>/``) or the task is aborted below its threshold; the loop then counts
+finished tasks, an executed task adds its motion D to the attempt and an aborted one the
+abort cost R.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -103,13 +109,11 @@ def live_policy(policy, abort_points: int | None):
     return live, desc, scene, int(n)
 
 
-def predicted_tau(policy, n: int, R: float, bootstrap: int):
-    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost ``R``
-    (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
+def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The replay's held-out ``(p (K, n), success (K,))`` for ``n`` abort points, or None."""
     import polars as pl
 
     from replay.artifacts import PROBABILITIES_FILE
-    from replay.protocol import evaluate_cutoffs
 
     path = policy.path.parent / PROBABILITIES_FILE
     if not path.exists():
@@ -119,8 +123,18 @@ def predicted_tau(policy, n: int, R: float, bootstrap: int):
         return None
     frame = frame.sort("session_id", "grasp_id", "abort_point")
     p = frame["p"].to_numpy().reshape(-1, n)
-    success = frame["success"].to_numpy().reshape(-1, n)[:, 0]
-    return evaluate_cutoffs(p, success, policy.cutoffs[n], R, bootstrap)
+    return p, frame["success"].to_numpy().reshape(-1, n)[:, 0]
+
+
+def predicted_tau(policy, n: int, R: float, bootstrap: int):
+    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost ``R``
+    (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
+    from replay.protocol import evaluate_cutoffs
+
+    got = holdout_probabilities(policy, n)
+    if got is None:
+        return None
+    return evaluate_cutoffs(*got, policy.cutoffs[n], R, bootstrap)
 
 
 @dataclass(frozen=True)
@@ -134,6 +148,7 @@ class RunConfig:
     policy: dict  # what session.json records of the policy ({"kind": "never"} or models)
     bin: str = "fresh"
     max_attempts: int | None = None  # default: 20 per success + 100
+    task: dict | None = None  # what session.json records of the post-grasp stage (--task)
 
     def __post_init__(self) -> None:
         if self.successes < 1:
@@ -157,14 +172,26 @@ class Attempt:
     aborted_at: float | None
     success: bool
     n_held: int
+    task_mode: bool = False  # the run has a post-grasp task: it counts finished tasks
+    task: dict | None = None  # the TaskDecision of a successful grasp (reader's fields)
 
     def cost(self, T: float, R: float) -> float:
-        """Seconds charged by Eq. 2: T for a success, t_i + R aborted, T + R failed."""
+        """Seconds charged by Eq. 2: T for a success, t_i + R aborted, T + R failed; a
+        post-grasp task adds its motion D when executed and R when aborted."""
         if self.success:
-            return T
+            if self.task is None:
+                return T
+            return T + (self.task["duration"] if self.task["execute"] else R)
         if self.aborted_at is not None:
             return self.aborted_at + R
         return T + R
+
+    @property
+    def finished(self) -> bool:
+        """A success of the run: the grasp, or with a task the executed task."""
+        if not self.task_mode:
+            return self.success
+        return self.task is not None and bool(self.task["success"])
 
 
 @dataclass
@@ -175,7 +202,8 @@ class RunSummary:
 
     @property
     def successes(self) -> int:
-        return sum(a.success for a in self.attempts)
+        """Finished attempts: successful grasps, or finished tasks with ``--task``."""
+        return sum(a.finished for a in self.attempts)
 
 
 def _new_run(cfg: RunConfig) -> dict:
@@ -196,6 +224,7 @@ def _new_run(cfg: RunConfig) -> dict:
             "bin": cfg.bin,
             "successes": cfg.successes,
             "abort_cost_seconds": ABORT_COST,
+            **({"task": cfg.task} if cfg.task is not None else {}),
         },
     }
 
@@ -217,6 +246,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
                 ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
                 ("--bin", live["bin"], cfg.bin),
                 ("--seed", run["seed"], cfg.seed),
+                ("--task, --task-threshold or post-grasp models", live.get("task"), cfg.task),
             )
             if was != now
         ]
@@ -235,7 +265,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
     return run
 
 
-def _recorded_attempts(out: Path) -> tuple[list[Attempt], np.ndarray | None]:
+def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], np.ndarray | None]:
     """The attempts already on disk, in order (stopping at the first gap), and the marker
     poses at the end of the last one (for a sequential bin)."""
     from replay.reader import read_grasp
@@ -253,6 +283,8 @@ def _recorded_attempts(out: Path) -> tuple[list[Attempt], np.ndarray | None]:
                 rec.aborted_at,
                 rec.success,
                 rec.n_markers or 0,
+                task_mode,
+                rec.task,
             )
         )
     return attempts, None if rec is None else rec.final_marker_poses
@@ -274,8 +306,13 @@ def run_live(
     resume: bool = False,
     progress: Callable[[RunSummary], None] | None = None,
     run: dict | None = None,
+    stage=None,
 ) -> RunSummary:
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
+
+    ``stage``: an :class:`analytics.live_task.TaskStage` (``cfg.task`` describes it); then
+    every successful grasp is followed by its task and ``cfg.successes`` counts finished
+    tasks.
 
     Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
     (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
@@ -287,7 +324,10 @@ def run_live(
     out = Path(cfg.out)
     clear_partials(out)
     summary = RunSummary()
-    done, final_markers = _recorded_attempts(out) if resume else ([], None)
+    task_mode = stage is not None
+    if task_mode != (cfg.task is not None):
+        raise ValueError("run_live: pass the task stage that cfg.task describes")
+    done, final_markers = _recorded_attempts(out, task_mode) if resume else ([], None)
     summary.attempts = done
     summary.resumed = len(done)
     pool = bin_pool_for(out, run)
@@ -316,9 +356,16 @@ def run_live(
                 "cut-offs, or --resume with a higher --max-attempts"
             )
         trace = sim.run(a, decide=decide, checkpoints=checkpoints, keep_bin=keep)
+        if task_mode and trace.success:
+            # the trial file is written first: an attempt is done once its grasp file exists
+            trials = out / "trials" / stage.task
+            trace.task = stage.act(trace, a, cfg.seed, trials, run["session_id"], run["versions"])
         write_grasp(grasp_path(out, a), trace, run, calibration, K)
+        task = None if trace.task is None else asdict(trace.task)  # the reader's fields
         summary.attempts.append(
-            Attempt(a, trace.duration, trace.aborted_at, trace.success, trace.n_held)
+            Attempt(
+                a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, task
+            )
         )
         if keep:
             # go on from the poses the file recorded (at rest), so that a resumed run
@@ -338,9 +385,10 @@ def run_live(
 def measured_tau(
     attempts: list[Attempt], T: float, R: float, bootstrap: int = 1000, seed: int = 0
 ) -> tuple[float, tuple[float, float]]:
-    """Total time / successes in units of T, with a bootstrap 95% CI over attempts."""
+    """Total time / successes (finished tasks with ``--task``) in units of T, with a
+    bootstrap 95% CI over attempts."""
     cost = np.array([a.cost(T, R) for a in attempts]) / T
-    wins = np.array([a.success for a in attempts], dtype=float)
+    wins = np.array([a.finished for a in attempts], dtype=float)
     tau = float(cost.sum() / wins.sum()) if wins.sum() else float("inf")
     if not bootstrap or not len(attempts):
         return tau, (float("nan"), float("nan"))
@@ -359,7 +407,14 @@ def describe(summary: RunSummary, T: float, R: float) -> str:
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
     tau, _ = measured_tau(summary.attempts, T, R, bootstrap=0)
     shown = f"{tau:.3f}" if np.isfinite(tau) else "-"
-    return f"{n} attempts, {aborted} aborted, tau/T {shown}"
+    tasks = [a.task for a in summary.attempts if a.task is not None]
+    if not any(a.task_mode for a in summary.attempts):
+        return f"{n} attempts, {aborted} aborted, tau/T {shown}"
+    executed = sum(t["execute"] for t in tasks)
+    return (
+        f"{n} attempts, {aborted} aborted, {executed} tasks executed, "
+        f"{len(tasks) - executed} aborted, tau/T {shown}"
+    )
 
 
 __all__ = [
@@ -370,6 +425,7 @@ __all__ = [
     "RunConfig",
     "RunSummary",
     "describe",
+    "holdout_probabilities",
     "live_policy",
     "measured_tau",
     "predicted_tau",

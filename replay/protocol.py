@@ -239,6 +239,24 @@ class Evaluation:
         return asdict(self)
 
 
+def tau_bootstrap(
+    p: np.ndarray,
+    success: np.ndarray,
+    cutoffs: np.ndarray,
+    abort_cost: float,
+    bootstrap: int = 1000,
+    seed: int = 0,
+) -> np.ndarray:
+    """``bootstrap`` values of Eq. (2) for fixed cut-offs, each on grasps resampled with
+    replacement (the resamples behind :func:`evaluate_cutoffs`'s CI)."""
+    K, n = p.shape
+    first = abort_indices(p, cutoffs)
+    rng = np.random.default_rng([seed, 0xB0])
+    idx = rng.integers(0, K, size=(bootstrap, K))
+    boot_reach = _reach_from_aborts(first[idx], success[idx], n)
+    return np.asarray(expected_time(_transition_from_reach(boot_reach), 1.0 / n, abort_cost))
+
+
 def evaluate_cutoffs(
     p: np.ndarray,
     success: np.ndarray,
@@ -255,10 +273,7 @@ def evaluate_cutoffs(
     tau = float(expected_time(P, 1.0 / n, abort_cost))
     lo = hi = float("nan")
     if bootstrap and K:
-        rng = np.random.default_rng([seed, 0xB0])
-        idx = rng.integers(0, K, size=(bootstrap, K))
-        boot_reach = _reach_from_aborts(first[idx], success[idx], n)
-        boot = expected_time(_transition_from_reach(boot_reach), 1.0 / n, abort_cost)
+        boot = tau_bootstrap(p, success, cutoffs, abort_cost, bootstrap, seed)
         # no interpolation: resamples without a success give tau = inf, and inf stays inf
         lo = float(np.quantile(boot, 0.025, method="lower"))
         hi = float(np.quantile(boot, 0.975, method="higher"))

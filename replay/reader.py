@@ -69,6 +69,9 @@ class GraspRecord:
     aborted_at: float | None = None  # seconds: a live attempt aborted at this t_i < T
     #: (n_markers, 7) world poses (x y z qw qx qy qz) in the last ``/bin/markers`` message
     final_marker_poses: np.ndarray | None = None
+    #: live attempts with a post-grasp task (``grasplog run --task``): the ``TaskDecision``
+    #: fields (task, action, probability, threshold, execute, success, trial_seed, duration)
+    task: dict | None = None
 
     @property
     def success(self) -> bool:
@@ -193,6 +196,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     image_time = None
     problem = ""
     decisions = []
+    task = None
     decode = {
         t.name: t.message_type
         for t in (
@@ -201,6 +205,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
             topics.CAMERA_INFO,
             topics.STATIC_TRANSFORMS,
             topics.ABORT,
+            topics.TASK_DECISION,
         )
     }
     if images:
@@ -240,6 +245,17 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                             msg.abort,
                         )
                     )
+                elif topic == topics.TASK_DECISION.name:
+                    task = {
+                        "task": msg.task,
+                        "action": tuple(msg.action),
+                        "probability": msg.probability,
+                        "threshold": msg.threshold,
+                        "execute": msg.execute,
+                        "success": msg.success,
+                        "trial_seed": int(msg.trial_seed),
+                        "duration": msg.duration,
+                    }
                 elif topic == topics.PALM_IMAGE.name:
                     image = bytes(msg.data)
                     image_time = t
@@ -331,6 +347,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
         decisions=decisions,
         aborted_at=aborted_at,
         final_marker_poses=final_markers,
+        task=task,
     )
 
 

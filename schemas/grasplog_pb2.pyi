@@ -97,6 +97,30 @@ class AbortDecision(_message.Message):
     abort: bool
     def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., grasp_id: _Optional[int] = ..., abort_point: _Optional[int] = ..., n_abort_points: _Optional[int] = ..., probability: _Optional[float] = ..., cutoff: _Optional[float] = ..., abort: _Optional[bool] = ...) -> None: ...
 
+class TaskDecision(_message.Message):
+    __slots__ = ("timestamp", "grasp_id", "task", "action", "probability", "threshold", "execute", "success", "trial_seed", "duration")
+    TIMESTAMP_FIELD_NUMBER: _ClassVar[int]
+    GRASP_ID_FIELD_NUMBER: _ClassVar[int]
+    TASK_FIELD_NUMBER: _ClassVar[int]
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    PROBABILITY_FIELD_NUMBER: _ClassVar[int]
+    THRESHOLD_FIELD_NUMBER: _ClassVar[int]
+    EXECUTE_FIELD_NUMBER: _ClassVar[int]
+    SUCCESS_FIELD_NUMBER: _ClassVar[int]
+    TRIAL_SEED_FIELD_NUMBER: _ClassVar[int]
+    DURATION_FIELD_NUMBER: _ClassVar[int]
+    timestamp: _timestamp_pb2.Timestamp
+    grasp_id: int
+    task: str
+    action: _containers.RepeatedScalarFieldContainer[float]
+    probability: float
+    threshold: float
+    execute: bool
+    success: bool
+    trial_seed: int
+    duration: float
+    def __init__(self, timestamp: _Optional[_Union[datetime.datetime, _timestamp_pb2.Timestamp, _Mapping]] = ..., grasp_id: _Optional[int] = ..., task: _Optional[str] = ..., action: _Optional[_Iterable[float]] = ..., probability: _Optional[float] = ..., threshold: _Optional[float] = ..., execute: _Optional[bool] = ..., success: _Optional[bool] = ..., trial_seed: _Optional[int] = ..., duration: _Optional[float] = ...) -> None: ...
+
 class TaskTrial(_message.Message):
     __slots__ = ("timestamp", "trial_id", "task", "kind", "state", "action", "error", "seed", "success", "source_session", "source_grasp", "predicted", "belief_probability", "release_pose", "final_pose", "judged", "warnings")
     class JudgedEntry(_message.Message):

@@ -16,7 +16,7 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from google.protobuf.message import Message
 
-from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, TaskTrial
+from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, TaskDecision, TaskTrial
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,11 @@ OUTCOME = Topic(
     "ground truth after the lift: markers held and their poses in the palm frame",
 )
 ABORT = Topic("/grasp/abort", AbortDecision, "rule (1) decisions at abort points")
+TASK_DECISION = Topic(
+    "/task/decision",
+    TaskDecision,
+    "live post-grasp stage: the Eq. 3 action, its probability, execute or abort, the outcome",
+)
 
 TASK_MARKER = Topic(
     "/task/marker",
@@ -96,7 +101,10 @@ GRASP_TOPICS: tuple[Topic, ...] = (
     PHASE,
     OUTCOME,
     ABORT,
+    TASK_DECISION,
 )
+#: channels of a grasp file that only live runs (``grasplog run``) write
+LIVE_TOPICS: tuple[Topic, ...] = (ABORT, TASK_DECISION)
 #: channels of a post-grasp task-trial file (``trial_*.mcap``)
 TRIAL_TOPICS: tuple[Topic, ...] = (TASK_MARKER, TASK_TRIAL)
 ALL_TOPICS: tuple[Topic, ...] = GRASP_TOPICS + TRIAL_TOPICS

@@ -23,6 +23,74 @@ def _load(policy_arg: str, abort_points: int | None):
     return (*live_policy(policy, abort_points), policy)
 
 
+def _stage(task: str, threshold: float, directory: Path | None, policy):
+    """The post-grasp stage of ``--task`` (its models from ``directory`` or beside the policy)."""
+    from analytics.live_task import check_sensors, load_task_stage
+    from recorder.scene import SIGNATURE_JOINTS
+
+    if directory is None:
+        if policy is None:
+            raise DataError("--task with --policy never needs --postgrasp DIR (post-grasp models)")
+        directory = policy.path.parent.parent / "postgrasp"
+    stage = load_task_stage(directory, task, threshold)
+    check_sensors(stage, len(SIGNATURE_JOINTS))
+    return stage
+
+
+def _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, seed) -> None:
+    """The closing lines of a run with a post-grasp task: measured against predicted."""
+    import numpy as np
+
+    from analytics.live_task import predicted_task_tau
+    from analytics.stats import wilson_interval
+    from replay.live import ABORT_COST, holdout_probabilities, measured_tau
+    from replay.protocol import tau_bootstrap
+
+    attempts = summary.attempts
+    tasks = [a.task for a in attempts if a.task is not None]
+    executed = [t for t in tasks if t["execute"]]
+    aborted = sum(a.aborted_at is not None for a in attempts)
+    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
+    click.echo(
+        f"{out}: {summary.successes} finished {stage.task} tasks in {len(attempts)} attempts "
+        f"({aborted} grasps aborted, {len(tasks)} succeeded; {len(executed)} tasks executed, "
+        f"{len(tasks) - len(executed)} aborted below P = {stage.threshold:g}), policy: {name}"
+        + (f", {summary.resumed} attempts resumed" if summary.resumed else "")
+    )
+    tau, (lo, hi) = measured_tau(attempts, T, ABORT_COST, bootstrap, seed)
+    click.echo(
+        f"measured   tau/T = {tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / finished tasks)"
+    )
+    if executed:
+        won = sum(t["success"] for t in executed)
+        wlo, whi = wilson_interval(won, len(executed))
+        claimed = float(np.mean([t["probability"] for t in tasks if t["execute"]]))
+        click.echo(
+            f"executed   {won}/{len(executed)} succeeded = {won / len(executed):.3f} "
+            f"[95% CI {wlo:.3f}, {whi:.3f}]; predicted {claimed:.3f} (mean Eq. 3 probability "
+            "of the executed actions)"
+        )
+    got = holdout_probabilities(policy, n) if policy is not None else None
+    if got is None:
+        click.echo("predicted  - (pass a replay run as --policy, with --abort-points 1 for never)")
+        return
+    from replay.protocol import evaluate_cutoffs
+
+    cutoffs = policy.cutoffs[n]
+    tau_g = evaluate_cutoffs(*got, cutoffs, R, bootstrap=0).tau
+    boot = tau_bootstrap(*got, cutoffs, R, bootstrap, seed) if bootstrap else np.zeros(0)
+    pred = predicted_task_tau(stage, tau_g, boot, T, R, seed)
+    if pred is None:
+        click.echo(f"predicted  - ({stage.directory} has no postgrasp.json validation results)")
+        return
+    plo, phi = pred.tau_ci
+    click.echo(
+        f"predicted  tau/T = {pred.tau:.3f} [95% CI {plo:.3f}, {phi:.3f}] (grasps: "
+        f"Proposition 1, held-out tau_g = {tau_g:.3f}; task: executed a = {pred.accept:.3f}, "
+        f"success s = {pred.success:.3f} on {pred.n_validation} validation grasps)"
+    )
+
+
 @click.command("run")
 @click.option(
     "--policy",
@@ -48,18 +116,44 @@ def _load(policy_arg: str, abort_points: int | None):
     help="fresh: every attempt from a settled bin; sequential: the bin as the last attempt "
     "left it (refilled when low).",
 )
+@click.option(
+    "--task",
+    type=click.Choice(["place", "drop", "insert"]),
+    default=None,
+    help="After each successful grasp, choose the action by Eq. 3 of the post-grasp "
+    "models and execute it; --successes then counts finished tasks.",
+)
+@click.option(
+    "--task-threshold",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="Abort the task when its best action's success probability is below this "
+    "(0: never abort the task).",
+)
+@click.option(
+    "--postgrasp",
+    "postgrasp_dir",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A 'grasplog postgrasp run' directory [default: derived/postgrasp beside the "
+    "policy's replay run].",
+)
 @click.option("--max-attempts", type=int, default=None, help="Give up after this many.")
 @click.option("--resume", is_flag=True, help="Continue an interrupted run in --out.")
 @click.option("--bootstrap", type=int, default=1000, show_default=True, help="CI resamples.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def command(
-    policy_arg, abort_points, successes, seed, out, bin_mode, max_attempts, resume, bootstrap, quiet
-) -> None:
+    policy_arg, abort_points, successes, seed, out, bin_mode, task, task_threshold,
+    postgrasp_dir, max_attempts, resume, bootstrap, quiet,
+) -> None:  # fmt: skip
     """Abort and retry live in the simulator until --successes grasps succeed.
 
     At each abort point the policy's model gives p_i from the signature so far and the
     attempt is aborted when p_i < pi_i; prints the measured expected time to success next
-    to Proposition 1's prediction from the replay's held-out grasps.
+    to Proposition 1's prediction from the replay's held-out grasps. With --task, every
+    successful grasp is followed by the post-grasp decision (execute the Eq. 3 action or
+    abort the task) and the loop counts finished tasks.
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -76,6 +170,7 @@ def command(
 
     check_bootstrap(bootstrap)
     live, desc, scene, n, policy = _load(policy_arg, abort_points)
+    stage = _stage(task, task_threshold, postgrasp_dir, policy) if task else None
     cfg = RunConfig(
         out=out,
         successes=successes,
@@ -84,11 +179,12 @@ def command(
         policy=desc,
         bin=bin_mode,
         max_attempts=max_attempts,
+        task=stage.describe() if stage is not None else None,
     )
     run = prepare_run(cfg, resume)
     T = scene.grasp_duration
     columns = (
-        TextColumn("[bold]successes[/]"),
+        TextColumn("[bold]finished tasks[/]" if stage else "[bold]successes[/]"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("{task.fields[line]}"),
@@ -100,8 +196,11 @@ def command(
         def progress(summary) -> None:
             bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
 
-        summary = run_live(cfg, live, resume=resume, progress=progress, run=run)
+        summary = run_live(cfg, live, resume=resume, progress=progress, run=run, stage=stage)
     R = ABORT_COST / T
+    if stage is not None:
+        _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, seed)
+        return
     tau, (lo, hi) = measured_tau(summary.attempts, T, ABORT_COST, bootstrap, seed)
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
     name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"

@@ -76,7 +76,7 @@ def test_rerun_mcap_check_accepts_recorded_files(tiny_session):
         out = rerun_mcap_check(path)
         assert out.returncode == 0, out.stdout + out.stderr
         for topic in topics.GRASP_TOPICS:
-            if topic is not topics.ABORT:
+            if topic not in topics.LIVE_TOPICS:
                 assert topic.name in out.stdout
         assert "error" not in out.stdout.lower()
 

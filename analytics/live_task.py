@@ -1,0 +1,237 @@
+"""The post-grasp stage of a live attempt (``grasplog run --task``) and its expected time.
+
+Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
+Post-Grasp Manipulation", Sec. II-C: after a grasp that passed every abort point of
+rule (1) and holds one marker, the belief P(x|z) over the marker's in-hand state from the
+end-of-grasp encoders z (Eq. 2) gives every state-parameterised action a_p a success
+probability (Eq. 3). The best action is executed on the marker's true state (a MuJoCo
+task trial, :func:`recorder.tasks.run_trial`, recorded as a trial file), or the task is
+aborted when even its probability is below the threshold, and the robot retries.
+
+Time to a finished task
+-----------------------
+With independent attempts (fresh bins), every successful grasp starts one task *cycle*:
+the grasps up to it take Proposition 1's expected time ``tau_g`` (first paper, Eq. 2),
+then the task is executed with probability ``a`` (its motion takes ``D``) or aborted
+(the hand puts the marker back: the abort motion, ``R``). An executed task succeeds with
+probability ``s``. Cycles are independent and a cycle finishes the task with probability
+``a s``, so the expected time to a finished task is (renewal argument)::
+
+    tau_task = (tau_g + a D + (1 - a) R) / (a s)        (all in units of T)
+
+The transport between bin and task station is not simulated and charged nothing, in the
+prediction and in the measurement alike. :func:`predicted_task_tau` takes ``a`` and ``s``
+from the post-grasp run's validation grasps (held out from its fits) at the same
+threshold, and ``tau_g`` from the replay's held-out grasps.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from grasplog.errors import DataError
+
+TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
+
+
+def task_duration(task: str, params) -> float:
+    """Seconds of simulated motion of an executed task (:func:`recorder.tasks.run_trial`)."""
+    D = float(getattr(params, f"{task}_duration"))
+    return D + float(params.push_duration) if task == "insert" else D
+
+
+@dataclass
+class TaskStage:
+    """The post-grasp models of one task, with the threshold below which it is aborted."""
+
+    task: str
+    threshold: float
+    models: dict  # analytics.postgrasp_eval.load_models(...)
+    directory: Path  # the post-grasp run (models.pkl, postgrasp.json)
+    sha256: str  # of models.pkl
+    params: object  # recorder.tasks.TaskParams
+
+    def describe(self) -> dict:
+        """What session.json records of the stage (``--resume`` must match it)."""
+        return {
+            "task": self.task,
+            "threshold": self.threshold,
+            "postgrasp": str(self.directory),
+            "models_sha256": self.sha256,
+        }
+
+    def decide(self, z: np.ndarray):
+        """Eq. 3 for the end-of-grasp encoders ``z``: a ``GraspDecision`` of this task."""
+        from analytics.postgrasp_eval import decide_grasp
+
+        return decide_grasp(self.models, z, self.threshold, tasks=(self.task,))[self.task]
+
+    def act(self, trace, attempt: int, seed: int, trials_dir: Path, session_id: str, versions):
+        """Decide for the attempt ``trace`` (one marker held) and execute the action.
+
+        The trial acts on the marker's true in-hand state and is written to
+        ``trials_dir/trial_<attempt>.mcap``. Returns a
+        :class:`recorder.grasp.LiveTaskDecision`.
+        """
+        from analytics.postgrasp_eval import inhand_state
+        from recorder.grasp import LiveTaskDecision
+        from recorder.trials import TrialSpec, execute_and_write
+
+        d = self.decide(trace.position[-1])
+        action = tuple(float(v) for v in d.p_best)
+        trial_seed = int(
+            np.random.default_rng([seed, TASK_SEED_TAG, attempt]).integers(0, 2**31 - 1)
+        )
+        if d.abort:
+            return LiveTaskDecision(
+                self.task, action, d.probability, self.threshold, False, False, trial_seed, 0.0
+            )
+        spec = TrialSpec(
+            trial_id=attempt,
+            task=self.task,
+            kind="belief",
+            state=tuple(float(v) for v in inhand_state(trace.held[0])),
+            action=action,
+            seed=trial_seed,
+            source_session=session_id,
+            source_grasp=attempt,
+            predicted=d.probability,
+            belief_probability=d.probability,
+        )
+        result = execute_and_write(spec, trials_dir, self.params, versions)
+        duration = float(result.trajectory[-1, 0]) if len(result.trajectory) else 0.0
+        return LiveTaskDecision(
+            self.task,
+            action,
+            d.probability,
+            self.threshold,
+            True,
+            bool(result.success),
+            trial_seed,
+            duration,
+        )
+
+
+def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
+    """The models of a ``grasplog postgrasp run`` directory for ``task``; clear errors."""
+    import hashlib
+
+    from analytics.postgrasp_eval import MODELS_FILE, load_models
+    from recorder.tasks import TASKS, TaskParams
+
+    if task not in TASKS:
+        raise DataError(f"--task must be one of {', '.join(TASKS)} (got {task!r})")
+    if not 0.0 <= threshold <= 1.0:
+        raise DataError(f"--task-threshold must be a probability in [0, 1] (got {threshold})")
+    directory = Path(directory)
+    models = load_models(directory)
+    if task not in models["requirements"]:
+        raise DataError(
+            f"{directory} has post-grasp models for {', '.join(models['requirements'])}, not "
+            f"for {task}; run 'grasplog postgrasp run SESSION --tasks {task}'"
+        )
+    sha = hashlib.sha256((directory / MODELS_FILE).read_bytes()).hexdigest()
+    return TaskStage(task, float(threshold), models, directory, sha, TaskParams())
+
+
+def check_sensors(stage: TaskStage, n_channels: int) -> None:
+    """Refuse models whose sensing model reads another number of encoders."""
+    m = stage.models["sensing"].n_sensors
+    if m != n_channels:
+        raise DataError(
+            f"{stage.directory}: its sensing model reads {m} sensors, the hand has "
+            f"{n_channels} encoders"
+        )
+
+
+def expected_task_time(tau_g, accept, success, D: float, R: float):
+    """``tau_task = (tau_g + a D + (1 - a) R) / (a s)`` (module notes); units of T.
+
+    Vectorised; ``inf`` where ``a s = 0``.
+    """
+    tau_g, a, s = (np.asarray(v, dtype=float) for v in (tau_g, accept, success))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = (tau_g + a * D + (1.0 - a) * R) / (a * s)
+    out = np.where(a * s > 0, out, np.inf)
+    return float(out) if out.ndim == 0 else out
+
+
+@dataclass(frozen=True)
+class TaskPrediction:
+    """Predicted time to a finished task and the parts it is made of (units of T)."""
+
+    tau: float
+    tau_ci: tuple[float, float]
+    accept: float  # a: share of successful grasps whose task is executed
+    success: float  # s: success rate of executed tasks
+    n_validation: int
+
+
+def validation_outcomes(stage: TaskStage) -> tuple[np.ndarray, np.ndarray] | None:
+    """The belief rule's predicted probabilities and outcomes on the post-grasp run's
+    validation grasps (``postgrasp.json``), or None when it is missing."""
+    from analytics.postgrasp_eval import RESULT_FILE
+
+    path = stage.directory / RESULT_FILE
+    if not path.is_file():
+        return None
+    try:
+        belief = json.loads(path.read_text())["tasks"][stage.task]["belief"]
+        predicted = np.array(belief["predicted"], dtype=float)
+        outcomes = np.array(belief["outcomes"], dtype=bool)
+    except (KeyError, TypeError, ValueError) as e:
+        raise DataError(f"{path}: not a post-grasp result with the task {stage.task}") from e
+    return predicted, outcomes
+
+
+def predicted_task_tau(
+    stage: TaskStage,
+    tau_g: float,
+    tau_g_boot: np.ndarray,
+    T: float,
+    R: float,
+    seed: int = 0,
+) -> TaskPrediction | None:
+    """:func:`expected_task_time` with ``a`` and ``s`` from the validation grasps at the
+    stage's threshold and ``tau_g`` from the replay's held-out grasps; a 95% CI from
+    resampling both sets of grasps (``tau_g_boot``: the replay's bootstrap of ``tau_g``)."""
+    got = validation_outcomes(stage)
+    if got is None or not len(got[0]):
+        return None
+    predicted, outcomes = got
+    keep = predicted >= stage.threshold
+    D = task_duration(stage.task, stage.params) / T
+
+    def parts(k, o):
+        a = k.mean(axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (o & k).sum(axis=-1) / k.sum(axis=-1)
+        return a, np.nan_to_num(s)
+
+    a, s = parts(keep, outcomes)
+    tau = expected_task_time(tau_g, a, s, D, R)
+    lo = hi = float("nan")
+    B = len(tau_g_boot)
+    if B:
+        rng = np.random.default_rng([seed, 0xB8])
+        idx = rng.integers(0, len(keep), size=(B, len(keep)))
+        boot = expected_task_time(tau_g_boot, *parts(keep[idx], outcomes[idx]), D, R)
+        lo = float(np.quantile(boot, 0.025, method="lower"))
+        hi = float(np.quantile(boot, 0.975, method="higher"))
+    return TaskPrediction(float(tau), (lo, hi), float(a), float(s), len(keep))
+
+
+__all__ = [
+    "TaskPrediction",
+    "TaskStage",
+    "check_sensors",
+    "expected_task_time",
+    "load_task_stage",
+    "predicted_task_tau",
+    "task_duration",
+    "validation_outcomes",
+]

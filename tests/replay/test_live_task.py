@@ -1,0 +1,191 @@
+"""Live abort and retry with a post-grasp task: decide by Eq. 3, execute or abort, count."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import QUICK_SCENE, rerun_mcap_check, run_cli
+
+from analytics.live_task import (
+    expected_task_time,
+    load_task_stage,
+    predicted_task_tau,
+    task_duration,
+)
+from analytics.postgrasp_eval import (
+    EvalConfig,
+    GraspStates,
+    decide_grasp,
+    evaluate_states,
+    inhand_state,
+    save_evaluation,
+    save_models,
+)
+from grasplog.errors import DataError
+from recorder.trials import trial_path
+from replay.live import ABORT_COST, RunConfig, _recorded_attempts, measured_tau, run_live
+from replay.reader import read_grasp
+from replay.trials import read_trials
+
+
+@pytest.fixture(scope="module")
+def drop_models(tmp_path_factory, tiny_session):
+    """Post-grasp models of the drop task fitted on synthetic states whose sensors have the
+    scale of the real encoders (the tiny session's end-of-grasp readings plus a map of x)."""
+    out = tmp_path_factory.mktemp("postgrasp")
+    z0 = np.array(
+        [
+            read_grasp(p, images=False).encoder_position[-1]
+            for p in sorted((tiny_session / "grasps").glob("*.mcap"))
+        ]
+    )
+    rng = np.random.default_rng(0)
+    n = 40
+    x = np.c_[rng.uniform(-0.02, 0.02, (n, 2)), rng.uniform(0, np.pi, n)]
+    z = (
+        z0[rng.integers(0, len(z0), n)]
+        + 0.2
+        * np.c_[x[:, 0] * 20, x[:, 1] * 20, np.cos(2 * x[:, 2]), np.sin(2 * x[:, 2]), x[:, 0] * 10]
+    )
+    states = GraspStates(x, x.copy(), z, [("synthetic", i) for i in range(n)])
+    cfg = EvalConfig(tasks=("drop",), n_sensing=30, n_trials=60, n_validation=10, seed=1,
+                     grid_shape=(8, 8, 6), bins=5)  # fmt: skip
+    ev = evaluate_states(states, cfg, out=out)
+    save_models(ev, out)
+    save_evaluation(ev, out)
+    return out
+
+
+def _cfg(out, stage, **kw):
+    base = dict(out=out, successes=99, seed=3, scene=QUICK_SCENE, policy={"kind": "test"})
+    return RunConfig(**{**base, "task": stage.describe(), **kw})
+
+
+def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_path):
+    """The executed action is Eq. 3's for the attempt file's own encoders; it acts on the
+    file's true state; the trial and the decision are recorded; time adds D."""
+    stage = load_task_stage(drop_models, "drop", 0.0)  # never abort the task
+    with pytest.raises(DataError, match="6 attempts gave"):
+        run_live(_cfg(tmp_path / "run", stage, max_attempts=6), None, stage=stage)
+    out = tmp_path / "run"
+    wins = 0
+    for a in range(6):
+        rec = read_grasp(out / "grasps" / f"grasp_{a:06d}.mcap", images=False)
+        trial = trial_path(out / "trials" / "drop", a)
+        if not rec.success:
+            assert rec.task is None and not trial.exists()
+            continue
+        wins += 1
+        d = decide_grasp(stage.models, rec.encoder_position[-1], 0.0)["drop"]
+        assert rec.task["execute"] and rec.task["probability"] == d.probability
+        np.testing.assert_array_equal(rec.task["action"], d.p_best)
+        (spec,) = [r.spec for r in read_trials(trial.parent) if r.spec.trial_id == a]
+        np.testing.assert_array_equal(spec.state, inhand_state(rec.held[0]))
+        np.testing.assert_array_equal(spec.action, d.p_best)
+        assert rec.task["duration"] == pytest.approx(task_duration("drop", stage.params), abs=0.02)
+        assert rerun_mcap_check(rec.path).returncode == 0
+    if not wins:
+        pytest.skip("no successful grasp in 6 attempts")
+
+
+def test_a_threshold_of_one_aborts_every_task(drop_models, tmp_path):
+    stage = load_task_stage(drop_models, "drop", 1.0)
+    with pytest.raises(DataError, match="5 attempts gave 0 of 99"):
+        run_live(_cfg(tmp_path / "run", stage, max_attempts=5), None, stage=stage)
+    assert not (tmp_path / "run" / "trials").exists()
+    recs = [read_grasp(tmp_path / "run" / "grasps" / f"grasp_{a:06d}.mcap") for a in range(5)]
+    tasks = [r.task for r in recs if r.success]
+    assert all(t is not None and not t["execute"] for t in tasks)
+
+
+def test_resume_restores_the_task_accounting(drop_models, tmp_path):
+    stage = load_task_stage(drop_models, "drop", 0.0)
+    with pytest.raises(DataError):
+        run_live(_cfg(tmp_path / "full", stage, max_attempts=5), None, stage=stage)
+    with pytest.raises(DataError):
+        run_live(_cfg(tmp_path / "cut", stage, max_attempts=2), None, stage=stage)
+    with pytest.raises(DataError):
+        run_live(_cfg(tmp_path / "cut", stage, max_attempts=5), None, resume=True, stage=stage)
+    T = QUICK_SCENE.grasp_duration
+    costs = []
+    for name in ("full", "cut"):
+        attempts, _ = _recorded_attempts(tmp_path / name, True)
+        assert len(attempts) == 5
+        costs.append([(a.cost(T, ABORT_COST), a.finished) for a in attempts])
+    assert costs[0] == costs[1]
+
+
+def test_resume_with_another_task_threshold_is_refused(drop_models, tmp_path):
+    stage = load_task_stage(drop_models, "drop", 0.0)
+    with pytest.raises(DataError):
+        run_live(_cfg(tmp_path / "run", stage, max_attempts=1), None, stage=stage)
+    other = load_task_stage(drop_models, "drop", 0.5)
+    with pytest.raises(Exception, match="--task, --task-threshold"):
+        run_live(_cfg(tmp_path / "run", other, max_attempts=2), None, resume=True, stage=other)
+
+
+def test_expected_task_time_matches_a_simulated_robot():
+    """The renewal formula against a simulation of attempts: grasps succeed with f, tasks
+    are executed with a and succeed with s (never aborting the grasp: tau_g = 1/f + R(1-f)/f)."""
+    f, a, s, D, R = 0.3, 0.8, 0.7, 0.4, 0.2
+    rng = np.random.default_rng(5)
+    total, finished = 0.0, 0
+    for _ in range(200_000):
+        if rng.random() >= f:
+            total += 1 + R
+            continue
+        if rng.random() >= a:
+            total += 1 + R
+            continue
+        total += 1 + D
+        finished += rng.random() < s
+    tau_g = (f + (1 - f) * (1 + R)) / f
+    assert expected_task_time(tau_g, a, s, D, R) == pytest.approx(total / finished, rel=0.01)
+    assert expected_task_time(tau_g, 0.0, s, D, R) == np.inf
+
+
+def test_measured_tau_counts_finished_tasks():
+    from replay.live import Attempt
+
+    T, R = 3.4, ABORT_COST
+    done = {"execute": True, "success": True, "duration": 0.8}
+    failed = {"execute": True, "success": False, "duration": 0.8}
+    put_back = {"execute": False, "success": False, "duration": 0.0}
+    attempts = [
+        Attempt(0, T, None, True, 1, True, failed),
+        Attempt(1, 1.0, 1.0 - R, False, 0, True),
+        Attempt(2, T, None, True, 1, True, put_back),
+        Attempt(3, T, None, True, 1, True, done),
+    ]
+    tau, _ = measured_tau(attempts, T, R, bootstrap=0)
+    assert tau == pytest.approx((T + 0.8 + 1.0 + T + R + T + 0.8) / T)
+
+
+def test_prediction_uses_the_validation_grasps_at_the_threshold(drop_models):
+    import json
+
+    stage = load_task_stage(drop_models, "drop", 0.5)
+    belief = json.loads((drop_models / "postgrasp.json").read_text())["tasks"]["drop"]["belief"]
+    p, o = np.array(belief["predicted"]), np.array(belief["outcomes"])
+    keep = p >= 0.5
+    pred = predicted_task_tau(stage, 3.0, np.full(50, 3.0), 3.4, 0.2)
+    assert pred.accept == pytest.approx(keep.mean())
+    if keep.any():
+        assert pred.success == pytest.approx(o[keep].mean())
+    assert pred.tau_ci[0] <= pred.tau <= pred.tau_ci[1] or not np.isfinite(pred.tau)
+
+
+def test_cli_task_errors_are_one_line(drop_models, tmp_path):
+    out = run_cli("run", "--policy", "never", "--task", "place", "--out", str(tmp_path / "r"))
+    assert out.returncode != 0
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--postgrasp DIR" in lines[0]
+    out = run_cli("run", "--policy", "never", "--task", "place", "--postgrasp", str(drop_models),
+                  "--out", str(tmp_path / "r"))  # fmt: skip
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode != 0 and len(lines) == 1 and "not for place" in lines[0]
+    out = run_cli("run", "--policy", "never", "--task", "drop", "--postgrasp", str(drop_models),
+                  "--task-threshold", "2", "--out", str(tmp_path / "r"))  # fmt: skip
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode != 0 and len(lines) == 1 and "[0, 1]" in lines[0]
+    assert not (tmp_path / "r").exists()
