@@ -6,14 +6,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import make_reader
 
 from analytics.stats import wilson_interval
-from grasplog.errors import RecordingError
 from recorder.scene import SceneParams, session_scene_version
 from recorder.session import GRASP_DIR, load_session, pending_grasps
 from recorder.writer import PARTIAL_DIR
-from replay.reader import grasp_files, read_grasp
+from replay.reader import grasp_files, read_usable
 
 
 @dataclass
@@ -35,19 +33,6 @@ class SessionInfo:
     run_seconds: float = 0.0  # live runs: simulated seconds of all attempts
 
 
-def _topic_table(path: Path) -> list[tuple[str, str, int]]:
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    if summary is None or summary.statistics is None:
-        return []
-    counts = summary.statistics.channel_message_counts
-    rows = []
-    for cid, ch in sorted(summary.channels.items()):
-        schema = summary.schemas.get(ch.schema_id)
-        rows.append((ch.topic, schema.name if schema else "", counts.get(cid, 0)))
-    return rows
-
-
 def session_info(session_dir: Path) -> SessionInfo:
     """Scan a session directory: every grasp file is opened and checked."""
     session_dir = Path(session_dir)
@@ -59,13 +44,9 @@ def session_info(session_dir: Path) -> SessionInfo:
     aborted = 0
     run_seconds = 0.0
     for path in grasp_files(session_dir):
-        try:
-            rec = read_grasp(path, images=False)
-        except RecordingError as e:
-            damaged.append((path.name, str(e).split(": ", 1)[-1]))
-            continue
-        if not rec.complete:
-            damaged.append((path.name, rec.problem))
+        rec, problem = read_usable(path, images=False, session_id=session.get("session_id"))
+        if rec is None:
+            damaged.append((path.name, problem))
             continue
         seconds = float(rec.encoder_t[-1]) if len(rec.encoder_t) else 0.0
         run_seconds += seconds
@@ -74,7 +55,7 @@ def session_info(session_dir: Path) -> SessionInfo:
             continue
         counts.append(rec.n_markers)
         durations.append(seconds)
-        first_ok = first_ok or path
+        first_ok = first_ok or rec
     counts = np.asarray(counts, dtype=int)
     k = len(counts)
     hist = {
@@ -98,7 +79,7 @@ def session_info(session_dir: Path) -> SessionInfo:
             session_scene_version(session)
         ),
         sim_seconds=float(np.mean(durations)) if durations else float("nan"),
-        topics=_topic_table(first_ok) if first_ok else [],
+        topics=first_ok.topic_counts if first_ok else [],
         damaged=damaged,
         missing=pending_grasps(session_dir, session["grasps"]),
         partials=len(list(partial_dir.iterdir())) if partial_dir.is_dir() else 0,

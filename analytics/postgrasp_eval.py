@@ -632,6 +632,8 @@ class PostgraspEvaluation:
     sessions: list[str] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict = field(default_factory=dict)
+    #: grasp files left out as damaged: (path, why)
+    damaged: list = field(default_factory=list)
 
 
 def split_indices(ids: Sequence, n_sensing: int, n_validation: int, seed: int):
@@ -817,6 +819,7 @@ def evaluate(
     states = grasp_states(data, config.labels, dirs)
     result = evaluate_states(states, config, progress=progress, out=out, workers=workers)
     result.sessions = [str(d) for d in dirs]
+    result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
     return result
 

@@ -26,13 +26,11 @@ import cv2
 import numpy as np
 import polars as pl
 from google.protobuf.message import DecodeError
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 from grasplog.errors import DataError, SessionError
 from recorder.scene import HAND_XML, SCENE_XML
 from recorder.session import grasp_id_of, load_session
-from replay.reader import GraspRecord, grasp_files, quat_to_matrix, read_usable
+from replay.reader import GraspRecord, grasp_files, marker_array, quat_to_matrix, read_usable
 from schemas import topics
 
 BATCH = 32  # grasps read (and logged) together
@@ -671,28 +669,24 @@ def _pose7(tr) -> list[float]:
     ]
 
 
-def read_world(path: Path) -> WorldTrace | None:
-    """Wrist and marker poses of one grasp (``/tf/wrist``, ``/bin/markers``), or None."""
+#: topics :func:`read_world` needs kept raw by the reader
+WORLD_TOPICS = (topics.WRIST_POSE.name, topics.MARKER_POSES.name)
+
+
+def read_world(record: GraspRecord) -> WorldTrace | None:
+    """Wrist and marker poses of one grasp (``/tf/wrist``, ``/bin/markers``), or None.
+
+    ``record`` was read with ``keep=WORLD_TOPICS``, so its file is read once."""
     wrist_t, wrist, mark_t, marks = [], [], [], []
-    wanted = [topics.WRIST_POSE.name, topics.MARKER_POSES.name]
     try:
-        with open(path, "rb") as f:
-            for _, channel, msg in make_reader(f).iter_messages(topics=wanted):
-                if channel.topic == topics.WRIST_POSE.name:
-                    wrist_t.append(msg.log_time * 1e-9)
-                    wrist.append(_pose7(topics.WRIST_POSE.message_type.FromString(msg.data)))
-                else:
-                    poses = topics.MARKER_POSES.message_type.FromString(msg.data).poses
-                    mark_t.append(msg.log_time * 1e-9)
-                    marks.append(
-                        [
-                            [p.position.x, p.position.y, p.position.z]
-                            + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
-                            for p in poses
-                        ]
-                    )
-    except (McapError, DecodeError, OSError, EOFError, ValueError, KeyError):
-        return None  # damaged file: the 3D view is optional, the rest of the grasp is shown
+        for t, data in record.raw.get(topics.WRIST_POSE.name, []):
+            wrist_t.append(t)
+            wrist.append(_pose7(topics.WRIST_POSE.message_type.FromString(data)))
+        for t, data in record.raw.get(topics.MARKER_POSES.name, []):
+            mark_t.append(t)
+            marks.append(marker_array(data).tolist())
+    except DecodeError:
+        return None  # the 3D view is optional, the rest of the grasp is shown
     if not wrist_t or not mark_t:
         return None
     wt, mt = np.asarray(wrist_t), np.asarray(mark_t)
@@ -725,11 +719,17 @@ def read_views(plan: ViewPlan, skipped: list[tuple[int, str]]) -> Iterator[list[
     """Batches of readable grasps; unreadable or incomplete ones go to ``skipped``."""
     batch: list[GraspView] = []
     for gid, path in plan.files:
-        record, problem = read_usable(path, images=True)
+        record, problem = read_usable(
+            path,
+            images=True,
+            keep=WORLD_TOPICS if plan.world else (),
+            session_id=plan.session.get("session_id"),
+        )
         if record is None:
             skipped.append((gid, problem))
             continue
-        world = read_world(path) if plan.world else None
+        world = read_world(record) if plan.world else None
+        record.raw = {}  # decimated into ``world``
         batch.append(GraspView(record, gid * plan.slot, world))
         if len(batch) == BATCH:
             yield batch

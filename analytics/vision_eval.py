@@ -31,8 +31,7 @@ from analytics import vision
 from analytics.stats import wilson_interval
 from grasplog.errors import DataError, GrasplogError, RecordingError, SessionError
 from recorder.session import grasp_path, load_session
-from replay.reader import GraspRecord, grasp_files, quat_to_matrix, read_grasp
-from schemas import topics
+from replay.reader import GraspRecord, grasp_files, marker_array, quat_to_matrix, read_usable
 
 VISION_DIR = Path("derived") / "vision"
 TABLE_FILE = "grasps.parquet"
@@ -186,9 +185,9 @@ def wrong_class(count: int, truth: int) -> bool:
 def _evaluate_path(path: str) -> tuple[str, GraspVision | None, str]:
     """Worker: one grasp file -> (path, row or None, problem)."""
     try:
-        record = read_grasp(Path(path), images=True)
-        if not record.complete:
-            return path, None, record.problem
+        record, problem = read_usable(Path(path), images=True)
+        if record is None:
+            return path, None, problem
         row, _ = evaluate_record(record)
         return path, row, ""
     except GrasplogError as e:
@@ -251,24 +250,10 @@ def marker_poses_at_image(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
     last snapshot and its linear extrapolation to the image time from the last two
     snapshots (orientations: the last); the truth is near one or the other.
     """
-    from mcap.reader import make_reader
-
-    snaps: list[tuple[float, bytes]] = []
-    with open(record.path, "rb") as f:
-        for _, _, msg in make_reader(f).iter_messages(topics=[topics.MARKER_POSES.name]):
-            snaps = [*snaps[-1:], (msg.log_time * 1e-9, msg.data)]
+    snaps = record.marker_snapshots  # read with the grasp, the last two
     if not snaps:
         return np.zeros((0, 7)), np.zeros((0, 7))
-
-    def decode(data: bytes) -> np.ndarray:
-        poses = topics.MARKER_POSES.message_type.FromString(data).poses
-        return np.array(
-            [
-                [p.position.x, p.position.y, p.position.z]
-                + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
-                for p in poses
-            ]
-        ).reshape(-1, 7)
+    decode = marker_array
 
     t1, last = snaps[-1][0], decode(snaps[-1][1])
     ahead = last.copy()
@@ -753,7 +738,9 @@ def save_step_images(
         path = grasp_path(session_dir, gid)
         if not path.is_file():
             raise SessionError(f"{session_dir}: no grasp {gid} ({path.name} not found)")
-        record = read_grasp(path, images=True)
+        record, problem = read_usable(path, images=True)
+        if record is None:
+            raise RecordingError(f"{path}: {problem}; 'grasplog recover' salvages what is left")
         row, result = evaluate_record(record, keep_steps=True)
         frame, calibration = frames_of(record)
         title = f"grasp {gid}: vision {row.count}, simulator {row.truth_count}"

@@ -17,12 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 
 from grasplog.errors import RecordingError, SchemaVersionError, SessionError
-from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, load_session
+from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, grasp_id_of, load_session
+from replay.damage import READ_ERRORS, describe
+from replay.damage import stream_records as _stream
 from schemas import SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, topics
 from schemas.grasplog_pb2 import GraspOutcome
 
@@ -69,6 +68,12 @@ class GraspRecord:
     aborted_at: float | None = None  # seconds: a live attempt aborted at this t_i < T
     #: (n_markers, 7) world poses (x y z qw qx qy qz) in the last ``/bin/markers`` message
     final_marker_poses: np.ndarray | None = None
+    #: the last two ``/bin/markers`` messages as (t seconds, bytes)
+    marker_snapshots: list[tuple[float, bytes]] = field(default_factory=list)
+    #: (topic, schema name, message count) of an intact file, in channel order
+    topic_counts: list[tuple[str, str, int]] = field(default_factory=list)
+    #: raw messages of the topics asked for with ``keep``: topic -> [(t seconds, bytes)]
+    raw: dict[str, list[tuple[float, bytes]]] = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -150,49 +155,56 @@ def check_schema_version(path: Path, meta: dict) -> None:
 
 
 def stream_records(f, path: Path):
-    """One streaming pass over an MCAP file: yields ``(metadata, None, None)`` for the
-    grasplog metadata record (schema version checked) and ``(None, topic, message)`` for
-    each message, up to the point of damage, where the reader's exception propagates."""
-    channels: dict[int, str] = {}
-    for record in StreamReader(f, validate_crcs=True).records:
-        if isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
-            meta = dict(record.metadata)
-            check_schema_version(path, meta)
-            yield meta, None, None
-        elif isinstance(record, Channel):
-            channels[record.id] = record.topic
-        elif isinstance(record, Message):
-            yield None, channels.get(record.channel_id), record
+    """:func:`replay.damage.stream_records` with the schema version checked."""
+    yield from _stream(f, path, check_schema_version)
 
 
-def read_grasp(path: Path, images: bool = True) -> GraspRecord:
-    """Read one grasp file.
+def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> GraspRecord:
+    """Read one grasp file: the one place that decides whether a grasp file is usable.
+
+    A file damaged part-way (truncated, a corrupt chunk, a checksum mismatch) yields what
+    precedes the damage with ``complete=False`` and ``problem`` saying what is wrong;
+    a file that yields nothing usable raises :class:`RecordingError`.  No exception of
+    the MCAP library or its codecs escapes (:data:`replay.damage.READ_ERRORS`).
 
     Parameters
     ----------
     path : path of a ``grasp_*.mcap`` file.
     images : keep the JPEG bytes of the palm-camera frames (skip to save memory).
+    keep : topics whose raw messages are kept as ``(t seconds, bytes)`` in ``record.raw``.
 
     Raises
     ------
     RecordingError
-        The file is missing, not MCAP, or not a grasplog recording.
+        The file is missing, not MCAP, damaged before its metadata, or not a grasplog
+        recording.
     SchemaVersionError
         The file's schema version is unknown to this grasplog.
     """
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: no such file")
+    try:
+        return _read_grasp(path, images, keep)
+    except (SchemaVersionError, RecordingError):
+        raise
+    except READ_ERRORS as e:  # metadata or a message that decodes to nonsense
+        raise RecordingError(f"{path}: {describe(e)}") from e
+
+
+def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     meta: dict | None = None
     enc_t, enc_pos, enc_eff = [], [], []
     outcome: GraspOutcome | None = None
     image = calibration = None
     camera_k = camera_pose = palm_in_wrist = None
     last_wrist: bytes | None = None
-    last_markers: bytes | None = None
+    marker_snapshots: list[tuple[float, bytes]] = []
     image_time = None
     problem = ""
     decisions = []
+    counts = None
+    raw: dict[str, list[tuple[float, bytes]]] = {name: [] for name in keep}
     decode = {
         t.name: t.message_type
         for t in (
@@ -212,11 +224,19 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                 if meta_record is not None:
                     meta = meta_record
                     continue
+                if topic is None:
+                    counts = record  # the data section ended intact
+                    continue
+                if topic in raw:
+                    raw[topic].append((record.log_time * 1e-9, record.data))
                 if topic == topics.WRIST_POSE.name:
                     last_wrist = record.data  # only the last one is decoded
                     continue
-                if topic == topics.MARKER_POSES.name:
-                    last_markers = record.data  # likewise
+                if topic == topics.MARKER_POSES.name:  # likewise, the last two
+                    marker_snapshots = [
+                        *marker_snapshots[-1:],
+                        (record.log_time * 1e-9, record.data),
+                    ]
                     continue
                 msg_type = decode.get(topic)
                 if msg_type is None:
@@ -252,30 +272,26 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                         camera_pose = _pose7(msg)
                     elif msg.child_frame_id == topics.PALM_FRAME:
                         palm_in_wrist = _pose7(msg)
+            if counts is None:
+                problem = "damaged: the data section has no end record (truncated)"
         except SchemaVersionError:
             raise
-        except (McapError, ValueError, EOFError, OSError, KeyError, IndexError) as e:
-            problem = f"unreadable after {f.tell()} bytes ({type(e).__name__}: {e})"
+        except READ_ERRORS as e:
+            problem = describe(e, f.tell())
+    if meta is None:
+        raise RecordingError(
+            f"{path}: not a readable grasplog recording"
+            + (f" ({problem})" if problem else " (no grasplog metadata)")
+        )
+    check_metadata(path, meta)
     palm_pose = None
     if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
         palm_pose = compose(
             _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist)), palm_in_wrist
         )
     final_markers = None
-    if last_markers is not None:
-        poses = topics.MARKER_POSES.message_type.FromString(last_markers).poses
-        final_markers = np.array(
-            [
-                [p.position.x, p.position.y, p.position.z]
-                + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
-                for p in poses
-            ]
-        )
-    if meta is None:
-        raise RecordingError(
-            f"{path}: not a readable grasplog recording"
-            + (f" ({problem})" if problem else " (no grasplog metadata)")
-        )
+    if marker_snapshots:
+        final_markers = marker_array(marker_snapshots[-1][1])
     complete = not problem and outcome is not None
     if not problem and outcome is None:
         problem = "no outcome message (grasp did not finish)"
@@ -331,22 +347,76 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
         decisions=decisions,
         aborted_at=aborted_at,
         final_marker_poses=final_markers,
+        marker_snapshots=marker_snapshots,
+        topic_counts=[] if counts is None else [(t, s, n) for t, (s, n) in counts.items()],
+        raw=raw,
     )
 
 
-def read_usable(path: Path, images: bool = True) -> tuple[GraspRecord | None, str]:
+def marker_array(data: bytes) -> np.ndarray:
+    """(n_markers, 7) world poses (x y z qw qx qy qz) of one ``/bin/markers`` message."""
+    poses = topics.MARKER_POSES.message_type.FromString(data).poses
+    return np.array(
+        [
+            [p.position.x, p.position.y, p.position.z]
+            + [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]
+            for p in poses
+        ]
+    ).reshape(-1, 7)
+
+
+def check_metadata(path: Path, meta: dict) -> None:
+    """Refuse metadata that cannot describe a grasp (a damaged or foreign file)."""
+    try:
+        channels = json.loads(meta["signature_channels"])
+        duration, rate = float(meta["grasp_duration"]), float(meta["encoder_rate"])
+        int(meta["grasp_id"])
+    except (KeyError, ValueError, TypeError) as e:
+        raise RecordingError(f"{path}: damaged metadata ({type(e).__name__}: {e})") from e
+    if not (
+        isinstance(channels, list)
+        and channels
+        and 0 < duration < 1e3
+        and 0 < rate < 1e5
+        and duration * rate < 1e6
+    ):
+        raise RecordingError(
+            f"{path}: damaged metadata (grasp_duration {duration}, encoder_rate {rate}, "
+            f"{channels!r:.40} channels)"
+        )
+    name_id = grasp_id_of(path)
+    if name_id is not None and name_id != int(meta["grasp_id"]):
+        raise RecordingError(
+            f"{path}: damaged metadata (grasp_id {meta['grasp_id']} in a file named for "
+            f"grasp {name_id})"
+        )
+
+
+def read_usable(
+    path: Path, images: bool = True, keep: tuple[str, ...] = (), session_id: str | None = None
+) -> tuple[GraspRecord | None, str]:
     """``(record, "")`` for a complete grasp file, ``(None, why)`` for a damaged one.
+
+    Every command that uses grasps reads them through this (or :func:`read_session`).
+    With ``session_id``, a file of another session (copied in) counts as damaged too.
 
     Unknown schema versions still raise :class:`SchemaVersionError`: they are not damage
     but a grasplog that is too old or too new, and every file of the session is affected.
     """
     try:
-        rec = read_grasp(path, images=images)
+        rec = read_grasp(path, images=images, keep=keep)
     except SchemaVersionError:
         raise
     except RecordingError as e:
-        return None, str(e)
-    return (rec, "") if rec.complete else (None, rec.problem)
+        return None, str(e).removeprefix(f"{path}: ")
+    if not rec.complete:
+        return None, rec.problem
+    if session_id is not None and rec.metadata.get("session_id") != session_id:
+        return None, (
+            f"belongs to session {rec.metadata.get('session_id')}, not to this one "
+            f"({session_id}); copied from another session?"
+        )
+    return rec, ""
 
 
 @dataclass
@@ -405,6 +475,7 @@ def read_session(
     damaged: list[tuple[Path, str]] = []
     aborted: list[GraspRecord] = []
     files = []
+    owner: dict[Path, str] = {}
     seen: dict[str, Path] = {}
     for d in dirs:
         session_id = load_session(d).get("session_id")  # clear error if not a session
@@ -418,8 +489,9 @@ def read_session(
             raise SessionError(what + "; its grasps would count twice: name each session once")
         seen[session_id] = d
         files += grasp_files(d)
+        owner.update({p: session_id for p in grasp_files(d)})
     for i, path in enumerate(files):
-        rec, problem = read_usable(path, images=images)
+        rec, problem = read_usable(path, images=images, session_id=owner[path])
         if rec is None:
             damaged.append((path, problem))
         elif rec.aborted_at is not None:

@@ -52,3 +52,41 @@ def wait_for_grasp_files(out, n: int, proc: subprocess.Popen, timeout: float = 3
         if len(list((out / "grasps").glob("*.mcap"))) >= n:
             return
         time.sleep(0.2)
+
+
+#: kinds of damage a grasp file can suffer, as :func:`damage` applies them
+DAMAGE_KINDS = ("truncate", "flip", "zero", "garble", "empty", "foreign")
+
+
+def damage(data: bytes, kind: str, rng) -> bytes:
+    """A damaged copy of a file's bytes (seeded by ``rng``, a ``random.Random``).
+
+    truncate: cut at a random offset; flip: 1-8 random bits inverted; zero / garble: a
+    range of up to 4 KiB zeroed / overwritten with random bytes (often inside a
+    compressed chunk); empty: nothing; foreign: a file of another format (PNG, JSON,
+    ZIP) renamed ``.mcap``.
+    """
+    b = bytearray(data)
+    if kind == "truncate":
+        return bytes(b[: rng.randrange(len(b))])
+    if kind == "flip":
+        for _ in range(rng.randint(1, 8)):
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)
+        return bytes(b)
+    if kind in ("zero", "garble"):
+        at, n = rng.randrange(len(b)), rng.randint(1, 4096)
+        n = len(b[at : at + n])
+        b[at : at + n] = bytes(n) if kind == "zero" else rng.randbytes(n)
+        return bytes(b)
+    if kind == "empty":
+        return b""
+    if kind == "foreign":
+        return rng.choice(
+            [
+                b"\x89PNG\r\n\x1a\n" + rng.randbytes(rng.randint(0, 2000)),
+                b'{"schema_version": 2, "grasps": [1, 2, 3]}\n',
+                b"PK\x03\x04" + rng.randbytes(rng.randint(0, 2000)),
+                b"\x89MCAP0\r\n",  # the magic alone
+            ]
+        )
+    raise ValueError(f"unknown damage kind {kind!r}")

@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import DataError
+from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import parse_grasp_ids, progress_bar, workers_option
 
 TASK_NAMES = ("place", "drop", "insert")
@@ -81,7 +82,9 @@ def command() -> None:
 
 
 @command.command(
-    "run", short_help="Fit the models on recorded grasps and trials, validate (Fig. 4)."
+    "run",
+    short_help="Fit the models on recorded grasps and trials, validate (Fig. 4).",
+    epilog=LEFT_OUT_HELP,
 )
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--tasks", default="place,drop,insert", show_default=True, help="Tasks to run.")
@@ -179,10 +182,13 @@ def run(
 
         paths += write_plots(out)
     click.echo(f"wrote {len(paths)} files to {out} (trials under {out / 'trials'})")
+    left_out(result.damaged, "the post-grasp run")
 
 
 @command.command(
-    "decide", short_help="Best action and its success probability for recorded grasps."
+    "decide",
+    short_help="Best action and its success probability for recorded grasps.",
+    epilog=LEFT_OUT_HELP,
 )
 @click.argument("session", type=click.Path(path_type=Path))
 @click.option("--grasp", "grasp", multiple=True, required=True, help="Grasp ids: 3, 3,7, 10-20.")
@@ -199,7 +205,7 @@ def decide_cmd(session, grasp, models, threshold) -> None:
 
     from analytics.postgrasp_eval import decide_grasp, load_models
     from recorder.session import grasp_path
-    from replay.reader import read_grasp
+    from replay.reader import read_usable
 
     if not 0.0 <= threshold <= 1.0:
         raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
@@ -208,11 +214,14 @@ def decide_cmd(session, grasp, models, threshold) -> None:
     ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
     loaded = load_models(models or default_out(session))
     deg = 180 / np.pi
+    damaged = []
     for gid in ids:
         path = grasp_path(Path(session), gid)
-        rec = read_grasp(path, images=False)
-        if not rec.complete:
-            raise DataError(f"{path}: {rec.problem}; re-record it ('grasplog record --resume')")
+        rec, problem = read_usable(path, images=False)
+        if rec is None:
+            click.echo(f"grasp {gid}: left out, {path.name} {problem}")
+            damaged.append((path, problem))
+            continue
         truth = f"holds {rec.n_markers} marker(s)"
         if rec.n_markers == 1 and rec.held:
             h = rec.held[0]
@@ -234,3 +243,4 @@ def decide_cmd(session, grasp, models, threshold) -> None:
                 + ("ABORT" if d.abort else "execute")
                 + f"   [most likely pose: P = {d.most_likely_probability:.3f}]"
             )
+    left_out(damaged, "the decisions")

@@ -9,6 +9,7 @@ import click
 import numpy as np
 
 from grasplog.errors import DataError
+from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import progress_bar
 
 
@@ -239,7 +240,7 @@ def _print_information(result, console) -> None:
     console.print(table)
 
 
-@click.command("replay")
+@click.command("replay", epilog=LEFT_OUT_HELP)
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option(
     "--abort-points",
@@ -423,11 +424,6 @@ def command(
             list(sessions), progress=lambda k, m: bar.update(task, completed=k, total=m)
         )
         bar.remove_task(task)
-        if data.damaged:
-            click.echo(
-                f"note: {len(data.damaged)} damaged grasp file(s) left out (see 'grasplog info')",
-                err=True,
-            )
         if data.aborted:
             click.echo(
                 f"note: {len(data.aborted)} live attempts aborted before T left out (their "
@@ -439,6 +435,7 @@ def command(
         if thresholds is not None:
             bar.stop()
             _reapply(data, success, policy, R, bootstrap)
+            left_out(data.damaged, "the replay")
             return
         tasks = {}
         names = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
@@ -466,6 +463,7 @@ def command(
         f"artefacts: {out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet"
         + (", information.json)" if result.information else ")")
     )
+    left_out(data.damaged, "the replay")
 
 
 def _reapply(data, success, policy, R, bootstrap) -> None:

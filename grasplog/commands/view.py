@@ -17,6 +17,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import GrasplogError
+from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import parse_grasp_ids
 
 
@@ -138,6 +139,9 @@ def run_view(cfg: ViewConfig) -> None:
     if url:
         click.echo(f"web viewer: {url}  (Ctrl-C to stop)")
         _serve_forever()
+    from recorder.session import grasp_path
+
+    left_out([(grasp_path(cfg.session, gid), why) for gid, why in summary.skipped], "the recording")
 
 
 @contextmanager
@@ -161,7 +165,7 @@ def _serve_forever() -> None:
         pass
 
 
-@click.command("view")
+@click.command("view", epilog=LEFT_OUT_HELP)
 @click.argument("session", type=click.Path(path_type=Path))
 @click.argument("more_grasps", nargs=-1, metavar="")
 @click.option(

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import GrasplogError
+from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import parse_grasp_ids, workers_option
 
 
@@ -33,7 +34,7 @@ def _progress(quiet: bool):
     )
 
 
-@click.command(name="vision")
+@click.command(name="vision", epilog=LEFT_OUT_HELP)
 @click.argument("session", type=click.Path(path_type=Path))
 @click.option(
     "--grasp",
@@ -86,3 +87,4 @@ def command(session, grasps, save_dir, out, workers, quiet) -> None:
     table = ve.save_results(result, report, out)
     click.echo(ve.render_report(report))
     click.echo(f"\nlabels: {table} ({len(result.rows)} grasps, {result.seconds:.1f} s)")
+    left_out(result.damaged, "the vision results")

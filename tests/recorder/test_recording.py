@@ -99,7 +99,7 @@ def test_truncated_file_is_reported_not_crashed_on(tiny_session, tmp_path):
     data = victim.read_bytes()
     victim.write_bytes(data[: len(data) // 3])
     rec = read_grasp(victim)
-    assert not rec.complete and "unreadable after" in rec.problem
+    assert not rec.complete and "damaged after" in rec.problem and "truncated" in rec.problem
     assert rec.metadata["grasp_id"] == "2"  # what was complete is still there
     session = read_session(copy)
     assert 2 not in session.grasp_ids and len(session) == 5

@@ -1,0 +1,104 @@
+"""What counts as damage in a recording, and the one streaming pass every reader makes.
+
+Every grasplog file is read through :func:`stream_records`; any exception the MCAP
+library or the codecs under it (zstandard, lz4, protobuf, struct, numpy) raise on
+damaged bytes is one of :data:`READ_ERRORS`, and :func:`describe` turns it into the
+one-line reason shown to the user.  The data section ends with a CRC over everything
+before it (MCAP ``DataEnd``), so a flipped bit anywhere in the data is detected even
+where no chunk CRC covers it; the summary section after it repeats what the data
+holds and is not read.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+from google.protobuf.message import DecodeError
+from mcap.exceptions import McapError
+from mcap.records import Channel, DataEnd, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from zstandard import ZstdError
+
+from schemas import topics
+
+#: Exceptions that mean "the bytes are damaged", never "grasplog has a bug".  lz4 raises
+#: a bare RuntimeError on a corrupt frame; numpy raises ValueError on a bad reshape.
+READ_ERRORS: tuple[type[BaseException], ...] = (
+    McapError,
+    ZstdError,
+    DecodeError,
+    struct.error,
+    RuntimeError,
+    ValueError,  # also CRC mismatches, unknown opcodes, bad UTF-8, bad JSON, bad numbers
+    EOFError,
+    OSError,
+    KeyError,
+    IndexError,
+    OverflowError,
+    MemoryError,
+)
+
+_ERROR_NAMES = {
+    "EndOfFile": "ends in the middle of a record (truncated)",
+    "InvalidMagic": "not an MCAP file (wrong magic bytes)",
+    "CRCValidationError": "checksum mismatch (bytes changed after writing)",
+    "ZstdError": "compressed chunk does not decompress",
+    "RecordLengthLimitExceeded": "a record runs past the end of the file (truncated?)",
+    "DecodeError": "message does not decode",
+    "error": "record shorter than its fields (truncated or corrupt)",
+    "JSONDecodeError": "metadata is not valid JSON",
+    "UnicodeDecodeError": "text field is not UTF-8",
+}
+
+
+def describe(error: BaseException, offset: int | None = None) -> str:
+    """One line saying what is wrong with a file, from the exception its read raised."""
+    name = type(error).__name__
+    what = _ERROR_NAMES.get(name, name)
+    detail = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    where = f" after {offset} bytes" if offset is not None else ""
+    return f"damaged{where}: {what}" + (f" ({detail[:120]})" if detail else "")
+
+
+def file_size(f) -> int:
+    """Size of an open binary file, leaving its position where it was."""
+    here = f.tell()
+    f.seek(0, 2)
+    size = f.tell()
+    f.seek(here)
+    return size
+
+
+def stream_records(f, path: Path, check_version=None):
+    """One streaming pass over an MCAP file, CRCs checked.
+
+    Yields ``(metadata, None, None)`` for the grasplog metadata record (passed to
+    ``check_version(path, metadata)`` first), ``(None, topic, message)`` for each message
+    and ``(None, None, schema_counts)`` once, when the data section ended intact, with
+    ``{topic: (schema name, message count)}``.  Damage raises one of :data:`READ_ERRORS`
+    at the point where it is met; everything yielded before it is intact.
+    """
+    channels: dict[int, str] = {}
+    schemas: dict[int, str] = {}
+    counts: dict[str, list] = {}
+    reader = StreamReader(f, validate_crcs=True, record_size_limit=file_size(f))
+    for record in reader.records:
+        if isinstance(record, Message):
+            topic = channels.get(record.channel_id)
+            if topic in counts:
+                counts[topic][1] += 1
+            yield None, topic, record
+        elif isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
+            meta = dict(record.metadata)
+            if check_version is not None:
+                check_version(path, meta)
+            yield meta, None, None
+        elif isinstance(record, Schema):
+            schemas[record.id] = record.name
+        elif isinstance(record, Channel):
+            channels[record.id] = record.topic
+            counts.setdefault(record.topic, [schemas.get(record.schema_id, ""), 0])
+        elif isinstance(record, DataEnd):
+            yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
+            return
