@@ -200,16 +200,14 @@ def _run_chunk(chunk: list[TrialSpec]) -> list[tuple[int, bool]]:
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
     """The spec and task parameters (JSON) of a trial file; None if it is unreadable."""
-    from mcap.reader import make_reader
+    from grasplog.errors import RecordingError
+    from replay.trials import read_trial  # the one reader: a damaged trial is recorded again
 
     try:
-        with open(path, "rb") as f:
-            for m in make_reader(f).iter_metadata():
-                if m.name == topics.METADATA_NAME and "spec" in m.metadata:
-                    return TrialSpec.from_json(m.metadata["spec"]), m.metadata["task_params"]
-    except Exception:  # any damage: the trial is recorded again
+        trial = read_trial(path)
+        return trial.spec, trial.metadata["task_params"]
+    except (RecordingError, KeyError):
         return None
-    return None
 
 
 def pending_trials(directory: Path, specs: Sequence[TrialSpec], params) -> list[TrialSpec]:

@@ -39,7 +39,16 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
     MemoryError,
 )
 
+#: metadata record ``grasplog recover`` adds: source, dropped, unverified (lines)
+RECOVERED_NAME = "grasplog.recovered"
+
+
+class UnverifiedRecovery(ValueError):
+    """A recovered file holds bytes of a corrupt chunk that no checksum confirms."""
+
+
 _ERROR_NAMES = {
+    "UnverifiedRecovery": "recovered from a corrupt chunk; no checksum confirms its bytes",
     "EndOfFile": "ends in the middle of a record (truncated)",
     "InvalidMagic": "not an MCAP file (wrong magic bytes)",
     "CRCValidationError": "checksum mismatch (bytes changed after writing)",
@@ -82,6 +91,7 @@ def stream_records(f, path: Path, check_version=None):
     channels: dict[int, str] = {}
     schemas: dict[int, str] = {}
     counts: dict[str, list] = {}
+    unverified = ""
     reader = StreamReader(f, validate_crcs=True, record_size_limit=file_size(f))
     for record in reader.records:
         if isinstance(record, Message):
@@ -94,11 +104,15 @@ def stream_records(f, path: Path, check_version=None):
             if check_version is not None:
                 check_version(path, meta)
             yield meta, None, None
+        elif isinstance(record, Metadata) and record.name == RECOVERED_NAME:
+            unverified = record.metadata.get("unverified", "")
         elif isinstance(record, Schema):
             schemas[record.id] = record.name
         elif isinstance(record, Channel):
             channels[record.id] = record.topic
             counts.setdefault(record.topic, [schemas.get(record.schema_id, ""), 0])
         elif isinstance(record, DataEnd):
+            if unverified:
+                raise UnverifiedRecovery(unverified.splitlines()[0])
             yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
             return

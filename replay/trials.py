@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
 
-from grasplog.errors import RecordingError
+from grasplog.errors import RecordingError, SchemaVersionError
 from recorder.trials import FILE_KIND, TRIAL_GLOB, TrialSpec
+from replay.damage import READ_ERRORS, describe
 from replay.reader import stream_records
 from schemas import topics
 
@@ -60,8 +60,10 @@ def read_trial(path: Path) -> TrialRecord:
                     m = topics.TASK_MARKER.message_type.FromString(record.data)
                     tr, q = m.translation, m.rotation
                     poses.append([record.log_time * 1e-9, tr.x, tr.y, tr.z, q.w, q.x, q.y, q.z])
-        except (McapError, ValueError, EOFError, OSError, KeyError, IndexError) as e:
-            problem = f"unreadable after {f.tell()} bytes ({type(e).__name__}: {e})"
+        except SchemaVersionError:
+            raise
+        except READ_ERRORS as e:
+            problem = describe(e, f.tell())
     if meta is None or meta.get("file_kind") != FILE_KIND:
         raise RecordingError(
             f"{path}: not a grasplog task-trial file" + (f" ({problem})" if problem else "")
@@ -71,9 +73,13 @@ def read_trial(path: Path) -> TrialRecord:
             f"{path}: trial file has no outcome ({problem or 'truncated'}); delete it and "
             "run the command again to re-record it"
         )
+    try:
+        spec = TrialSpec.from_json(meta["spec"])
+    except READ_ERRORS + (TypeError,) as e:
+        raise RecordingError(f"{path}: damaged trial specification ({describe(e)})") from e
     return TrialRecord(
         path=path,
-        spec=TrialSpec.from_json(meta["spec"]),
+        spec=spec,
         metadata=meta,
         success=bool(trial.success),
         error=np.array(trial.error, dtype=float),

@@ -1,0 +1,68 @@
+"""``grasplog recover``: salvage what damaged recordings still hold into valid MCAP files."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import click
+
+from grasplog.errors import GrasplogError
+
+
+def _line(src: Path, salvage) -> str:
+    kept = f"{len(salvage.messages)} messages kept"
+    if not salvage.dropped:
+        return f"{src.name}: {kept}, nothing dropped"
+    line = f"{src.name}: {kept}; dropped: " + "; ".join(salvage.dropped)
+    if salvage.unverified:
+        line += " (left out by grasplog's reader; other MCAP tools can show it)"
+    return line
+
+
+@click.command("recover")
+@click.argument("target", type=click.Path(path_type=Path))
+@click.option(
+    "--out", "-o", type=click.Path(path_type=Path), help="New file (or session directory)."
+)
+@click.option(
+    "--in-place", is_flag=True, help="Replace the damaged files, keeping each in .damaged/."
+)
+def command(target, out, in_place) -> None:
+    """Write a valid MCAP file holding every record of FILE that can still be read.
+
+    TARGET is a grasp or trial file, or a session: then every damaged grasp file is
+    recovered (into a copy of the session at --out, or in place).  The original is never
+    overwritten unless --in-place, which keeps it under .damaged/ beside it.  A grasp
+    whose outcome was lost stays listed as damaged by 'grasplog info'.
+    """
+    from recorder.session import GRASP_DIR, load_session
+    from replay.reader import grasp_files, read_usable
+    from replay.recover import recover_file
+
+    if out is not None and in_place:
+        raise GrasplogError("give --out or --in-place, not both")
+    if not target.is_dir():
+        salvage = recover_file(target, out, in_place)
+        click.echo(_line(target, salvage) + f" -> {target if in_place else out}")
+        return
+    session = load_session(target)
+    damaged = []
+    for p in grasp_files(target):
+        rec, why = read_usable(p, images=False, session_id=session.get("session_id"))
+        if rec is None:
+            damaged.append(p)
+    if out is not None:
+        if out.exists():
+            raise GrasplogError(f"{out} exists; recover never overwrites: name a new directory")
+        if not in_place and out.resolve().is_relative_to(target.resolve()):
+            raise GrasplogError(f"--out {out} is inside {target}; name a directory outside it")
+        skip = {p.name for p in damaged}
+        shutil.copytree(target, out, ignore=lambda d, names: [n for n in names if n in skip])
+    elif not in_place:
+        raise GrasplogError(f"{target}: name a new session directory with --out, or --in-place")
+    for p in damaged:
+        dst = None if in_place else out / GRASP_DIR / p.name
+        click.echo(_line(p, recover_file(p, dst, in_place)))
+    where = target if in_place else out
+    click.echo(f"{where}: {len(damaged)} damaged grasp file(s) recovered")
