@@ -343,6 +343,9 @@ def _record(directory: Path, specs, params, workers: int, progress, stage: str) 
         workers,
         None if progress is None else (lambda d, n: progress(stage, d, n)),
     )
+    from recorder.writer import remove_empty_partial
+
+    remove_empty_partial(directory)
     by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
     missing = [s.trial_id for s in specs if s.trial_id not in by_id]
     if missing:
@@ -688,6 +691,11 @@ def _check_out(out: Path | None, config: EvalConfig) -> None:
     keys = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width", "grid_shape",
             "labels", "max_gp_samples")  # fmt: skip
     changed = [k for k in keys if k in old and old[k] != new[k]]
+    old_eps, new_eps = old.get("eps_half_width"), new["eps_half_width"]
+    if "eps_half_width" in changed and isinstance(old_eps, dict) and isinstance(new_eps, dict):
+        # trials are kept per task: only the tasks of this run must keep their eps
+        if all(old_eps.get(t, new_eps[t]) == new_eps[t] for t in new_eps):
+            changed.remove("eps_half_width")
     if changed:
         raise DataError(
             f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "

@@ -7,6 +7,8 @@ error is printed as one line on stderr with a non-zero exit.
 
 from __future__ import annotations
 
+import errno
+import os
 import sys
 from pathlib import Path
 
@@ -17,6 +19,8 @@ from grasplog.options import workers_option
 
 EXIT_USAGE = 2
 EXIT_ERROR = 1
+MAX_GRASPS = 1_000_000  # per session
+MAX_MARKERS = 60  # 100 no longer settle in the 20 cm bin
 
 
 def _fail(message: str, code: int = EXIT_ERROR) -> None:
@@ -55,10 +59,14 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         seed = session["seed"] if seed is None else seed
         grasps = session["grasps"] if grasps is None else grasps
     else:
+        if markers is not None and markers > MAX_MARKERS:
+            _fail(f"--markers: the bin holds at most {MAX_MARKERS} markers (got {markers})")
         try:
             scene = SceneParams() if markers is None else SceneParams(n_markers=markers)
         except ValueError as e:
             _fail(f"--markers: {e}")
+    if grasps is not None and grasps > MAX_GRASPS:
+        _fail(f"--grasps: at most {MAX_GRASPS} per session (got {grasps}); record several")
     cfg = RecordConfig(
         out=out,
         grasps=200 if grasps is None else grasps,
@@ -147,6 +155,33 @@ def _register_commands() -> None:
 _register_commands()
 
 
+#: errors of the disk or the file system the user chose, not of grasplog
+_FULL = "free some space (nothing incomplete was kept)"
+_DENIED = "give an --out you can write to"
+_IN_THE_WAY = "a file is in the way: give another --out"
+_WRITE_ERRNOS = {
+    errno.ENOSPC: _FULL,
+    errno.EDQUOT: _FULL,
+    errno.EFBIG: "the file-size limit was hit (ulimit -f); nothing incomplete was kept",
+    errno.EROFS: _DENIED,
+    errno.EACCES: _DENIED,
+    errno.EPERM: _DENIED,
+    errno.ENOTDIR: _IN_THE_WAY,
+    errno.EEXIST: _IN_THE_WAY,
+    errno.EISDIR: _IN_THE_WAY,
+}
+
+
+def _resume_hint(argv: list[str]) -> str:
+    """What continues the interrupted command, if anything does."""
+    command = next((a for a in argv if not a.startswith("-")), "")
+    return {
+        "record": "; 'grasplog record --out DIR --resume' continues the recording",
+        "run": "; 'grasplog run ... --resume' continues the run",
+        "postgrasp": "; the same command again re-uses every trial already recorded",
+    }.get(command, "")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: one-line errors, no tracebacks for user mistakes."""
     try:
@@ -160,12 +195,15 @@ def main(argv: list[str] | None = None) -> None:
             else " (see 'grasplog --help')"
         )
         _fail(e.format_message() + hint, EXIT_USAGE)
-    except click.Abort:
-        _fail("interrupted; 'grasplog record --resume' continues a recording", 130)
-    except KeyboardInterrupt:
-        _fail("interrupted; 'grasplog record --resume' continues a recording", 130)
+    except (click.Abort, KeyboardInterrupt):
+        _fail("interrupted" + _resume_hint(sys.argv[1:] if argv is None else argv), 130)
     except GrasplogError as e:
         _fail(str(e))
+    except OSError as e:
+        if e.errno not in _WRITE_ERRNOS:
+            raise  # not the user's disk or permissions: a bug, keep the traceback
+        where = f"{e.filename}: " if e.filename else ""
+        _fail(f"cannot write {where}{e.strerror or os.strerror(e.errno)}; {_WRITE_ERRNOS[e.errno]}")
     except click.ClickException as e:
         _fail(e.format_message())
     except BrokenPipeError:

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from grasplog.errors import GrasplogError
 
+#: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
+MAX_GRASP_IDS = 10_000_000
+
 
 def parse_grasp_ids(values: tuple[str, ...]) -> tuple[int, ...] | None:
     """Grasp ids from ``--grasp`` values: ``12``, ``12,40``, ``10-20`` (inclusive)."""
@@ -19,7 +22,7 @@ def parse_grasp_ids(values: tuple[str, ...]) -> tuple[int, ...] | None:
                 raise GrasplogError(
                     f"--grasp takes grasp ids or ranges such as 12, 12,40 or 10-20 (got {part!r})"
                 ) from None
-            if a < 0 or b < a:
+            if a < 0 or b < a or b - a >= MAX_GRASP_IDS:
                 raise GrasplogError(f"--grasp: {part!r} is not a valid grasp id or range")
             ids.update(range(a, b + 1))
     return tuple(sorted(ids))
@@ -45,7 +48,7 @@ def workers_option(f):
     return click.option(
         "--workers",
         "-j",
-        type=int,
+        type=click.IntRange(0, 1024),
         default=0,
         show_default=True,
         help="Worker processes; 0 = one per core.",

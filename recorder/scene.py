@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from grasplog.errors import SessionError
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 
@@ -246,7 +248,7 @@ def settle_bin_pool(
             if np.all(np.abs(xy) < BIN_HALF_INNER):
                 break  # every marker stayed in the bin
         else:
-            raise RuntimeError(
+            raise SessionError(
                 f"markers kept spilling out of the bin in {_MAX_DROPS} drops; "
                 f"n_markers={params.n_markers} is probably too many for the bin"
             )

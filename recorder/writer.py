@@ -257,6 +257,24 @@ def write_mcap_atomic(
     path = Path(path)
     partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
     partial.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        _write_mcap(partial, channel_topics, metadata, messages, library)
+    except BaseException:
+        partial.unlink(missing_ok=True)  # a failed write (full disk...) leaves nothing behind
+        raise
+    os.replace(partial, path)
+    return path
+
+
+def remove_empty_partial(directory: Path) -> None:
+    """Remove ``directory/.partial/`` once no write is in flight there (it is empty)."""
+    try:
+        (Path(directory) / PARTIAL_DIR).rmdir()
+    except OSError:
+        pass  # absent, or a write in flight
+
+
+def _write_mcap(partial: Path, channel_topics, metadata, messages, library: str) -> None:
     with open(partial, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library=library)
@@ -286,5 +304,3 @@ def write_mcap_atomic(
         writer.finish()
         f.flush()
         os.fsync(f.fileno())
-    os.replace(partial, path)
-    return path

@@ -196,8 +196,14 @@ def _serve_forever() -> None:
     help="Run the vision pipeline on the frames to show its step images.",
 )
 @click.option("--no-3d", "no_world", is_flag=True, help="Leave out the 3D hand and markers.")
-@click.option("--web-port", type=int, default=9090, show_default=True, help="Web viewer port.")
-@click.option("--grpc-port", type=int, default=9876, show_default=True, help="gRPC port.")
+@click.option(
+    "--web-port", type=click.IntRange(1, 65535), default=9090, show_default=True,
+    help="Web viewer port.",
+)  # fmt: skip
+@click.option(
+    "--grpc-port", type=click.IntRange(1, 65535), default=9876, show_default=True,
+    help="gRPC port.",
+)  # fmt: skip
 def command(
     session,
     more_grasps,
