@@ -34,6 +34,14 @@ def cli() -> None:
     """Record simulated bin-picking grasps as MCAP, replay them offline, inspect them."""
 
 
+def _took_over(stale: dict) -> None:
+    click.echo(
+        f"note: took over the writer lock of pid {stale.get('pid')} on {stale.get('host')} "
+        "(that process is gone)",
+        err=True,
+    )
+
+
 @cli.command()
 @click.option(
     "--grasps", "-n", type=int, default=None, help="Grasps in the session [default: 200]."
@@ -48,6 +56,7 @@ def cli() -> None:
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
+    from recorder.lock import writer_lock
     from recorder.scene import SceneParams
     from recorder.session import RecordConfig, load_session, prepare_session, record_session
 
@@ -89,23 +98,26 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         TextColumn("{task.fields[rate]}"),
         TimeRemainingColumn(),
     )
-    session = prepare_session(cfg, resume)  # errors before the progress bar appears
-    hist = [0, 0, 0]
-    with Progress(*columns, disable=quiet, transient=False) as bar:
-        task = bar.add_task("record", total=cfg.grasps, rate="")
+    with writer_lock(out, "record") as stale:
+        if stale:
+            _took_over(stale)
+        session = prepare_session(cfg, resume)  # errors before the progress bar appears
+        hist = [0, 0, 0]
+        with Progress(*columns, disable=quiet, transient=False) as bar:
+            task = bar.add_task("record", total=cfg.grasps, rate="")
 
-        def progress(done: int, total: int, n_held: int) -> None:
-            hist[min(n_held, 2)] += 1
-            n = sum(hist)
-            bar.update(
-                task,
-                completed=done,
-                total=total,
-                rate=f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})",
-            )
+            def progress(done: int, total: int, n_held: int) -> None:
+                hist[min(n_held, 2)] += 1
+                n = sum(hist)
+                bar.update(
+                    task,
+                    completed=done,
+                    total=total,
+                    rate=f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})",
+                )
 
-        bar.update(task, completed=0)
-        summary = record_session(cfg, resume=resume, progress=progress, session=session)
+            bar.update(task, completed=0)
+            summary = record_session(cfg, resume=resume, progress=progress, session=session)
     s = summary["session"]
     msg = f"{out}: {summary['recorded']} grasps recorded"
     if summary["skipped"]:

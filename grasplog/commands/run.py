@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from pathlib import Path
 
 import click
@@ -63,6 +64,7 @@ def command(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from recorder.lock import writer_lock
     from replay.live import (
         ABORT_COST,
         RunConfig,
@@ -85,6 +87,8 @@ def command(
         bin=bin_mode,
         max_attempts=max_attempts,
     )
+    lock = ExitStack()  # one writer per run directory, held until the run is written
+    lock.enter_context(writer_lock(out, "run"))
     run = prepare_run(cfg, resume)
     T = scene.grasp_duration
     columns = (
@@ -101,6 +105,7 @@ def command(
             bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
 
         summary = run_live(cfg, live, resume=resume, progress=progress, run=run)
+    lock.close()
     R = ABORT_COST / T
     tau, (lo, hi) = measured_tau(summary.attempts, T, ABORT_COST, bootstrap, seed)
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
