@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import os
 import sys
+import warnings
 from pathlib import Path
 
 import click
@@ -194,8 +195,13 @@ def _resume_hint(argv: list[str]) -> str:
     }.get(command, "")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"grasplog: warning: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: one-line errors, no tracebacks for user mistakes."""
+    warnings.showwarning = _show_warning
     try:
         cli.main(args=argv, prog_name="grasplog", standalone_mode=False)
     except click.exceptions.Exit as e:

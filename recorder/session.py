@@ -103,9 +103,15 @@ def load_session(session_dir: Path) -> dict:
             "record one with 'grasplog record --out DIR'"
         )
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
+        session = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SessionError(f"{path}: damaged session file ({e})") from e
+    if not isinstance(session, dict):
+        raise SessionError(f"{path}: damaged session file (not a JSON object)")
+    from replay.reader import check_version  # the reader decides what it reads
+
+    check_version(path, session.get("schema_version", 1))
+    return session
 
 
 def write_json_atomic(path: Path, obj: dict) -> None:

@@ -82,16 +82,18 @@ def file_size(f) -> int:
 def stream_records(f, path: Path, check_version=None):
     """One streaming pass over an MCAP file, CRCs checked.
 
-    Yields ``(metadata, None, None)`` for the grasplog metadata record (passed to
-    ``check_version(path, metadata)`` first), ``(None, topic, message)`` for each message
-    and ``(None, None, schema_counts)`` once, when the data section ended intact, with
-    ``{topic: (schema name, message count)}``.  Damage raises one of :data:`READ_ERRORS`
+    Yields ``(metadata, None, None)`` for the grasplog metadata record,
+    ``(None, topic, message)`` for each message and ``(None, None, schema_counts)`` once,
+    when the data section ended intact (CRC checked), with ``{topic: (schema name,
+    message count)}``; just before that, ``check_version(path, metadata)`` is called, so
+    that a damaged version field reads as damage, not as an unknown version.  Damage raises one of :data:`READ_ERRORS`
     at the point where it is met; everything yielded before it is intact.
     """
     channels: dict[int, str] = {}
     schemas: dict[int, str] = {}
     counts: dict[str, list] = {}
     unverified = ""
+    meta = None
     reader = StreamReader(f, validate_crcs=True, record_size_limit=file_size(f))
     for record in reader.records:
         if isinstance(record, Message):
@@ -101,8 +103,6 @@ def stream_records(f, path: Path, check_version=None):
             yield None, topic, record
         elif isinstance(record, Metadata) and record.name == topics.METADATA_NAME:
             meta = dict(record.metadata)
-            if check_version is not None:
-                check_version(path, meta)
             yield meta, None, None
         elif isinstance(record, Metadata) and record.name == RECOVERED_NAME:
             unverified = record.metadata.get("unverified", "")
@@ -114,5 +114,7 @@ def stream_records(f, path: Path, check_version=None):
         elif isinstance(record, DataEnd):
             if unverified:
                 raise UnverifiedRecovery(unverified.splitlines()[0])
+            if check_version is not None and meta is not None:
+                check_version(path, meta)  # only once the bytes are known to be intact
             yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
             return

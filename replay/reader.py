@@ -13,6 +13,7 @@ from the usable grasps.  Files of an unknown schema version are refused with
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from grasplog.errors import RecordingError, SchemaVersionError, SessionError
 from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, grasp_id_of, load_session
 from replay.damage import READ_ERRORS, describe
 from replay.damage import stream_records as _stream
-from schemas import SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, topics
+from schemas import READ_MAJORS, SCHEMA_VERSION, parse_schema_version, topics
 from schemas.grasplog_pb2 import GraspOutcome
 
 _ENCODER_POSITION = "position"
@@ -134,24 +135,43 @@ def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def check_schema_version(path: Path, meta: dict) -> None:
-    """Refuse a file without grasplog metadata or of a schema version we do not read."""
+    """Refuse a file without grasplog metadata or of a major schema version we do not read;
+    a newer minor version is read, with a warning (its additions are ignored)."""
     version = meta.get("schema_version")
     if version is None:
         raise RecordingError(f"{path}: not a grasplog recording (no grasplog metadata)")
+    check_version(path, version)
+
+
+def check_version(where, version) -> tuple[int, int]:
+    """``(major, minor)`` of a file's or session's schema version, checked (see above)."""
     try:
-        v = int(version)
+        major, minor = parse_schema_version(version)
     except ValueError as e:
-        raise SchemaVersionError(f"{path}: unreadable schema version {version!r}") from e
-    if v not in SUPPORTED_SCHEMA_VERSIONS:
+        raise SchemaVersionError(f"{where}: unreadable schema version {version!r}") from e
+    current = parse_schema_version(SCHEMA_VERSION)
+    if major not in READ_MAJORS:
         raise SchemaVersionError(
-            f"{path}: written with schema version {v}, but this grasplog reads "
-            f"version(s) {sorted(SUPPORTED_SCHEMA_VERSIONS)}; "
+            f"{where}: written with schema version {version}, but this grasplog reads "
+            f"major version(s) {sorted(READ_MAJORS)}; "
             + (
                 "upgrade grasplog to read it"
-                if v > SCHEMA_VERSION
+                if major > current[0]
                 else "re-record it, or use the grasplog release that wrote it"
             )
         )
+    if (major, minor) > current:
+        warnings.warn(
+            f"recordings of schema version {major}.{minor} are newer than this grasplog "
+            f"({SCHEMA_VERSION}): read, but what version {major}.{minor} added is ignored",
+            SchemaMinorWarning,
+            stacklevel=2,
+        )
+    return major, minor
+
+
+class SchemaMinorWarning(UserWarning):
+    """A file of a newer minor schema version than this grasplog's was read."""
 
 
 def stream_records(f, path: Path):

@@ -28,8 +28,8 @@ from recorder.session import (
     record_session,
 )
 from recorder.writer import encode_jpeg, write_grasp
-from replay.reader import read_grasp, read_session
-from schemas import topics
+from replay.reader import SchemaMinorWarning, read_grasp, read_session
+from schemas import SCHEMA_VERSION, topics
 
 
 def test_write_read_round_trip(tmp_path):
@@ -142,6 +142,46 @@ def test_unknown_schema_version_is_refused_with_a_clear_message(tiny_session, tm
     _rewrite_with_schema_version(tiny_session / "grasps" / "grasp_000000.mcap", dst, "99")
     with pytest.raises(SchemaVersionError, match="schema version 99.*upgrade grasplog"):
         read_grasp(dst)
+
+
+V1_SESSION = Path(__file__).resolve().parents[1] / "data" / "v1_session"
+
+
+def test_version_1_recordings_are_read_by_this_grasplog(tiny_session):
+    """tests/data/v1_session: two grasps as grasplog wrote them at schema version 1."""
+    old = read_session(V1_SESSION)
+    assert len(old) == 2 and old.damaged == []
+    assert {r.metadata["schema_version"] for r in old.records} == {"1"}
+    assert old.signature.shape[1:] == read_session(tiny_session).signature.shape[1:]
+    new = read_grasp(tiny_session / "grasps" / "grasp_000000.mcap")
+    assert new.metadata["schema_version"] == SCHEMA_VERSION == "2.0"
+    out = run_cli("info", str(V1_SESSION))
+    assert out.returncode == 0 and "schema v1" in out.stdout and "2 complete" in out.stdout
+
+
+def test_newer_minor_version_is_read_with_a_warning(tiny_session, tmp_path):
+    dst = tmp_path / "grasp_000000.mcap"
+    _rewrite_with_schema_version(tiny_session / "grasps" / "grasp_000000.mcap", dst, "2.7")
+    with pytest.warns(SchemaMinorWarning, match="2.7 are newer"):
+        rec = read_grasp(dst)
+    assert rec.complete
+    with pytest.raises(SchemaVersionError, match="unreadable schema version 'two'"):
+        _rewrite_with_schema_version(dst, tmp_path / "b.mcap", "two")
+        read_grasp(tmp_path / "b.mcap")
+
+
+def test_session_of_an_unknown_major_version_is_refused(tiny_session, tmp_path):
+    copy = tmp_path / "s"
+    shutil.copytree(tiny_session, copy)
+    session = json.loads((copy / "session.json").read_text())
+    (copy / "session.json").write_text(json.dumps({**session, "schema_version": 99}))
+    out = run_cli("info", str(copy))
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert "schema version 99" in out.stderr and "upgrade grasplog" in out.stderr
+    (copy / "session.json").write_text(json.dumps({**session, "schema_version": "2.1"}))
+    out = run_cli("info", str(copy))
+    assert out.returncode == 0 and "grasplog: warning:" in out.stderr
+    assert out.stderr.count("warning") == 1  # once, not once per file
 
 
 def test_workers_do_not_change_outcomes(tiny_session, tmp_path):
