@@ -62,6 +62,57 @@ def _viewer_executable() -> str:
     return found
 
 
+def _rerun_binary() -> str:
+    """The rerun executable itself (not its Python launcher, which would outlive us)."""
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).with_name("rerun")
+        if binary.is_file():
+            return str(binary)
+    except ImportError:
+        pass
+    return _viewer_executable()
+
+
+def _die_with_parent() -> None:
+    """In the server's process: end when grasplog ends, however it ends (Linux)."""
+    import signal
+
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # elsewhere atexit stops it on a normal exit
+
+
+def _start_web_server(cfg: ViewConfig) -> None:
+    """``rerun --serve-web`` on 127.0.0.1 (web viewer + gRPC proxy), stopped at exit."""
+    import atexit
+    import socket
+    import subprocess
+
+    for port in (cfg.web_port, cfg.grpc_port):
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                raise ViewerError(f"port {port} is in use; pick another --web-port/--grpc-port")
+    server = subprocess.Popen(
+        [_rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port",
+         str(cfg.grpc_port), "--web-viewer-port", str(cfg.web_port)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent,
+    )  # fmt: skip
+    atexit.register(server.terminate)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and server.poll() is None:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", cfg.grpc_port)) == 0:
+                return
+        time.sleep(0.1)
+    server.terminate()
+    raise ViewerError("the Rerun web server did not start; use --save FILE.rrd instead")
+
+
 def _check_display() -> None:
     if sys.platform.startswith("linux") and not (
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
@@ -82,13 +133,14 @@ def _open_sinks(cfg: ViewConfig, rec) -> str | None:
         cfg.save.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(cfg.save)))
     if cfg.web:
-        sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=cfg.grpc_port))
+        # rr.serve_web_viewer has no bind address (it listens on every interface), so the
+        # web viewer and its gRPC proxy are the rerun CLI's, bound to localhost only
+        grpc_url = f"rerun+http://127.0.0.1:{cfg.grpc_port}/proxy"
+        _start_web_server(cfg)
+        sinks.append(rr.GrpcSink(grpc_url))
+        url = f"http://127.0.0.1:{cfg.web_port}/?url={grpc_url}"
     if sinks:
         rr.set_sinks(*sinks, recording=rec)
-    if cfg.web:
-        grpc_url = f"rerun+http://127.0.0.1:{cfg.grpc_port}/proxy"
-        rr.serve_web_viewer(web_port=cfg.web_port, open_browser=False, connect_to=grpc_url)
-        url = f"http://127.0.0.1:{cfg.web_port}/?url={grpc_url}"
     if cfg.native:
         _check_display()
         try:
@@ -181,7 +233,12 @@ def _serve_forever() -> None:
     metavar="ID",
     help="Only these grasps: --grasp 12 40, --grasp 12,40 or --grasp 0-199.",
 )
-@click.option("--web", is_flag=True, help="Serve the web viewer on localhost instead.")
+@click.option(
+    "--web",
+    is_flag=True,
+    help="Serve the web viewer instead, bound to 127.0.0.1 only (reach it from another "
+    "machine through an SSH tunnel).",
+)
 @click.option(
     "--abort-points",
     type=int,

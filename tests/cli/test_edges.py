@@ -112,3 +112,47 @@ def test_a_subset_of_tasks_into_a_three_task_run_is_not_refused_for_eps(tmp_path
         )
     with pytest.raises(DataError, match=r"other settings \(seed\)"):
         _check_out(tmp_path, EvalConfig(tasks=("place",), seed=2))
+
+
+def _listening(port: int) -> set[str]:
+    """Local addresses (hex, as /proc/net/tcp writes them) listening on ``port``."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            rows = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            local, state = row.split()[1], row.split()[3]
+            addr, hexport = local.rsplit(":", 1)
+            if state == "0A" and int(hexport, 16) == port:
+                found.add(addr)
+    return found
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/net/tcp")
+def test_web_viewer_listens_on_localhost_only_and_stops_with_grasplog(tiny_session):
+    web, grpc = _free_port(), _free_port()
+    proc = start_cli("view", str(tiny_session), "--grasp", "0", "--web", "--web-port", str(web),
+                     "--grpc-port", str(grpc))  # fmt: skip
+    try:
+        line = proc.stdout.readline().decode()
+        while line and "web viewer:" not in line:
+            line = proc.stdout.readline().decode()
+        assert f"http://127.0.0.1:{web}/" in line, proc.stderr.read().decode()
+        assert _listening(web) == {"0100007F"} and _listening(grpc) == {"0100007F"}
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    deadline = time.time() + 10
+    while time.time() < deadline and (_listening(web) or _listening(grpc)):
+        time.sleep(0.2)
+    assert not _listening(web) and not _listening(grpc)  # the server went with grasplog
