@@ -136,7 +136,10 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
     "--auc", is_flag=True, help="Also: held-out AUC of logistic regression on signature prefixes."
 )
 def info(session, auc) -> None:
-    """Summarise a recorded session: outcomes, success rate, topics, damaged files."""
+    """Summarise a recorded session: outcomes, success rate, topics, damaged files.
+
+    Damaged files are listed with what is wrong; the exit status stays 0.
+    """
     from analytics.info import render_info, session_info
 
     click.echo(render_info(session_info(session)))
