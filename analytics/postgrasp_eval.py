@@ -347,6 +347,9 @@ def _record(directory: Path, specs, params, workers: int, progress, stage: str) 
         workers,
         None if progress is None else (lambda d, n: progress(stage, d, n)),
     )
+    from recorder.writer import remove_empty_partial
+
+    remove_empty_partial(directory)
     by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
     missing = [s.trial_id for s in specs if s.trial_id not in by_id]
     if missing:
@@ -636,6 +639,8 @@ class PostgraspEvaluation:
     sessions: list[str] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict = field(default_factory=dict)
+    #: grasp files left out as damaged: (path, why)
+    damaged: list = field(default_factory=list)
 
 
 def split_indices(ids: Sequence, n_sensing: int, n_validation: int, seed: int):
@@ -690,6 +695,11 @@ def _check_out(out: Path | None, config: EvalConfig) -> None:
     keys = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width", "grid_shape",
             "labels", "max_gp_samples")  # fmt: skip
     changed = [k for k in keys if k in old and old[k] != new[k]]
+    old_eps, new_eps = old.get("eps_half_width"), new["eps_half_width"]
+    if "eps_half_width" in changed and isinstance(old_eps, dict) and isinstance(new_eps, dict):
+        # trials are kept per task: only the tasks of this run must keep their eps
+        if all(old_eps.get(t, new_eps[t]) == new_eps[t] for t in new_eps):
+            changed.remove("eps_half_width")
     if changed:
         raise DataError(
             f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
@@ -821,6 +831,7 @@ def evaluate(
     states = grasp_states(data, config.labels, dirs)
     result = evaluate_states(states, config, progress=progress, out=out, workers=workers)
     result.sessions = [str(d) for d in dirs]
+    result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
     return result
 

@@ -7,7 +7,10 @@ error is printed as one line on stderr with a non-zero exit.
 
 from __future__ import annotations
 
+import errno
+import os
 import sys
+import warnings
 from pathlib import Path
 
 import click
@@ -17,6 +20,8 @@ from grasplog.options import workers_option
 
 EXIT_USAGE = 2
 EXIT_ERROR = 1
+MAX_GRASPS = 1_000_000  # per session
+MAX_MARKERS = 60  # 100 no longer settle in the 20 cm bin
 
 
 def _fail(message: str, code: int = EXIT_ERROR) -> None:
@@ -28,6 +33,14 @@ def _fail(message: str, code: int = EXIT_ERROR) -> None:
 @click.version_option(package_name="grasplog")
 def cli() -> None:
     """Record simulated bin-picking grasps as MCAP, replay them offline, inspect them."""
+
+
+def _took_over(stale: dict) -> None:
+    click.echo(
+        f"note: took over the writer lock of pid {stale.get('pid')} on {stale.get('host')} "
+        "(that process is gone)",
+        err=True,
+    )
 
 
 @cli.command()
@@ -44,6 +57,7 @@ def cli() -> None:
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
+    from recorder.lock import writer_lock
     from recorder.scene import SceneParams
     from recorder.session import RecordConfig, load_session, prepare_session, record_session
 
@@ -55,10 +69,14 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         seed = session["seed"] if seed is None else seed
         grasps = session["grasps"] if grasps is None else grasps
     else:
+        if markers is not None and markers > MAX_MARKERS:
+            _fail(f"--markers: the bin holds at most {MAX_MARKERS} markers (got {markers})")
         try:
             scene = SceneParams() if markers is None else SceneParams(n_markers=markers)
         except ValueError as e:
             _fail(f"--markers: {e}")
+    if grasps is not None and grasps > MAX_GRASPS:
+        _fail(f"--grasps: at most {MAX_GRASPS} per session (got {grasps}); record several")
     cfg = RecordConfig(
         out=out,
         grasps=200 if grasps is None else grasps,
@@ -81,23 +99,26 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
         TextColumn("{task.fields[rate]}"),
         TimeRemainingColumn(),
     )
-    session = prepare_session(cfg, resume)  # errors before the progress bar appears
-    hist = [0, 0, 0]
-    with Progress(*columns, disable=quiet, transient=False) as bar:
-        task = bar.add_task("record", total=cfg.grasps, rate="")
+    with writer_lock(out, "record") as stale:
+        if stale:
+            _took_over(stale)
+        session = prepare_session(cfg, resume)  # errors before the progress bar appears
+        hist = [0, 0, 0]
+        with Progress(*columns, disable=quiet, transient=False) as bar:
+            task = bar.add_task("record", total=cfg.grasps, rate="")
 
-        def progress(done: int, total: int, n_held: int) -> None:
-            hist[min(n_held, 2)] += 1
-            n = sum(hist)
-            bar.update(
-                task,
-                completed=done,
-                total=total,
-                rate=f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})",
-            )
+            def progress(done: int, total: int, n_held: int) -> None:
+                hist[min(n_held, 2)] += 1
+                n = sum(hist)
+                bar.update(
+                    task,
+                    completed=done,
+                    total=total,
+                    rate=f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})",
+                )
 
-        bar.update(task, completed=0)
-        summary = record_session(cfg, resume=resume, progress=progress, session=session)
+            bar.update(task, completed=0)
+            summary = record_session(cfg, resume=resume, progress=progress, session=session)
     s = summary["session"]
     msg = f"{out}: {summary['recorded']} grasps recorded"
     if summary["skipped"]:
@@ -115,7 +136,10 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
     "--auc", is_flag=True, help="Also: held-out AUC of logistic regression on signature prefixes."
 )
 def info(session, auc) -> None:
-    """Summarise a recorded session: outcomes, success rate, topics, damaged files."""
+    """Summarise a recorded session: outcomes, success rate, topics, damaged files.
+
+    Damaged files are listed with what is wrong; the exit status stays 0.
+    """
     from analytics.info import render_info, session_info
 
     click.echo(render_info(session_info(session)))
@@ -147,8 +171,40 @@ def _register_commands() -> None:
 _register_commands()
 
 
+#: errors of the disk or the file system the user chose, not of grasplog
+_FULL = "free some space (nothing incomplete was kept)"
+_DENIED = "give an --out you can write to"
+_IN_THE_WAY = "a file is in the way: give another --out"
+_WRITE_ERRNOS = {
+    errno.ENOSPC: _FULL,
+    errno.EDQUOT: _FULL,
+    errno.EFBIG: "the file-size limit was hit (ulimit -f); nothing incomplete was kept",
+    errno.EROFS: _DENIED,
+    errno.EACCES: _DENIED,
+    errno.EPERM: _DENIED,
+    errno.ENOTDIR: _IN_THE_WAY,
+    errno.EEXIST: _IN_THE_WAY,
+    errno.EISDIR: _IN_THE_WAY,
+}
+
+
+def _resume_hint(argv: list[str]) -> str:
+    """What continues the interrupted command, if anything does."""
+    command = next((a for a in argv if not a.startswith("-")), "")
+    return {
+        "record": "; 'grasplog record --out DIR --resume' continues the recording",
+        "run": "; 'grasplog run ... --resume' continues the run",
+        "postgrasp": "; the same command again re-uses every trial already recorded",
+    }.get(command, "")
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"grasplog: warning: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: one-line errors, no tracebacks for user mistakes."""
+    warnings.showwarning = _show_warning
     try:
         cli.main(args=argv, prog_name="grasplog", standalone_mode=False)
     except click.exceptions.Exit as e:
@@ -160,12 +216,15 @@ def main(argv: list[str] | None = None) -> None:
             else " (see 'grasplog --help')"
         )
         _fail(e.format_message() + hint, EXIT_USAGE)
-    except click.Abort:
-        _fail("interrupted; 'grasplog record --resume' continues a recording", 130)
-    except KeyboardInterrupt:
-        _fail("interrupted; 'grasplog record --resume' continues a recording", 130)
+    except (click.Abort, KeyboardInterrupt):
+        _fail("interrupted" + _resume_hint(sys.argv[1:] if argv is None else argv), 130)
     except GrasplogError as e:
         _fail(str(e))
+    except OSError as e:
+        if e.errno not in _WRITE_ERRNOS:
+            raise  # not the user's disk or permissions: a bug, keep the traceback
+        where = f"{e.filename}: " if e.filename else ""
+        _fail(f"cannot write {where}{e.strerror or os.strerror(e.errno)}; {_WRITE_ERRNOS[e.errno]}")
     except click.ClickException as e:
         _fail(e.format_message())
     except BrokenPipeError:

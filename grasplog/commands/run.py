@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from pathlib import Path
 
 import click
@@ -157,6 +158,7 @@ def command(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from recorder.lock import writer_lock
     from replay.live import (
         ABORT_COST,
         RunConfig,
@@ -181,6 +183,8 @@ def command(
         max_attempts=max_attempts,
         task=stage.describe() if stage is not None else None,
     )
+    lock = ExitStack()  # one writer per run directory, held until the run is written
+    lock.enter_context(writer_lock(out, "run"))
     run = prepare_run(cfg, resume)
     T = scene.grasp_duration
     columns = (
@@ -197,6 +201,7 @@ def command(
             bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
 
         summary = run_live(cfg, live, resume=resume, progress=progress, run=run, stage=stage)
+    lock.close()
     R = ABORT_COST / T
     if stage is not None:
         _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, seed)
