@@ -29,7 +29,7 @@ from recorder.session import (
 )
 from recorder.writer import encode_jpeg, write_grasp
 from replay.reader import SchemaMinorWarning, read_grasp, read_session
-from schemas import SCHEMA_VERSION, topics
+from schemas import SCHEMA_VERSION, parse_schema_version, topics
 
 
 def test_write_read_round_trip(tmp_path):
@@ -178,7 +178,9 @@ def test_session_of_an_unknown_major_version_is_refused(tiny_session, tmp_path):
     out = run_cli("info", str(copy))
     assert out.returncode == 1 and "Traceback" not in out.stderr
     assert "schema version 99" in out.stderr and "upgrade grasplog" in out.stderr
-    (copy / "session.json").write_text(json.dumps({**session, "schema_version": "2.1"}))
+    major, minor = parse_schema_version(SCHEMA_VERSION)
+    newer = f"{major}.{minor + 1}"
+    (copy / "session.json").write_text(json.dumps({**session, "schema_version": newer}))
     out = run_cli("info", str(copy))
     assert out.returncode == 0 and "grasplog: warning:" in out.stderr
     assert out.stderr.count("warning") == 1  # once, not once per file
