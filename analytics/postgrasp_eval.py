@@ -176,6 +176,13 @@ class GraspStates:
         )
 
 
+def inhand_state(held) -> np.ndarray:
+    """The state ``x = (x_palm, y_palm, theta)`` of one held marker (a recorded
+    ``HeldPose`` or the simulator's ``HeldMarker``): its centre in the palm plane and the
+    direction of its axis there (:mod:`grasplog.inhand`)."""
+    return np.array([held.position[0], held.position[1], held.axis_angle], dtype=float)
+
+
 def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
     """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
     from analytics.vision_eval import load_vision_labels
@@ -233,10 +240,7 @@ def grasp_states(
         notes["truly_one_but_vision_not_one"] = before - len(rows)
     if not rows:
         raise DataError("no single-marker grasps: record more grasps")
-    x = np.array(
-        [[r.held[0].position[0], r.held[0].position[1], r.held[0].axis_angle] for r in rows],
-        dtype=float,
-    )
+    x = np.array([inhand_state(r.held[0]) for r in rows], dtype=float)
     ids = [(str(r.metadata["session_id"]), int(r.grasp_id)) for r in rows]
     if vision is None:
         label = x.copy()
@@ -346,6 +350,9 @@ def _record(
         None if progress is None else (lambda d, n: progress(stage, d, n)),
         backend=backend,
     )
+    from recorder.writer import remove_empty_partial
+
+    remove_empty_partial(directory)
     by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
     missing = [s.trial_id for s in specs if s.trial_id not in by_id]
     if missing:
@@ -645,6 +652,8 @@ class PostgraspEvaluation:
     sessions: list[str] = field(default_factory=list)
     seconds: float = 0.0
     timings: dict = field(default_factory=dict)
+    #: grasp files left out as damaged: (path, why)
+    damaged: list = field(default_factory=list)
 
 
 def split_indices(ids: Sequence, n_sensing: int, n_validation: int, seed: int):
@@ -699,6 +708,11 @@ def _check_out(out: Path | None, config: EvalConfig) -> None:
     keys = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width", "grid_shape",
             "labels", "max_gp_samples")  # fmt: skip
     changed = [k for k in keys if k in old and old[k] != new[k]]
+    old_eps, new_eps = old.get("eps_half_width"), new["eps_half_width"]
+    if "eps_half_width" in changed and isinstance(old_eps, dict) and isinstance(new_eps, dict):
+        # trials are kept per task: only the tasks of this run must keep their eps
+        if all(old_eps.get(t, new_eps[t]) == new_eps[t] for t in new_eps):
+            changed.remove("eps_half_width")
     if changed:
         raise DataError(
             f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
@@ -837,6 +851,7 @@ def evaluate(
         states, config, progress=progress, out=out, workers=workers, backend=backend
     )
     result.sessions = [str(d) for d in dirs]
+    result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
     return result
 
@@ -894,13 +909,18 @@ class GraspDecision:
     most_likely_probability: float
 
 
-def decide_grasp(models: dict, z: np.ndarray, threshold: float = 0.5) -> dict[str, GraspDecision]:
-    """Eq. 3 for one end-of-grasp reading ``z``: per task the best ``p``, its success
-    probability, abort or not; and the most likely pose with its Eq. 3 probability."""
+def decide_grasp(
+    models: dict, z: np.ndarray, threshold: float = 0.5, tasks: Sequence[str] | None = None
+) -> dict[str, GraspDecision]:
+    """Eq. 3 for one end-of-grasp reading ``z``: per task (all, or ``tasks``) the best ``p``,
+    its success probability, abort or not; and the most likely pose with its Eq. 3
+    probability."""
     grid, sensing = models["grid"], models["sensing"]
     post = sensing.posterior(np.asarray(z, dtype=float))
     out = {}
     for task, req in models["requirements"].items():
+        if tasks is not None and task not in tasks:
+            continue
         probs = success_probabilities(post, req, grid)
         d = decide(post, req, grid, threshold, probs)
         m = most_likely_decision(post, req, grid, threshold, probs)

@@ -155,6 +155,11 @@ def _messages(spec: TrialSpec, result) -> list:
 
 def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> bool:
     """Run one trial, write its file atomically; returns the outcome."""
+    return bool(execute_and_write(spec, directory, params, versions).success)
+
+
+def execute_and_write(spec: TrialSpec, directory: Path, params, versions: dict):
+    """Run one trial, write its file atomically; returns its ``TrialResult``."""
     from recorder.tasks import run_trial
     from recorder.writer import write_mcap_atomic
 
@@ -173,7 +178,7 @@ def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> b
         _messages(spec, result),
         library=f"grasplog {versions.get('grasplog', '')}",
     )
-    return bool(result.success)
+    return result
 
 
 # -- workers --------------------------------------------------------------------------------
@@ -192,16 +197,14 @@ def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
     """The spec and task parameters (JSON) of a trial file; None if it is unreadable."""
-    from mcap.reader import make_reader
+    from grasplog.errors import RecordingError
+    from replay.trials import read_trial  # the one reader: a damaged trial is recorded again
 
     try:
-        with open(path, "rb") as f:
-            for m in make_reader(f).iter_metadata():
-                if m.name == topics.METADATA_NAME and "spec" in m.metadata:
-                    return TrialSpec.from_json(m.metadata["spec"]), m.metadata["task_params"]
-    except Exception:  # any damage: the trial is recorded again
+        trial = read_trial(path)
+        return trial.spec, trial.metadata["task_params"]
+    except (RecordingError, KeyError):
         return None
-    return None
 
 
 def pending_trials(directory: Path, specs: Sequence[TrialSpec], params) -> list[TrialSpec]:

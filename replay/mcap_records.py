@@ -9,7 +9,7 @@ per message.  The same checks as ``StreamReader(f, validate_crcs=True)``: the ma
 both ends, record lengths, every chunk's CRC and the data section's CRC.
 
 Only the records a reader of messages needs are yielded -- mcap's own ``Schema``,
-``Channel``, ``Metadata`` and ``Message`` objects, in file order; index, statistics and
+``Channel``, ``Metadata``, ``Message`` and ``DataEnd`` objects, in file order; index, statistics and
 summary records are skipped (their lengths still checked).  Damage raises mcap's
 errors (:class:`~mcap.exceptions.McapError`; a CRC mismatch is a ``ValueError``).
 """
@@ -105,9 +105,11 @@ def chunk_records(chunk: Chunk) -> Iterator[McapRecord]:
         # other record types inside a chunk are skipped, as mcap does
 
 
-def records(f) -> Iterator[McapRecord]:
+def records(f, record_size_limit: int = RECORD_SIZE_LIMIT) -> Iterator[McapRecord]:
     """The Schema, Channel, Metadata and Message records of the MCAP stream ``f``, in
-    order, chunks broken up; every CRC and the closing magic are checked."""
+    order, chunks broken up, and the ``DataEnd`` record once the data section's CRC has
+    been checked; every CRC and the closing magic are checked. A record longer than
+    ``record_size_limit`` bytes is damage (pass the file's size)."""
     magic = f.read(len(MAGIC))
     if magic != MAGIC:
         raise InvalidMagic(tuple(magic))
@@ -116,14 +118,15 @@ def records(f) -> Iterator[McapRecord]:
     while True:
         head = _read(f, _HEAD.size)
         opcode, length = _HEAD.unpack(head)
-        if length > RECORD_SIZE_LIMIT:
-            raise RecordLengthLimitExceeded(opcode, length, RECORD_SIZE_LIMIT)
+        if length > record_size_limit:
+            raise RecordLengthLimitExceeded(opcode, length, record_size_limit)
         body = _read(f, length)
         if opcode == Opcode.DATA_END:
             (expected,) = struct.unpack_from("<I", body)
             if in_data and expected != 0 and expected != crc:
                 raise CRCValidationError(expected=expected, actual=crc, record=DataEnd(expected))
             in_data = False
+            yield DataEnd(expected)
         elif in_data:
             crc = zlib.crc32(body, zlib.crc32(head, crc))
         if opcode == Opcode.CHUNK:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from replay.mcap_records import records
@@ -12,7 +12,7 @@ from replay.mcap_records import records
 
 def _library(path):
     """mcap's records of the kinds the fast walk yields (the rest are index and summary)."""
-    kinds = (Channel, Message, Metadata, Schema)
+    kinds = (Channel, DataEnd, Message, Metadata, Schema)
     with open(path, "rb") as f:
         return [r for r in StreamReader(f, validate_crcs=True).records if isinstance(r, kinds)]
 
