@@ -21,6 +21,7 @@ import numpy as np
 import polars as pl
 import pytest
 import rerun as rr
+from derived_results import write_postgrasp_results
 from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
@@ -159,80 +160,6 @@ def write_vision_results(session: Path) -> None:
             "marker_axis_angle": [[h.axis_angle for h in r.held] for r in recs],
         }
     ).write_parquet(out / "grasps.parquet")
-
-
-def write_postgrasp_results(session: Path, tasks=("place", "insert")) -> Path:
-    """Synthetic ``derived/postgrasp`` artifacts on a 4 x 3 x 5 grid (the eval's contract)."""
-    rng = np.random.default_rng(1)
-    out = session / "derived" / "postgrasp"
-    out.mkdir(parents=True, exist_ok=True)
-    shape = (4, 3, 5)
-
-    def rule() -> dict:
-        bins = [
-            {
-                "bin": [0.0, 0.5],
-                "count": 7,
-                "mean_predicted": 0.3,
-                "observed": 0.4,
-                "ci": [0.2, 0.6],
-            },
-            {
-                "bin": [0.5, 1.0],
-                "count": 0,
-                "mean_predicted": None,
-                "observed": None,
-                "ci": [None, None],
-            },
-        ]
-        rejection = [
-            {
-                "fraction": f,
-                "n_accepted": int(8 * (1 - f)),
-                "success_rate": 0.5 + f / 2,
-                "ci": [0.3, 0.8],
-                "threshold": f,
-            }
-            for f in (0.0, 0.25, 0.5)
-        ]
-        return {
-            "success_rate": 0.5,
-            "accepted_success_rate": 0.6,
-            "ece": 0.04,
-            "calibration": bins,
-            "rejection": rejection,
-        }
-
-    summary = {
-        "config": {"tasks": list(tasks), "threshold": 0.5},
-        "tasks": {t: {"phi0": 0.9, "belief": rule(), "most_likely": rule()} for t in tasks},
-    }
-    (out / "postgrasp.json").write_text(json.dumps(summary))
-    axes = {"axial": np.linspace(-0.02, 0.02, 5), "lateral": np.linspace(-0.02, 0.02, 4)}
-    axes["tilt"] = np.linspace(-0.3, 0.3, 3)
-    arrays = {
-        "grid_lower": np.array([-0.02, -0.01, 0.0]),
-        "grid_upper": np.array([0.02, 0.01, np.pi]),
-        "grid_shape": np.array(shape),
-        "prior": rng.uniform(0, 1, shape),
-        "sensing_states": rng.uniform(-0.01, 0.01, (20, 3)),
-        "example_id": np.array("abc:3"),
-        "example_truth": np.array([0.004, -0.002, 1.0]),
-        "example_posterior": rng.uniform(0, 1, shape),
-        "tasks": np.array(tasks),
-    } | {f"error_{k}": v for k, v in axes.items()}
-    for t in tasks:
-        arrays |= {
-            f"{t}_trial_errors": rng.uniform(-0.02, 0.02, (10, 3)),
-            f"{t}_trial_outcomes": rng.uniform(0, 1, 10) < 0.5,
-            f"{t}_phi_lateral_tilt": rng.uniform(0, 1, (4, 3)),
-            f"{t}_phi_axial_tilt": rng.uniform(0, 1, (5, 3)),
-            f"{t}_phi_axial_lateral": rng.uniform(0, 1, (5, 4)),
-            f"{t}_example_probabilities": rng.uniform(0, 1, shape),
-            f"{t}_example_best": np.array([0.005, 0.0, 0.9]),
-        }
-    np.savez(out / "postgrasp_grids.npz", **arrays)
-    return out
 
 
 def static_text(path: Path, entity: str) -> str:

@@ -1,0 +1,184 @@
+"""What ``grasplog report`` shows: a session's outcomes and every derived result it has.
+
+Gathers, without fitting anything, the numbers the report's sections draw:
+
+* the session (``session.json``) and each grasp's outcome and settled time
+  (:mod:`analytics.settled`, one pass over the grasp files);
+* replay (``derived/replay/``): Table I (``table.json``), the information curve
+  (``information.json``) and p_i, pi_i of every grasp (``probabilities.parquet``);
+* vision (``derived/vision/report.json``): the confusion matrices of Sec. VI-B;
+* post-grasp (``derived/postgrasp/``): calibration and rejection per task and rule.
+
+A derived result that is absent or unreadable becomes a :class:`Missing` entry naming
+the command that makes it; the report shows the sections it can.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from analytics.settled import HeldTrace, read_held_trace
+from analytics.view_sources import (
+    POSTGRASP_DIR,
+    PostgraspResults,
+    load_postgrasp,
+)
+from analytics.vision_eval import REPORT_FILE, vision_dir
+from grasplog.errors import GrasplogError, SessionError
+from recorder.session import load_session
+from replay.artifacts import (
+    INFORMATION_FILE,
+    PROBABILITIES_FILE,
+    TABLE_FILE,
+    derived_dir,
+)
+from replay.reader import grasp_files
+
+
+@dataclass(frozen=True)
+class Missing:
+    """A section the report cannot show, why, and the command that makes its data."""
+
+    section: str
+    why: str
+    command: str
+
+
+@dataclass
+class ReportData:
+    """Everything :mod:`analytics.report` draws, read from one session directory."""
+
+    session_dir: Path
+    session: dict
+    grasp_ids: np.ndarray  # (K,) readable grasps
+    outcomes: np.ndarray  # (K,) markers held
+    settled: np.ndarray  # (K,) seconds: outcome settled from then on
+    grasp_duration: float  # T, seconds
+    unreadable: list[str] = field(default_factory=list)  # grasp file names left out
+    table: dict | None = None  # replay table.json
+    information: dict | None = None  # replay information.json
+    probabilities: pl.DataFrame | None = None  # replay probabilities.parquet
+    vision: dict | None = None  # vision report.json
+    postgrasp: PostgraspResults | None = None
+    missing: list[Missing] = field(default_factory=list)
+
+    @property
+    def success_count(self) -> int:
+        return int(np.count_nonzero(self.outcomes == 1))
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise SessionError(f"{path}: unreadable ({type(e).__name__})") from e
+
+
+def _outcomes(session_dir: Path, progress: Callable[[int, int], None] | None):
+    files = grasp_files(session_dir)
+    if not files:
+        raise SessionError(
+            f"{session_dir}: no grasp recordings; record some with "
+            f"'grasplog record --out {session_dir}'"
+        )
+    traces: list[HeldTrace] = []
+    unreadable = []
+    for done, path in enumerate(files, start=1):
+        gid = int(path.stem.rsplit("_", 1)[-1])
+        trace = read_held_trace(path, gid)
+        if trace is None:
+            unreadable.append(path.name)
+        else:
+            traces.append(trace)
+        if progress:
+            progress(done, len(files))
+    if not traces:
+        raise SessionError(f"{session_dir}: none of its {len(files)} grasp files is readable")
+    return traces, unreadable
+
+
+def _load(data: ReportData, section: str, command: str, read: Callable[[], None]) -> None:
+    try:
+        read()
+    except FileNotFoundError as e:
+        data.missing.append(Missing(section, f"{Path(e.filename).name} not found", command))
+    except (GrasplogError, OSError, ValueError, KeyError, TypeError) as e:
+        data.missing.append(Missing(section, f"unreadable ({e})", command))
+
+
+def read_report_data(
+    session_dir: Path, progress: Callable[[int, int], None] | None = None
+) -> ReportData:
+    """Read a session and its derived results for the report.
+
+    Raises
+    ------
+    SessionError
+        Not a session directory, or none of its grasp files is readable.
+    """
+    session_dir = Path(session_dir)
+    session = load_session(session_dir)
+    traces, unreadable = _outcomes(session_dir, progress)
+    scene = session.get("scene", {})
+    from recorder.scene import SceneParams, session_scene_version
+
+    T = SceneParams.from_dict(scene).signature_duration(session_scene_version(session))
+    data = ReportData(
+        session_dir=session_dir,
+        session=session,
+        grasp_ids=np.array([t.grasp_id for t in traces], dtype=int),
+        outcomes=np.array([t.outcome for t in traces], dtype=int),
+        settled=np.array([t.settled_time for t in traces], dtype=float),
+        grasp_duration=float(T),
+        unreadable=unreadable,
+    )
+    replay = derived_dir(session_dir)
+    cmd = f"grasplog replay {session_dir}"
+
+    def table() -> None:
+        data.table = _read_json_required(replay / TABLE_FILE)
+
+    def information() -> None:
+        data.information = _read_json_required(replay / INFORMATION_FILE)
+
+    def probabilities() -> None:
+        path = replay / PROBABILITIES_FILE
+        if not path.is_file():
+            raise FileNotFoundError(2, "not found", str(path))
+        frame = pl.read_parquet(path)
+        sid = session.get("session_id")
+        if "session_id" in frame.columns and sid is not None:
+            frame = frame.filter(pl.col("session_id") == sid)
+        data.probabilities = frame
+
+    _load(data, "Table I: expected time to success vs n", cmd, table)
+    _load(data, "Information curve", cmd, information)
+    _load(data, "p(t) of successes and failures (Fig. 4)", cmd, probabilities)
+
+    def vision() -> None:
+        data.vision = _read_json_required(vision_dir(session_dir) / REPORT_FILE)
+
+    _load(data, "Vision confusion matrices", f"grasplog vision {session_dir}", vision)
+    post, note = load_postgrasp(session_dir)
+    if post is None:
+        data.missing.append(
+            Missing(
+                "Post-grasp calibration and rejection",
+                note.removeprefix("post-grasp results not shown: ") or f"{POSTGRASP_DIR} not found",
+                f"grasplog postgrasp run {session_dir} --quick",
+            )
+        )
+    data.postgrasp = post
+    return data
+
+
+def _read_json_required(path: Path) -> dict:
+    if not path.is_file():
+        raise FileNotFoundError(2, "not found", str(path))
+    return _read_json(path)

@@ -1,0 +1,109 @@
+"""When is a grasp's outcome settled?  Markers held over time, from the recorded poses.
+
+The signature of *Abort and Retry in Grasping* is "the entire grasp motion"; a model at
+abort point t_i can only know an outcome that is already settled at t_i.  This module
+replays the simulator's own held-marker test (:meth:`recorder.grasp.GraspSimulator.held_markers`:
+lifted above the bin wall, within ``HOLD_RADIUS`` of the palm axis, between ``HOLD_BACK``
+and ``HOLD_DEPTH`` along it) on every recorded ``/bin/markers`` sample (10 Hz), with the
+palm pose from ``/tf/wrist`` and the static wrist -> palm transform.
+
+The *settled time* of a grasp is the first marker sample from which the count of held
+markers equals the recorded outcome ever after (0 when it never differs).  Pure reading:
+nothing is simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+
+from recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
+from recorder.scene import BIN_WALL_TOP
+from replay.reader import compose, quat_to_matrix
+from schemas import topics
+
+
+@dataclass(frozen=True)
+class HeldTrace:
+    """Markers held over one grasp."""
+
+    grasp_id: int
+    t: np.ndarray  # (F,) seconds within the grasp, the marker samples
+    held: np.ndarray  # (F,) markers held at each sample
+    outcome: int  # markers held in the recorded outcome
+
+    @property
+    def settled_time(self) -> float:
+        """First sample time from which ``held`` equals the outcome to the end."""
+        differs = np.flatnonzero(self.held != self.outcome)
+        if len(differs) == 0:
+            return 0.0
+        last = int(differs[-1])
+        return float(self.t[last + 1]) if last + 1 < len(self.t) else float("inf")
+
+
+def _pose(tr) -> np.ndarray:
+    return np.array(
+        [tr.translation.x, tr.translation.y, tr.translation.z]
+        + [tr.rotation.w, tr.rotation.x, tr.rotation.y, tr.rotation.z]
+    )
+
+
+def held_count(marker_xyz: np.ndarray, palm_pose: np.ndarray) -> int:
+    """Markers (M, 3 world positions) the simulator's test counts as held by the palm."""
+    rot = quat_to_matrix(palm_pose[3:])
+    p = (np.asarray(marker_xyz) - palm_pose[:3]) @ rot  # palm frame
+    lifted = np.asarray(marker_xyz)[:, 2] >= BIN_WALL_TOP
+    near = np.hypot(p[:, 0], p[:, 1]) <= HOLD_RADIUS
+    along = (p[:, 2] > HOLD_BACK) & (p[:, 2] < HOLD_DEPTH)
+    return int(np.count_nonzero(lifted & near & along))
+
+
+def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
+    """The held-marker count at every marker sample of one grasp file; None if unusable."""
+    wanted = [
+        topics.WRIST_POSE.name,
+        topics.MARKER_POSES.name,
+        topics.STATIC_TRANSFORMS.name,
+        topics.OUTCOME.name,
+    ]
+    wrist_t, wrist, mark_t, marks = [], [], [], []
+    palm_in_wrist = None
+    outcome = None
+    try:
+        with open(path, "rb") as f:
+            for _, channel, msg in make_reader(f).iter_messages(topics=wanted):
+                topic = channel.topic
+                if topic == topics.WRIST_POSE.name:
+                    wrist_t.append(msg.log_time)
+                    wrist.append(_pose(topics.WRIST_POSE.message_type.FromString(msg.data)))
+                elif topic == topics.MARKER_POSES.name:
+                    poses = topics.MARKER_POSES.message_type.FromString(msg.data).poses
+                    mark_t.append(msg.log_time)
+                    marks.append([[p.position.x, p.position.y, p.position.z] for p in poses])
+                elif topic == topics.STATIC_TRANSFORMS.name:
+                    tf = topics.STATIC_TRANSFORMS.message_type.FromString(msg.data)
+                    if tf.child_frame_id == topics.PALM_FRAME:
+                        palm_in_wrist = _pose(tf)
+                else:
+                    outcome = int(topics.OUTCOME.message_type.FromString(msg.data).n_markers)
+    except Exception:  # noqa: BLE001 - any damaged file is left out of the curve
+        return None
+    if outcome is None or palm_in_wrist is None or not wrist_t or not mark_t:
+        return None
+    wrist_t = np.asarray(wrist_t)
+    held = []
+    for t, xyz in zip(mark_t, marks, strict=True):
+        k = max(0, int(np.searchsorted(wrist_t, t, side="right")) - 1)
+        held.append(held_count(np.asarray(xyz), compose(wrist[k], palm_in_wrist)))
+    times = np.asarray(mark_t, dtype=np.int64) * 1e-9  # log times: from the grasp start
+    return HeldTrace(grasp_id, times, np.asarray(held, dtype=int), outcome)
+
+
+def settled_fraction(settled: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Fraction of grasps whose outcome is settled at each time of ``t``."""
+    s = np.sort(np.asarray(settled, dtype=float))
+    return np.searchsorted(s, np.asarray(t, dtype=float), side="right") / max(len(s), 1)
