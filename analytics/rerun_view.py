@@ -109,7 +109,9 @@ import numpy as np
 import polars as pl
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.components import AbsoluteTimeRange
 
+from analytics import rerun_grasp_plots as gp
 from analytics.view_sources import (
     PHI_SLICES,
     POSTGRASP_RULES,
@@ -152,7 +154,7 @@ WORLD_EYE = (0.19, -0.7, 0.6)  # metres: 3D eye in front of the bin and the came
 WORLD_TARGET = (0.19, 0.0, 0.15)  # metres: between the bin and the presenting pose
 
 CHANNEL_COLOURS = {
-    "motor": (230, 230, 230),
+    "motor": (148, 103, 189),  # purple: readable on the viewer's dark and light themes
     "finger_0": (31, 119, 180),
     "finger_1": (255, 127, 14),
     "finger_2": (44, 160, 44),
@@ -184,25 +186,6 @@ class ViewSummary:
 # --------------------------------------------------------------------------- blueprint
 
 
-def _follow_cursor(slot: float) -> dict:
-    """Plot settings that show the ``session_time`` slot ending at the time cursor.
-
-    Only that slot's data is queried (so a plot draws one grasp however long the session
-    is) and the x axis fits it.  The range is per timeline: on ``grasp`` and
-    ``grasp_time`` the plots show everything (every grasp at its index, or overlaid).
-    """
-    return {
-        "axis_x": rrb.TimeAxis(link="LinkToGlobal"),  # signature and p(t) share their x axis
-        "time_ranges": [
-            rrb.VisibleTimeRange(
-                SESSION_TIME,
-                start=rrb.TimeRangeBoundary.cursor_relative(seconds=-slot),
-                end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.05),
-            )
-        ],
-    }
-
-
 def _whole_session() -> rrb.TimeAxis:
     """A time axis showing the whole timeline, whatever the cursor does."""
     everything = rrb.TimeRange(
@@ -212,25 +195,66 @@ def _whole_session() -> rrb.TimeAxis:
 
 
 def _grasp_plots(plan: ViewPlan) -> rrb.Container:
+    """Signature and p(t) of the grasp on screen.
+
+    Several grasps: the per-grasp 2D plots of :mod:`analytics.rerun_grasp_plots`, one row
+    per grasp like the frame, so every panel shows the same grasp at any time.  One grasp:
+    time-series plots on its own clock ``grasp_time`` (hover, zoom), the whole grasp shown.
+    """
+    n = plan.abort_points
+    if plan.single:
+        everything = rrb.TimeAxis(
+            view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+            )
+        )
+        views = [
+            rrb.TimeSeriesView(
+                origin="grasps/signature",
+                name="Grasp signature: encoder angle (rad) vs t within the grasp (s)",
+                plot_legend=rrb.PlotLegend(corner="LeftTop"),
+                axis_x=everything,
+            )
+        ]
+        if plan.has_probability:
+            views.append(
+                rrb.TimeSeriesView(
+                    origin="grasps/probability",
+                    name=f"p(t) = P(success) at the n = {n} abort points, cut-off π(t), abort",
+                    axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
+                    plot_legend=rrb.PlotLegend(corner="LeftTop"),
+                    axis_x=everything,
+                )
+            )
+        return rrb.Vertical(*views, name="Grasp plots")
+
+    def bounds(with_legend: bool) -> rrb.VisualBounds2D:
+        right = gp.PX_PER_S * _plot_seconds(plan) + (150 if with_legend else 20)
+        return rrb.VisualBounds2D(x_range=(-45.0, right), y_range=(-30.0, gp.HEIGHT + 40.0))
+
     views = [
-        rrb.TimeSeriesView(
-            origin="grasps/signature",
-            name="Grasp signature: encoders (rad)",
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
-            **_follow_cursor(plan.slot),
+        rrb.Spatial2DView(
+            origin=gp.SIGNATURE,
+            name="Grasp signature: encoder angle (rad) vs t within the grasp (s)",
+            visual_bounds=bounds(True),
         )
     ]
     if plan.has_probability:
         views.append(
-            rrb.TimeSeriesView(
-                origin="grasps/probability",
-                name=f"Success probability p(t), cut-off π(t), abort (n = {plan.abort_points})",
-                axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
-                plot_legend=rrb.PlotLegend(corner="LeftTop"),
-                **_follow_cursor(plan.slot),
+            rrb.Spatial2DView(
+                origin=gp.PROBABILITY,
+                name=f"p(t) = P(success) at the n = {n} abort points t_i, cut-off π(t), abort",
+                visual_bounds=bounds(True),
             )
         )
     return rrb.Vertical(*views, name="Grasp plots")
+
+
+def _plot_seconds(plan: ViewPlan) -> float:
+    """Seconds on the x axis of the per-grasp plots: the recorded grasp length."""
+    scene = plan.session.get("scene", {})
+    phases = ("t_descend", "t_close", "t_lift", "t_present", "t_still")
+    return sum(float(scene.get(k, 0.0)) for k in phases) or 3.4
 
 
 def _world_view() -> rrb.View:
@@ -332,13 +356,30 @@ def _postgrasp_tab(res: PostgraspResults) -> rrb.Container:
     )
 
 
-def build_blueprint(plan: ViewPlan, timeline: str = SESSION_TIME) -> rrb.Blueprint:
+def _time_panel(plan: ViewPlan, timeline: str) -> rrb.TimePanel:
+    """The time panel on ``timeline``, with the first grasp selected (played in a loop)."""
+    first = plan.files[0][0] if plan.files else 0
+    if timeline == GRASP:
+        span = AbsoluteTimeRange(min=first, max=first)
+    else:
+        start = 0.0 if timeline == GRASP_TIME else first * plan.slot
+        span = AbsoluteTimeRange(
+            min=int(round(1e9 * start)), max=int(round(1e9 * (start + plan.slot)))
+        )
+    return rrb.TimePanel(
+        timeline=timeline, state="collapsed", time_selection=span, loop_mode="Selection"
+    )
+
+
+def build_blueprint(plan: ViewPlan, timeline: str | None = None) -> rrb.Blueprint:
     """The default layout: grasp plots and images on top, annotations and overview below.
 
     Panels appear only for what the session has: the p(t) plot with replay results, the
     vision steps when the pipeline is importable, the tau plot with the replay table, the
-    post-grasp tab with ``derived/postgrasp/`` results.
+    post-grasp tab with ``derived/postgrasp/`` results.  The default timeline is
+    ``grasp_time`` for one grasp, else ``grasp`` (step it to flip through grasps).
     """
+    timeline = timeline or (GRASP_TIME if plan.single else GRASP)
     grasp_row = rrb.Horizontal(_grasp_plots(plan), _image_views(plan), column_shares=[1, 1])
     bottom = rrb.Horizontal(
         rrb.TextDocumentView(origin="grasps/annotations", name="Grasp"),
@@ -347,7 +388,7 @@ def build_blueprint(plan: ViewPlan, timeline: str = SESSION_TIME) -> rrb.Bluepri
     )
     return rrb.Blueprint(
         rrb.Vertical(grasp_row, bottom, row_shares=[5, 2]),
-        rrb.TimePanel(timeline=timeline, state="collapsed"),
+        _time_panel(plan, timeline),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
@@ -369,10 +410,28 @@ def _indexes(
     return cols
 
 
-def _at_event(view: GraspView, rec: rr.RecordingStream | None) -> None:
-    """Set the current time to the grasp's per-grasp event (for single ``rr.log`` rows)."""
+def _at_event(view: GraspView, rec: rr.RecordingStream | None, single: bool = False) -> None:
+    """Set the current time to the grasp's per-grasp event (for single ``rr.log`` rows).
+
+    On ``session_time`` that is the start of the grasp's slot, so that the frame, the
+    per-grasp plots and the annotations change together with the 3D hand at the slot
+    boundary; on ``grasp_time`` (one grasp viewed) it is the moment the frame was taken.
+    """
     rr.set_time(GRASP, sequence=view.grasp_id, recording=rec)
-    rr.set_time(SESSION_TIME, duration=view.start + view.event_time, recording=rec)
+    rr.set_time(SESSION_TIME, duration=view.start, recording=rec)
+    if single:
+        rr.set_time(GRASP_TIME, duration=view.event_time, recording=rec)
+    else:
+        rr.disable_timeline(GRASP_TIME, recording=rec)
+
+
+def _event_indexes(views: list[GraspView], single: bool) -> list[rr.TimeColumn]:
+    """Indexes of per-grasp rows sent as columns, the same times as :func:`_at_event`."""
+    return _indexes(
+        np.array([v.grasp_id for v in views]),
+        np.array([v.event_time for v in views]) if single else None,
+        np.array([v.start for v in views]),
+    )
 
 
 def _series(
@@ -488,14 +547,14 @@ def _live_rows(view: GraspView) -> pl.DataFrame:
     )
 
 
-def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> None:
+def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> dict[int, pl.DataFrame]:
     """p(t) at the abort points, the cut-off pi(t), and the abort decision (Fig. 4).
 
     A live attempt shows the p_i it saw and where it was aborted (its own decisions);
-    a recorded grasp shows replay's offline p_i."""
+    a recorded grasp shows replay's offline p_i.  Returns the rows per grasp id."""
     live = {v.grasp_id: _live_rows(v) for v in views if v.record.decisions}
     if plan.probabilities is None and not live:
-        return
+        return {}
     by_id = {}
     if plan.probabilities is not None:
         ids = [v.grasp_id for v in views]
@@ -526,24 +585,21 @@ def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> None:
             columns=rr.Scalars.columns(scalars=np.array([a["p"][0] for _, a in aborts])),
             recording=rec,
         )
+    return by_id
 
 
-def _log_frames(views: list[GraspView], rec) -> None:
+def _log_frames(views: list[GraspView], rec, single: bool = False) -> None:
     """The palm-camera frames, as the JPEG bytes that were recorded (one chunk per batch)."""
     have = [v for v in views if v.record.image_jpeg]
     for v in views:
         if not v.record.image_jpeg:  # do not leave the previous grasp's frame on screen
-            _at_event(v, rec)
+            _at_event(v, rec, single)
             rr.log("grasps/camera/frame", rr.Clear(recursive=False), recording=rec)
     if not have:
         return
     rr.send_columns(
         "grasps/camera/frame",
-        indexes=_indexes(
-            np.array([v.grasp_id for v in have]),
-            None,
-            np.array([v.start + v.event_time for v in have]),
-        ),
+        indexes=_event_indexes(have, single),
         columns=rr.EncodedImage.columns(
             blob=[v.record.image_jpeg for v in have], media_type=["image/jpeg"] * len(have)
         ),
@@ -608,18 +664,16 @@ def _log_overlays(view: GraspView, truth: list, vision: list | None, rec) -> Non
         )
 
 
-def _log_vision_steps(views: list[GraspView], runs: dict[int, VisionRun], rec) -> None:
+def _log_vision_steps(
+    views: list[GraspView], runs: dict[int, VisionRun], rec, single: bool = False
+) -> None:
     """The step images of a batch, one column chunk per step; failures are cleared."""
     for key in STEP_KEYS:
         have = [v for v in views if key in getattr(runs.get(v.grasp_id), "steps", {})]
         if have:
             rr.send_columns(
                 f"grasps/camera/vision/{key}",
-                indexes=_indexes(
-                    np.array([v.grasp_id for v in have]),
-                    None,
-                    np.array([v.start + v.event_time for v in have]),
-                ),
+                indexes=_event_indexes(have, single),
                 columns=rr.EncodedImage.columns(
                     blob=[runs[v.grasp_id].steps[key] for v in have],
                     media_type=["image/jpeg"] * len(have),
@@ -628,7 +682,7 @@ def _log_vision_steps(views: list[GraspView], runs: dict[int, VisionRun], rec) -
             )
         for v in views:
             if v not in have:
-                _at_event(v, rec)
+                _at_event(v, rec, single)
                 rr.log(f"grasps/camera/vision/{key}", rr.Clear(recursive=False), recording=rec)
 
 
@@ -694,6 +748,57 @@ def _annotation(
     if poses:
         lines += ["| marker (palm frame) | x mm | y mm | axis |", "|---|---|---|---|", *poses]
     return "\n".join(lines)
+
+
+def _log_grasp_plots(
+    view: GraspView,
+    rows: pl.DataFrame | None,
+    plan: ViewPlan,
+    frames: tuple[gp.PlotFrame, gp.PlotFrame],
+    colours: list,
+    rec,
+) -> None:
+    """The grasp's signature and p(t) as per-grasp 2D plots (at the current time)."""
+    r = view.record
+    gp.log_signature(frames[0], r.encoder_t, r.encoder_position, colours, rec)
+    if not plan.has_probability:
+        return
+    abort = None
+    if rows is not None and rows.height:
+        hit = rows.filter(pl.col("aborted")).head(1)
+        if hit.height:
+            abort = (float(hit["t"][0]), float(hit["p"][0]))
+        t, p, cut = rows["t"].to_numpy(), rows["p"].to_numpy(), rows["cutoff"].to_numpy()
+    else:
+        t = p = cut = np.zeros(0)
+    gp.log_probability(
+        frames[1],
+        t,
+        p,
+        cut,
+        abort,
+        {"p": P_COLOUR, "cutoff": CUTOFF_COLOUR, "abort": ABORT_COLOUR},
+        rec,
+    )
+
+
+def _log_plot_axes(plan: ViewPlan, first: GraspRecord, rec) -> tuple[gp.PlotFrame, gp.PlotFrame]:
+    """Static axes of the per-grasp plots; returns their frames (signature, p(t))."""
+    T = float(first.grasp_duration)
+    duration = max(T, _plot_seconds(plan))
+    sig = gp.signature_frame(duration, first.encoder_position)
+    legend = [
+        (c.replace("_", " "), CHANNEL_COLOURS.get(c, (200, 200, 200))) for c in first.channels
+    ]
+    gp.log_axes(gp.SIGNATURE, sig, "encoder angle (rad)", None, rec, legend)
+    prob = gp.PlotFrame(duration, 0.0, 1.0)
+    if plan.has_probability:
+        n = plan.abort_points or 1
+        points = T * np.arange(1, n + 1) / n
+        legend = [("p(t) = P(success)", P_COLOUR), ("π(t) cut-off", CUTOFF_COLOUR)]
+        legend.append(("abort (rule 1)", ABORT_COLOUR))
+        gp.log_axes(gp.PROBABILITY, prob, "P(success)", points, rec, legend)
+    return sig, prob
 
 
 def _log_annotations(view: GraspView, text: str, rec) -> None:
@@ -805,7 +910,7 @@ def _log_markers(views: list[GraspView], rec) -> None:
 def _log_outcomes(views: list[GraspView], vision: dict[int, int], counts: list[int], rec) -> None:
     """Per-grasp outcome series: markers held (ground truth) and the vision count."""
     ids = np.array([v.grasp_id for v in views])
-    st = np.array([v.start + v.event_time for v in views])
+    st = np.array([v.start for v in views])
     held = np.array([v.record.n_markers for v in views], dtype=float)
     counts.extend(int(h) for h in held)
     rr.send_columns(
@@ -1133,17 +1238,21 @@ def _log_batch(
     counts: list[int],
     shape: HandShape | None,
     rec,
+    frames: tuple[gp.PlotFrame, gp.PlotFrame],
 ) -> None:
     """Everything per grasp for one batch of grasps."""
+    single = plan.single
     _log_signature(views, rec)
-    _log_probability(views, plan, rec)
-    _log_frames(views, rec)
+    prob_rows = _log_probability(views, plan, rec)
+    _log_frames(views, rec, single)
     runs = vision.run(views)
     if vision.pipeline is not None:
-        _log_vision_steps(views, runs, rec)
+        _log_vision_steps(views, runs, rec, single)
     marker = marker_shape()
+    colours = [CHANNEL_COLOURS.get(c, (200, 200, 200)) for c in views[0].record.channels]
     for v in views:
-        _at_event(v, rec)
+        _at_event(v, rec, single)
+        _log_grasp_plots(v, prob_rows.get(v.grasp_id), plan, frames, colours, rec)
         run = runs.get(v.grasp_id)
         if run is not None:
             drawn = run.lines_px
@@ -1212,13 +1321,13 @@ def log_session(
         vision_rows = {int(r["grasp_id"]): r for r in plan.vision_table.iter_rows(named=True)}
     counts: list[int] = []
     shape = _log_world_static(rec) if plan.world else None
-    first = True
+    frames = None
     for views in read_views(plan, summary.skipped):
-        if first:
+        if frames is None:
             _log_series_styles(plan, views[0].record.channels, rec)
             _log_camera(views[0].record, rec)
-            first = False
-        _log_batch(views, plan, vision, vision_rows, counts, shape, rec)
+            frames = _log_plot_axes(plan, views[0].record, rec)
+        _log_batch(views, plan, vision, vision_rows, counts, shape, rec, frames)
         summary.grasps += [v.grasp_id for v in views]
         if progress:
             progress(len(summary.grasps) + len(summary.skipped), len(plan.files))

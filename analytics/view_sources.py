@@ -111,6 +111,11 @@ class ViewPlan:
     notes: list[str] = field(default_factory=list)
 
     @property
+    def single(self) -> bool:
+        """One grasp viewed: ``grasp_time`` is its own clock and the default timeline."""
+        return len(self.files) == 1
+
+    @property
     def has_probability(self) -> bool:
         """Replay's p_i exist, or this is a live run (its attempts carry their decisions)."""
         return self.probabilities is not None or bool(self.session.get("live"))

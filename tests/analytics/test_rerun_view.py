@@ -227,7 +227,7 @@ def test_view_saves_a_verified_recording_of_a_session_with_only_recordings(tiny_
         assert static[path] == 1, path
     assert not any(p.startswith("/grasps/probability") or "/vision" in p for p in rows)
     views = blueprint_views(out)
-    assert views["grasps/signature"] == "TimeSeries"
+    assert views["grasps/plot/signature"] == "2D"  # per-grasp plot: the grasp on screen
     assert views["grasps/camera"] == "2D"
     assert "grasps/probability" not in views
 
@@ -290,7 +290,7 @@ def test_replay_and_vision_results_add_their_panels(session_copy, tmp_path, monk
         assert static[path] == 1
     assert any("vision steps not shown" in n for n in summary.notes)
     views = blueprint_views(out)
-    assert views["grasps/probability"] == "TimeSeries"
+    assert views["grasps/plot/probability"] == "2D"
     assert views["session/tau"] == "BarChart"
     assert not any(o.startswith("grasps/camera/vision") for o in views)
 
