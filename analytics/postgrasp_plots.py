@@ -171,7 +171,7 @@ def posterior_figure(res: PostgraspResults) -> Figure:
     _mark_state(axes, most_likely, "most likely cell", "P", MODE_COLOUR)
     for ax in axes:
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-    fig.suptitle(f"Posterior of example grasp {res.example_id}")
+    fig.suptitle(f"Posterior of the example, {res.example_name}")
     return fig
 
 
@@ -216,7 +216,7 @@ def requirement_figure(res: PostgraspResults, task: str) -> Figure:
     truth = res.grids["example_truth"]
     ax_map, ax_theta = fig.add_subplot(grid[0, 2]), fig.add_subplot(grid[1, 2])
     _palm_map(fig, ax_map, res, np.nanmax(probs, axis=2), "P(a_p = 1 | z), max over θ", vmax=1)
-    ax_map.set_title(f"{task}: P(a_p|z) ∀p, max over θ\nexample grasp {res.example_id}")
+    ax_map.set_title(f"{task}: P(a_p|z) ∀p, max over θ\nexample: {res.example_name}")
     _theta_curve(ax_theta, res, np.nanmax(probs, axis=(0, 1)), "P(a_p = 1 | z)", color="k")
     ax_theta.set_ylim(0.0, 1.02)
     ax_theta.set_title(f"{task}: P(a_p|z), max over (x_palm, y_palm)")
@@ -245,7 +245,7 @@ def _task_text(res: PostgraspResults, task: str) -> str:
         f"success rate {np.mean(res.task(task, 'trial_outcomes')):.2f}",
         f"φ(0) = {_num(info.get('phi0'))}",
         "",
-        f"example grasp {res.example_id}",
+        f"example: {res.example_name}",
         f"true state  {state(truth)}",
         f"chosen p    {state(best)}",
         f"max P(a_p|z) = {np.nanmax(probs):.3f}",

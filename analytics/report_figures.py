@@ -488,6 +488,6 @@ def postgrasp_panel(res) -> Panel:
         fig,
         ["task", "rule", "ECE", "success of accepted, by share rejected"],
         rows,
-        caption=f"Example grasp {res.example_id}; Wilson 95% intervals in the figure.",
+        caption=f"Example: {res.example_name}; Wilson 95% intervals in the figure.",
         notes=notes,
     )

@@ -305,55 +305,61 @@ def _overview_tabs(plan: ViewPlan) -> rrb.Container:
         name="Session overview",
     )
     tabs: list[rrb.Container | rrb.View] = [session]
-    if plan.tau_table is not None:
-        tabs.append(
-            rrb.Horizontal(
-                rrb.BarChartView(
-                    origin="session/tau",
-                    name="τ vs n (tuned blue, held-out orange)",
-                    plot_legend=rrb.PlotLegend(visible=False),
-                ),
-                rrb.TextDocumentView(origin="session/tau/table", name="τ table"),
-                name="Expected time τ vs n",
-            )
-        )
-    if plan.postgrasp is not None:
-        tabs.append(_postgrasp_tab(plan.postgrasp))
     tabs.append(rrb.Spatial2DView(origin="grasps/camera/calibration", name="Calibration image"))
     return rrb.Tabs(*tabs, active_tab=0)
 
 
-def _postgrasp_tab(res: PostgraspResults) -> rrb.Container:
-    """Prior and example posterior (Fig. 2), per task phi, P(a_p|z) and calibration."""
+def _tau_tab(plan: ViewPlan) -> rrb.Container:
+    """Table I: tau vs n as bars at log2 n, with the table (and what ∞ means) beside it."""
+    ns = ", ".join(str(r["n"]) for r in plan.tau_table["rows"])
+    return rrb.Horizontal(
+        rrb.BarChartView(
+            origin="session/tau",
+            name=f"τ/T (y) vs n (x at log2 n: n = {ns}); blue tuned, orange held-out, red τ = ∞",
+            plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
+        ),
+        rrb.TextDocumentView(origin="session/tau/table", name="Table I: τ/T per n"),
+        column_shares=[3, 2],
+        name="Table I: τ vs n",
+    )
+
+
+def _postgrasp_tabs(res: PostgraspResults) -> list[rrb.Container]:
+    """Top-level tabs: prior and example posterior (Fig. 2) with the results table, then
+    one per task: calibration, the example's P(a_p|z) and the phi slices (Figs. 3-4)."""
     margin = 0.08 * CALIBRATION_SCALE
     bounds = (-margin, CALIBRATION_SCALE + margin)
+    example = res.example_name
     per_task = [
         rrb.Grid(
             rrb.Spatial2DView(
                 origin=f"postgrasp/{t}/calibration",
-                name=f"{t}: observed vs predicted % (belief blue, most-likely orange)",
+                name=f"{t}: observed vs predicted success % (belief blue, most-likely orange)",
                 visual_bounds=rrb.VisualBounds2D(x_range=bounds, y_range=bounds),
             ),
-            rrb.Spatial2DView(origin=f"postgrasp/{t}/example", name=f"{t}: P(a_p|z) over (x, y)"),
+            rrb.Spatial2DView(
+                origin=f"postgrasp/{t}/example",
+                name=f"{t}: P(a_p|z) of {example}, x_palm →, y_palm ↑",
+            ),
             *(
-                rrb.Spatial2DView(origin=f"postgrasp/{t}/phi/{pair}", name=f"{t}: φ({a} →, {b} ↑)")
+                rrb.Spatial2DView(
+                    origin=f"postgrasp/{t}/phi/{pair}", name=f"{t}: φ(e), {a} error →, {b} error ↑"
+                )
                 for pair, (a, b) in _phi_entities()
             ),
             grid_columns=3,
-            name=t,
+            name=f"Post-grasp: {t}",
         )
         for t in res.tasks
     ]
-    return rrb.Horizontal(
-        rrb.Vertical(
-            rrb.Spatial2DView(origin="postgrasp/prior", name="Prior P(x) over (x, y)"),
-            rrb.Spatial2DView(origin="postgrasp/posterior", name=f"P(x|z), {res.example_id}"),
-        ),
-        rrb.Tabs(*per_task, active_tab=0),
+    overview = rrb.Horizontal(
+        rrb.Spatial2DView(origin="postgrasp/prior", name="Prior P(x), x_palm →, y_palm ↑"),
+        rrb.Spatial2DView(origin="postgrasp/posterior", name=f"P(x|z) of {example}"),
         rrb.TextDocumentView(origin="postgrasp/table", name="Post-grasp results"),
-        column_shares=[1, 3, 2],
+        column_shares=[2, 2, 3],
         name="Post-grasp",
     )
+    return [overview, *per_task]
 
 
 def _time_panel(plan: ViewPlan, timeline: str) -> rrb.TimePanel:
@@ -386,8 +392,13 @@ def build_blueprint(plan: ViewPlan, timeline: str | None = None) -> rrb.Blueprin
         _overview_tabs(plan),
         column_shares=[1, 2],
     )
+    tabs: list[rrb.Container] = [rrb.Vertical(grasp_row, bottom, row_shares=[5, 2], name="Grasps")]
+    if plan.tau_table is not None:
+        tabs.append(_tau_tab(plan))
+    if plan.postgrasp is not None:
+        tabs += _postgrasp_tabs(plan.postgrasp)
     return rrb.Blueprint(
-        rrb.Vertical(grasp_row, bottom, row_shares=[5, 2]),
+        rrb.Tabs(*tabs, active_tab=0) if len(tabs) > 1 else tabs[0],
         _time_panel(plan, timeline),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
@@ -955,13 +966,17 @@ def _value(row: dict, key: str) -> float:
 def _log_tau(table: dict, rec) -> None:
     """tau vs n from replay (tuned and held-out thresholds) as grouped bars and a table.
 
-    A tau that is not finite (every grasp aborted: no success is ever reached) has no bar;
-    the table says so.
+    Bars stand at log2 n, so n = 1, 2, 4, 8, 16 are evenly spaced.  A tau that is infinite
+    (with those cut-offs no grasp reaches success; ``null`` in ``table.json``) is a red bar
+    to the top of the plot, named ``<set>_infinite``, and ∞ in the table.
     """
     rows = table["rows"]
-    n = np.array([r["n"] for r in rows], dtype=float)
-    gap = float(np.min(np.diff(n))) if len(n) > 1 else 1.0
-    width = 0.35 * gap
+    x = np.log2(np.array([r["n"] for r in rows], dtype=float))  # n = 1, 2, 4 .. evenly apart
+    width = 0.35
+    finite = [
+        v for r in rows for k in ("tau_tuned", "tau_holdout") if np.isfinite(v := _value(r, k))
+    ]
+    top = 1.15 * max(finite, default=1.0)
     for name, key, shift, colour in (
         ("tuned", "tau_tuned", -width, P_COLOUR),  # a bar starts at its abscissa
         ("holdout", "tau_holdout", 0.0, CUTOFF_COLOUR),
@@ -971,11 +986,25 @@ def _log_tau(table: dict, rec) -> None:
         rr.log(
             f"session/tau/{name}",
             rr.BarChart(
-                tau[ok], abscissa=(n + shift)[ok], widths=np.full(ok.sum(), width), color=colour
+                tau[ok], abscissa=(x + shift)[ok], widths=np.full(ok.sum(), width), color=colour
             ),
             static=True,
             recording=rec,
         )
+        # tau = inf (null in table.json: no grasp reaches success): a red bar to the top
+        inf = np.array([math.isinf(_tau(r, key)) for r in rows])
+        if inf.any():
+            rr.log(
+                f"session/tau/{name}_infinite",
+                rr.BarChart(
+                    np.full(inf.sum(), top),
+                    abscissa=(x + shift)[inf],
+                    widths=np.full(inf.sum(), width),
+                    color=ABORT_COLOUR,
+                ),
+                static=True,
+                recording=rec,
+            )
     rr.log(
         "session/tau/table",
         rr.TextDocument(tau_markdown(table), media_type="text/markdown"),
@@ -990,6 +1019,14 @@ def _fmt(x: float, pattern: str = "{:.2f}") -> str:
     return "∞" if math.isinf(x) else pattern.format(x)
 
 
+def _tau(row: dict, key: str) -> float:
+    """A tau of the replay table: ``null`` there is infinite (no grasp reaches success,
+    see the file's ``null_values``); a key that is absent is NaN (not evaluated)."""
+    if key not in row:
+        return float("nan")
+    return float("inf") if row[key] is None else float(row[key])
+
+
 def tau_markdown(table: dict) -> str:
     """The tau-vs-n table (Table I style) as markdown; tau in units of T."""
     out = [
@@ -999,18 +1036,20 @@ def tau_markdown(table: dict) -> str:
     for r in table["rows"]:
         ci = list(r.get("tau_holdout_ci") or [None, None])
         lo, hi = (float("nan") if c is None else float(c) for c in ci[:2])
+        if math.isinf(_tau(r, "tau_holdout")):
+            hi = float("inf")
         pct = "{:.1f}%"
         out.append(
-            f"| {r['n']} | {_fmt(_value(r, 'tau_tuned'))} | {_fmt(_value(r, 'tau_holdout'))} | "
+            f"| {r['n']} | {_fmt(_tau(r, 'tau_tuned'))} | {_fmt(_tau(r, 'tau_holdout'))} | "
             f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(100 * _value(r, 'improvement_tuned'), pct)} | "
             f"{_fmt(100 * _value(r, 'improvement_holdout'), pct)} |"
         )
     if "baseline_tau" in table:
         out += ["", f"No early abort (τ = T/f): {_fmt(_value(table, 'baseline_tau'))}"]
-    if any(math.isinf(_value(r, "tau_holdout")) for r in table["rows"]):
+    if any(math.isinf(_tau(r, k)) for r in table["rows"] for k in ("tau_tuned", "tau_holdout")):
         out += [
             "",
-            "∞: with these cut-offs no held-out grasp reaches success (all aborted or failed).",
+            "∞ (red bar): with these cut-offs no grasp reaches success (all aborted or failed).",
         ]
     return "\n".join(out)
 
@@ -1154,7 +1193,7 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
     out = [
         "### Post-grasp decisions (Eq. 3 belief vs most-likely pose)",
         "",
-        f"Example grasp {res.example_id}. Success rate of the validation grasps when the "
+        f"Example: {res.example_name}. Success rate of the validation grasps when the "
         "lowest-predicted fraction is rejected (n accepted).",
         "",
         "| task | rule | ECE | "
@@ -1346,3 +1385,69 @@ def log_session(
         _log_postgrasp(plan.postgrasp, rec)
     _log_summary(plan, summary, counts, rec)
     return summary
+
+
+def part_name(first: int, last: int) -> str:
+    """File name of a ``--parts`` recording: ``grasp_000005.rrd`` or ``grasps_000000-000049.rrd``."""
+    return f"grasp_{first:06d}.rrd" if first == last else f"grasps_{first:06d}-{last:06d}.rrd"
+
+
+def log_parts(
+    session_dir: Path,
+    out_dir: Path,
+    grasps: Iterable[int] | None = None,
+    abort_points: int | None = None,
+    *,
+    part_size: int = 50,
+    vision_steps: bool = True,
+    world: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+    plan: ViewPlan | None = None,
+) -> tuple[ViewSummary, list[Path]]:
+    """The session as several Rerun recordings of ``part_size`` grasps each, in ``out_dir``.
+
+    A large session is never one long wait, and any part (or, with ``part_size`` 1, any
+    grasp on its own clock ``grasp_time``, 0..T) opens alone.  The session's derived
+    results are read once; each file is written under a temporary name and moved into
+    place when complete.  Returns what was logged and the files written.
+    """
+    import dataclasses
+    import os
+
+    if part_size < 1:
+        raise SessionError(f"--part-size must be at least 1 (got {part_size})")
+    plan = plan or plan_view(session_dir, grasps, abort_points, vision_steps, world)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    total = ViewSummary([], [], list(plan.notes), plan.slot)
+    sid = plan.session.get("session_id", "")
+    written = []
+    for k in range(0, len(plan.files), part_size):
+        files = plan.files[k : k + part_size]
+        ids = [g for g, _ in files]
+        probs = plan.probabilities
+        if probs is not None:
+            probs = probs.filter(pl.col("grasp_id").is_in(ids))
+            probs = probs if probs.height else None
+        sub = dataclasses.replace(plan, files=files, probabilities=probs, notes=[])
+        final = out_dir / part_name(ids[0], ids[-1])
+        tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+        rec = rr.RecordingStream(APP_ID, recording_id=f"{sid}-{ids[0]}-{ids[-1]}")
+        rec.save(str(tmp))
+        try:
+            done = log_session(plan.session_dir, recording=rec, plan=sub)
+        except SessionError as e:  # no file of this part is readable: note it, go on
+            rec.disconnect()
+            tmp.unlink(missing_ok=True)
+            total.skipped += [(g, str(e)) for g in ids]
+        else:
+            rec.flush()
+            rec.disconnect()
+            os.replace(tmp, final)
+            written.append(final)
+            total.grasps += done.grasps
+            total.skipped += done.skipped
+            total.notes += [n for n in done.notes if n not in total.notes]
+        if progress:
+            progress(len(total.grasps) + len(total.skipped), len(plan.files))
+    return total, written

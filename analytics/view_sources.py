@@ -281,6 +281,19 @@ class PostgraspResults:
         """``session id:grasp id`` of the example grasp."""
         return str(np.ravel(self.grids["example_id"])[0])
 
+    @property
+    def example_name(self) -> str:
+        """The example grasp by name: ``grasp 3 of s7`` (the session's directory when the
+        results sit in its ``derived/postgrasp``), not the opaque ``session id:grasp id``."""
+        sid, _, gid = self.example_id.rpartition(":")
+        session_dir = self.out_dir.parent.parent
+        try:
+            if json.loads((session_dir / "session.json").read_text())["session_id"] == sid:
+                return f"grasp {gid} of {session_dir.name}"
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        return f"grasp {gid} of session {sid[:8]}" if sid else f"grasp {gid}"
+
     def task(self, task: str, key: str) -> np.ndarray:
         """A per-task array of the grids file, e.g. ``task("place", "example_best")``."""
         return self.grids[f"{task}_{key}"]

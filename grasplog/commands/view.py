@@ -37,16 +37,24 @@ class ViewConfig:
     world: bool = True  # log the 3D world
     web_port: int = 9090  # HTTP port of the web viewer
     grpc_port: int = 9876  # port of the gRPC server the web viewer reads from
+    parts: Path | None = None  # write the session as several .rrd files into this directory
+    part_size: int = 50  # grasps per file with ``parts``
 
     def __post_init__(self) -> None:
         if self.save is not None and self.save.suffix != ".rrd":
             raise GrasplogError(f"--save writes a Rerun recording: name it *.rrd (got {self.save})")
+        if self.parts is not None and (self.save is not None or self.web):
+            raise GrasplogError("--parts writes files of its own: leave out --save and --web")
+        if self.parts is not None and self.parts.suffix == ".rrd":
+            raise GrasplogError(f"--parts names a directory, not a file (got {self.parts})")
+        if self.part_size < 1:
+            raise GrasplogError(f"--part-size must be at least 1 (got {self.part_size})")
         if self.abort_points is not None and self.abort_points < 1:
             raise GrasplogError(f"--abort-points must be at least 1 (got {self.abort_points})")
 
     @property
     def native(self) -> bool:
-        return self.save is None and not self.web
+        return self.save is None and not self.web and self.parts is None
 
 
 def _viewer_executable() -> str:
@@ -110,6 +118,9 @@ def run_view(cfg: ViewConfig) -> None:
     started = time.perf_counter()
     # check the session and its results before any viewer is opened
     plan = plan_view(cfg.session, cfg.grasps, cfg.abort_points, cfg.vision_steps, cfg.world)
+    if cfg.parts is not None:
+        _write_parts(cfg, plan, started)
+        return
     rec = rr.RecordingStream(APP_ID)
     url = _open_sinks(cfg, rec)
     with _progress_bar(len(plan.files)) as progress:
@@ -138,6 +149,27 @@ def run_view(cfg: ViewConfig) -> None:
     if url:
         click.echo(f"web viewer: {url}  (Ctrl-C to stop)")
         _serve_forever()
+
+
+def _write_parts(cfg: ViewConfig, plan, started: float) -> None:
+    """``--parts DIR``: the session as recordings of ``--part-size`` grasps, progress shown."""
+    from analytics.rerun_view import log_parts
+
+    with _progress_bar(len(plan.files)) as progress:
+        summary, files = log_parts(
+            cfg.session, cfg.parts, part_size=cfg.part_size, plan=plan, progress=progress
+        )
+    seconds = time.perf_counter() - started
+    size = sum(f.stat().st_size for f in files) / 1e6
+    msg = (
+        f"{cfg.session}: {len(summary.grasps)} grasps logged in {seconds:.1f} s; wrote "
+        f"{len(files)} recording(s) to {cfg.parts} ({size:.1f} MB)"
+    )
+    if summary.skipped:
+        msg += f", {len(summary.skipped)} unreadable skipped"
+    click.echo(msg)
+    for note in summary.notes:
+        click.echo(f"  note: {note}")
 
 
 @contextmanager
@@ -179,6 +211,20 @@ def _serve_forever() -> None:
 )
 @click.option("--web", is_flag=True, help="Serve the web viewer on localhost instead.")
 @click.option(
+    "--parts",
+    type=click.Path(path_type=Path, file_okay=False),
+    default=None,
+    metavar="DIR",
+    help="Write the session as several recordings into DIR (grasps_000000-000049.rrd ...).",
+)
+@click.option(
+    "--part-size",
+    type=int,
+    default=50,
+    show_default=True,
+    help="Grasps per recording with --parts (1: one per grasp, on its own grasp_time).",
+)
+@click.option(
     "--abort-points",
     type=int,
     default=None,
@@ -200,6 +246,8 @@ def command(
     save,
     grasp_specs,
     web,
+    parts,
+    part_size,
     abort_points,
     vision_steps,
     no_world,
@@ -219,5 +267,7 @@ def command(
         world=not no_world,
         web_port=web_port,
         grpc_port=grpc_port,
+        parts=parts,
+        part_size=part_size,
     )
     run_view(cfg)

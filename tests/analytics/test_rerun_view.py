@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
+import pyarrow as pa
 import pytest
 import rerun as rr
 from derived_results import write_postgrasp_results
@@ -441,3 +442,166 @@ def test_truth_overlay_lands_on_the_held_marker(tiny_session):
         assert on > max(moved), (r.grasp_id, on, moved)
         best = max(best, on)
     assert best > 0.2  # fingers hide part of the marker; the relative test above is the key
+
+
+# --------------------------------------------------------------------------- one grasp at a time
+
+
+def index_rows(path: Path, entity: str) -> list[dict]:
+    """Rows of one entity's temporal chunks: index values (``grasp``, ``session_time``,
+    ``grasp_time`` where present) and the component columns, as Python values."""
+    out = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        cols = {}
+        for name in batch.schema.names:
+            if name in ("log_time", "rerun.controls.RowId"):
+                continue
+            col = batch.column(name)
+            if pa.types.is_duration(col.type):
+                col = col.cast(pa.int64())  # nanoseconds
+            cols[name] = col.to_pylist()
+        for i in range(batch.num_rows):
+            out.append({k.split(":")[-1]: v[i] for k, v in cols.items()})
+    return out
+
+
+def _time(value: int) -> float:
+    """A duration index read back (integer nanoseconds) in seconds."""
+    return value * 1e-9
+
+
+def test_frame_and_plots_at_the_same_index_belong_to_the_same_grasp(
+    session_copy, tmp_path, monkeypatch
+):
+    """Every panel is a latest-at query at the grasp's index: frame, signature and p(t)
+    logged at the same (grasp, session_time) are those of one grasp, and no per-grasp row
+    sits on grasp_time, where several grasps would share a time."""
+    from analytics import rerun_grasp_plots as gp
+
+    install_vision(monkeypatch, None)
+    write_replay_results(session_copy, ns=(4,))
+    out = tmp_path / "same.rrd"
+    log_to_file(session_copy, out, world=False)
+    records = {r.grasp_id: r for r in (read_grasp(p) for p in grasp_files(session_copy))}
+    first = records[min(records)]
+    frame = gp.signature_frame(first.grasp_duration, first.encoder_position)
+    frames = {
+        (r["grasp"], _time(r["session_time"])): r for r in index_rows(out, "/grasps/camera/frame")
+    }
+    sigs = {
+        (r["grasp"], _time(r["session_time"])): r for r in index_rows(out, "/grasps/plot/signature")
+    }
+    probs = {
+        (r["grasp"], _time(r["session_time"])): r
+        for r in index_rows(out, "/grasps/plot/probability/p_points")
+    }
+    assert set(frames) == set(sigs) == set(probs) and len(frames) == len(records)
+    p_file = pl.read_parquet(session_copy / "derived/replay/probabilities.parquet")
+    for (gid, _), row in frames.items():
+        rec = records[gid]
+        assert bytes(row["blob"][0]) == rec.image_jpeg
+        strips = sigs[(gid, _)]["strips"]
+        for c, strip in enumerate(strips):
+            xy = np.asarray(strip, dtype=float)
+            t = xy[:, 0] / gp.PX_PER_S
+            value = frame.lo + (1 - xy[:, 1] / gp.HEIGHT) * (frame.hi - frame.lo)
+            recorded = np.interp(t, rec.encoder_t, rec.encoder_position[:, c])
+            np.testing.assert_allclose(value, recorded, atol=1e-4)
+        p = 1 - np.asarray(probs[(gid, _)]["positions"], dtype=float)[:, 1] / gp.HEIGHT
+        expected = p_file.filter(pl.col("grasp_id") == gid).sort("abort_point")["p"].to_numpy()
+        np.testing.assert_allclose(p, expected, atol=1e-5)
+    for entity in ("/grasps/camera/frame", "/grasps/plot/signature", "/grasps/annotations"):
+        assert all("grasp_time" not in r for r in index_rows(out, entity)), entity
+
+
+def test_one_grasp_is_shown_on_its_own_grasp_time(tiny_session, tmp_path):
+    out = tmp_path / "g2.rrd"
+    res = run_cli(
+        "view", str(tiny_session), "--grasp", "2", "--save", str(out), "--no-vision-steps"
+    )
+    assert res.returncode == 0, res.stderr
+    verify(out)
+    rec = read_grasp(grasp_path_of(tiny_session, 2))
+    (frame,) = index_rows(out, "/grasps/camera/frame")
+    assert frame["grasp"] == 2 and _time(frame["grasp_time"]) == pytest.approx(rec.image_time)
+    times = [_time(r["grasp_time"]) for r in index_rows(out, "/grasps/signature")]
+    assert min(times) > 0 and max(times) <= rec.encoder_t[-1] + 0.06
+    assert {r["grasp"] for r in index_rows(out, "/grasps/signature")} == {2}
+    assert blueprint_views(out)["grasps/signature"] == "TimeSeries"
+
+
+def grasp_path_of(session: Path, gid: int) -> Path:
+    (path,) = [p for p in grasp_files(session) if read_grasp(p, images=False).grasp_id == gid]
+    return path
+
+
+def test_view_of_one_grasp_of_a_thousand_reads_only_its_file(tiny_session, tmp_path, monkeypatch):
+    """--grasp 5 on a 1000-grasp session opens grasp 5's file and no other grasp file."""
+    import builtins
+    import io
+
+    from grasplog.commands.view import ViewConfig, run_view
+
+    session = tmp_path / "big"
+    shutil.copytree(tiny_session, session)
+    for gid in range(6, 1000):  # files that are never to be read: not even MCAP
+        (session / "grasps" / f"grasp_{gid:06d}.mcap").write_bytes(b"not read")
+    opened = []
+    real_open = builtins.open
+
+    def spy(file, *args, **kwargs):
+        if str(file).endswith(".mcap"):
+            opened.append(Path(file).name)
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", spy)
+    monkeypatch.setattr(io, "open", spy)
+    install_vision(monkeypatch, None)
+    run_view(ViewConfig(session=session, save=tmp_path / "g5.rrd", grasps=(5,)))
+    assert set(opened) == {"grasp_000005.mcap"}
+    monkeypatch.undo()
+    assert {r["grasp"] for r in index_rows(tmp_path / "g5.rrd", "/grasps/camera/frame")} == {5}
+
+
+def test_parts_split_a_session_into_recordings(tiny_session, tmp_path):
+    out = tmp_path / "parts"
+    res = run_cli("view", str(tiny_session), "--parts", str(out), "--part-size", "4", "--no-3d")
+    assert res.returncode == 0, res.stderr
+    files = sorted(p.name for p in out.iterdir())
+    assert files == ["grasps_000000-000003.rrd", "grasps_000004-000005.rrd"]
+    for name, ids in zip(files, ({0, 1, 2, 3}, {4, 5}), strict=True):
+        verify(out / name)
+        assert {r["grasp"] for r in index_rows(out / name, "/grasps/camera/frame")} == ids
+    res = run_cli(
+        "view", str(tiny_session), "--grasp", "1", "--parts", str(out), "--part-size", "1"
+    )
+    assert res.returncode == 0, res.stderr
+    (frame,) = index_rows(out / "grasp_000001.rrd", "/grasps/camera/frame")
+    assert "grasp_time" in frame  # one grasp per file: its own clock
+    res = run_cli("view", str(tiny_session), "--parts", str(out), "--save", "x.rrd")
+    assert (
+        res.returncode != 0
+        and "--parts" in res.stderr
+        and len(res.stderr.strip().splitlines()) == 1
+    )
+
+
+def test_an_infinite_tau_is_a_red_bar_and_infinity_in_the_table(
+    session_copy, tmp_path, monkeypatch
+):
+    install_vision(monkeypatch, None)
+    write_replay_results(session_copy)
+    path = session_copy / "derived" / "replay" / "table.json"
+    table = json.loads(path.read_text())
+    table["rows"][-1]["tau_holdout"] = None  # how table.json stores an infinite tau
+    path.write_text(json.dumps(table))
+    out = tmp_path / "inf.rrd"
+    log_to_file(session_copy, out, world=False)
+    _, static = rrd_rows(out)
+    assert static["/session/tau/holdout_infinite"] == 1
+    assert "/session/tau/tuned_infinite" not in static
+    text = static_text(out, "/session/tau/table")
+    assert "| ∞ |" in text and "red bar" in text
