@@ -1,0 +1,202 @@
+"""``grasplog export``: the grasp signatures and outcomes of sessions as plain tables.
+
+Two tables, for pandas / polars / spreadsheet users, written to ``OUT/``:
+
+``signatures.<fmt>``  one row per grasp and signature sample: ``session_id``,
+                      ``session`` (directory name), ``grasp_id``, ``t`` (seconds on the
+                      common grid over (0, T]), one column per encoder channel (radians,
+                      ``motor``, ``finger_0`` ..), ``n_markers``, ``success`` and
+                      ``split`` (the replay split, where ``derived/replay`` exists).
+``outcomes.<fmt>``    one row per grasp: ``session_id``, ``session``, ``grasp_id``,
+                      ``seed``, ``n_markers``, ``success``, ``split``, ``grasp_duration``
+                      (T) and ``scene_version``.
+
+Sessions are read one batch of grasps at a time into parquet parts under a temporary
+directory; the tables are then streamed out of those parts with polars' lazy
+``scan_parquet(...).sink_*`` so memory stays at one batch however many sessions are
+exported.  Each output is written under a temporary name and moved into place.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from grasplog.errors import DataError, SessionError
+from recorder.session import load_session
+from replay.artifacts import PROBABILITIES_FILE, derived_dir
+from replay.reader import grasp_files, read_usable
+
+FORMATS = ("parquet", "csv")
+BATCH = 100  # grasps per parquet part
+
+
+@dataclass
+class ExportSummary:
+    signatures: Path
+    outcomes: Path
+    grasps: int
+    rows: int
+    skipped: list[tuple[str, str]]  # (file, why)
+
+
+def _splits(session_dir: Path, session_id: str) -> dict[int, str]:
+    """grasp id -> replay split (``train`` / ``tune`` / ``holdout`` ..), if replay ran."""
+    path = derived_dir(session_dir) / PROBABILITIES_FILE
+    if not path.is_file():
+        return {}
+    try:
+        frame = (
+            pl.scan_parquet(path)
+            .filter(pl.col("session_id") == session_id)
+            .select("grasp_id", "split")
+            .unique("grasp_id")
+            .collect()
+        )
+    except (OSError, pl.exceptions.PolarsError):
+        return {}
+    return dict(zip(frame["grasp_id"].to_list(), frame["split"].to_list(), strict=True))
+
+
+def _frames(record, session_id: str, name: str, split: str | None):
+    """(signature rows, outcome row) of one grasp record."""
+    S = len(record.t)
+    sig = {
+        "session_id": [session_id] * S,
+        "session": [name] * S,
+        "grasp_id": np.full(S, record.grasp_id, dtype=np.int64),
+        "t": record.t,
+    }
+    for c, channel in enumerate(record.channels):
+        sig[channel] = record.signature[:, c]
+    sig |= {
+        "n_markers": np.full(S, record.n_markers, dtype=np.int64),
+        "success": np.full(S, record.success),
+        "split": [split] * S,
+    }
+    out = {
+        "session_id": session_id,
+        "session": name,
+        "grasp_id": record.grasp_id,
+        "seed": record.seed,
+        "n_markers": record.n_markers,
+        "success": record.success,
+        "split": split,
+        "grasp_duration": record.grasp_duration,
+        "scene_version": record.scene_version,
+    }
+    return pl.DataFrame(sig, schema_overrides={"split": pl.Utf8}), out
+
+
+OUTCOME_SCHEMA = {
+    "session_id": pl.Utf8,
+    "session": pl.Utf8,
+    "grasp_id": pl.Int64,
+    "seed": pl.Int64,
+    "n_markers": pl.Int64,
+    "success": pl.Boolean,
+    "split": pl.Utf8,
+    "grasp_duration": pl.Float64,
+    "scene_version": pl.Int64,
+}
+
+
+def _write_parts(sessions, parts: Path, progress) -> tuple[int, list[tuple[str, str]]]:
+    files = [(s, p) for s in sessions for p in grasp_files(s)]
+    done, part, skipped = 0, 0, []
+    sig_batch, out_batch = [], []
+    meta = {s: load_session(s) for s in sessions}
+    splits = {s: _splits(s, str(meta[s]["session_id"])) for s in sessions}
+
+    def flush() -> None:
+        nonlocal part, sig_batch, out_batch
+        if sig_batch:
+            pl.concat(sig_batch, how="vertical").write_parquet(parts / f"sig_{part:06d}.parquet")
+            pl.DataFrame(out_batch, schema=OUTCOME_SCHEMA).write_parquet(
+                parts / f"out_{part:06d}.parquet"
+            )
+            part += 1
+        sig_batch, out_batch = [], []
+
+    channels = None
+    for session, path in files:
+        record, problem = read_usable(path, images=False)
+        if record is None or record.aborted_at is not None:
+            skipped.append((str(path), problem or "aborted live attempt (signature ends early)"))
+        else:
+            if channels is None:
+                channels = record.channels
+            elif record.channels != channels:
+                raise DataError(
+                    f"{path}: signature channels {record.channels} differ from {channels}; "
+                    "export sessions of one signature layout together"
+                )
+            sid = str(meta[session]["session_id"])
+            sig, out = _frames(record, sid, session.name, splits[session].get(record.grasp_id))
+            sig_batch.append(sig)
+            out_batch.append(out)
+            if len(out_batch) == BATCH:
+                flush()
+        done += 1
+        if progress:
+            progress(done, len(files))
+    flush()
+    return part, skipped
+
+
+def _sink(frame: pl.LazyFrame, path: Path, fmt: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        if fmt == "parquet":
+            frame.sink_parquet(tmp)
+        else:
+            frame.sink_csv(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def export_sessions(
+    sessions: Sequence[Path],
+    out_dir: Path,
+    fmt: str = "parquet",
+    progress: Callable[[int, int], None] | None = None,
+) -> ExportSummary:
+    """Write ``signatures.<fmt>`` and ``outcomes.<fmt>`` of ``sessions`` into ``out_dir``.
+
+    Raises
+    ------
+    SessionError
+        A path is not a session, a session is named twice, or no grasp is readable.
+    DataError
+        ``fmt`` is unknown, or the sessions' signature channels differ.
+    """
+    if fmt not in FORMATS:
+        raise DataError(f"--format must be one of {', '.join(FORMATS)} (got {fmt!r})")
+    sessions = [Path(s) for s in sessions]
+    ids = [load_session(s)["session_id"] for s in sessions]  # one-line error if not a session
+    if len(set(ids)) != len(ids):
+        raise SessionError("the same session is named twice: its grasps would be exported twice")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    parts = Path(tempfile.mkdtemp(prefix=".export-", dir=out_dir))
+    try:
+        n_parts, skipped = _write_parts(sessions, parts, progress)
+        if n_parts == 0:
+            raise SessionError("no readable grasp in " + ", ".join(map(str, sessions)))
+        sig_path, out_path = out_dir / f"signatures.{fmt}", out_dir / f"outcomes.{fmt}"
+        signatures = pl.scan_parquet(parts / "sig_*.parquet")
+        _sink(signatures, sig_path, fmt)
+        _sink(pl.scan_parquet(parts / "out_*.parquet"), out_path, fmt)
+        outcomes = pl.scan_parquet(parts / "out_*.parquet").select(pl.len()).collect().item()
+        rows = signatures.select(pl.len()).collect().item()
+    finally:
+        shutil.rmtree(parts, ignore_errors=True)
+    return ExportSummary(sig_path, out_path, int(outcomes), int(rows), skipped)
