@@ -33,6 +33,8 @@ class SessionInfo:
     partials: int = 0
     aborted: int = 0  # live runs: attempts aborted before T (not counted as grasps above)
     run_seconds: float = 0.0  # live runs: simulated seconds of all attempts
+    size_bytes: int = 0  # grasp files on disk
+    derived_bytes: int = 0  # derived/ results on disk
 
 
 def _topic_table(path: Path) -> list[tuple[str, str, int]]:
@@ -48,8 +50,10 @@ def _topic_table(path: Path) -> list[tuple[str, str, int]]:
     return rows
 
 
-def session_info(session_dir: Path) -> SessionInfo:
-    """Scan a session directory: every grasp file is opened and checked."""
+def session_info(session_dir: Path, progress=None) -> SessionInfo:
+    """Scan a session directory: every grasp file is opened and checked.
+
+    ``progress`` is called with (files done, files) after each grasp file."""
     session_dir = Path(session_dir)
     session = load_session(session_dir)
     counts = []
@@ -58,7 +62,12 @@ def session_info(session_dir: Path) -> SessionInfo:
     first_ok = None
     aborted = 0
     run_seconds = 0.0
-    for path in grasp_files(session_dir):
+    files = grasp_files(session_dir)
+    size = 0
+    for done, path in enumerate(files, start=1):
+        if progress:
+            progress(done, len(files))
+        size += path.stat().st_size
         try:
             rec = read_grasp(path, images=False)
         except RecordingError as e:
@@ -104,6 +113,10 @@ def session_info(session_dir: Path) -> SessionInfo:
         partials=len(list(partial_dir.iterdir())) if partial_dir.is_dir() else 0,
         aborted=aborted,
         run_seconds=run_seconds,
+        size_bytes=size,
+        derived_bytes=sum(
+            f.stat().st_size for f in (session_dir / "derived").rglob("*") if f.is_file()
+        ),
     )
 
 
@@ -164,6 +177,11 @@ def render_info(info: SessionInfo) -> str:
             if info.success_rate > 0
             else "success   f = 0 (no grasp singulated a marker)",
         ]
+    lines.append(
+        f"on disk   {info.size_bytes / 1e6:.1f} MB of grasp files"
+        + (f" ({info.size_bytes / 1e3 / files_of(info):.0f} kB each)" if files_of(info) else "")
+        + f", {info.derived_bytes / 1e6:.1f} MB derived"
+    )
     if info.topics:
         lines.append("topics")
         width = max(len(t[0]) for t in info.topics)
@@ -182,3 +200,59 @@ def render_info(info: SessionInfo) -> str:
     for name, why in info.damaged:
         lines.append(f"DAMAGED   {name}: {why}")
     return "\n".join(lines)
+
+
+def files_of(info: SessionInfo) -> int:
+    """Grasp files counted in ``info`` (complete, aborted and damaged)."""
+    return info.complete + info.aborted + len(info.damaged)
+
+
+def info_dict(info: SessionInfo) -> dict:
+    """:func:`session_info` as plain JSON-ready values (``grasplog info --json``)."""
+    s = info.session
+    return {
+        "path": str(info.path),
+        "session_id": s.get("session_id"),
+        "seed": s.get("seed"),
+        "created": s.get("created"),
+        "scene_version": session_scene_version(s),
+        "planned": info.planned,
+        "complete": info.complete,
+        "aborted": info.aborted,
+        "histogram": info.histogram,
+        "success_rate": info.success_rate if info.complete else None,
+        "success_ci": list(info.success_ci) if info.complete else None,
+        "grasp_duration": info.grasp_duration,
+        "sim_seconds": info.sim_seconds if info.complete else None,
+        "size_bytes": info.size_bytes,
+        "derived_bytes": info.derived_bytes,
+        "topics": [{"topic": t, "schema": sc, "messages": n} for t, sc, n in info.topics],
+        "missing": info.missing,
+        "partials": info.partials,
+        "damaged": [{"file": f, "why": why} for f, why in info.damaged],
+    }
+
+
+def info_json(info: SessionInfo) -> str:
+    """:func:`info_dict` as JSON text (NaN and infinities as null)."""
+    import json
+
+    from replay.artifacts import json_safe
+
+    return json.dumps(json_safe(info_dict(info)), indent=2)
+
+
+def session_info_with_progress(session_dir: Path) -> SessionInfo:
+    """:func:`session_info` with a progress bar on a terminal's stderr."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    console = Console(stderr=True)
+    columns = (TextColumn("[bold]checking[/]"), BarColumn(), MofNCompleteColumn())
+    with Progress(
+        *columns, console=console, disable=not console.is_terminal, transient=True
+    ) as bar:
+        task = bar.add_task("info", total=None)
+        return session_info(
+            session_dir, progress=lambda done, total: bar.update(task, completed=done, total=total)
+        )

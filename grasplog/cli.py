@@ -114,11 +114,16 @@ def record(grasps, seed, out, workers, resume, markers, quiet) -> None:
 @click.option(
     "--auc", is_flag=True, help="Also: held-out AUC of logistic regression on signature prefixes."
 )
-def info(session, auc) -> None:
-    """Summarise a recorded session: outcomes, success rate, topics, damaged files."""
-    from analytics.info import render_info, session_info
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def info(session, auc, as_json) -> None:
+    """Summarise a recorded session: outcomes, success rate, topics, sizes, damaged files."""
+    from analytics.info import info_json, render_info, session_info_with_progress
 
-    click.echo(render_info(session_info(session)))
+    summary = session_info_with_progress(session)
+    if as_json:
+        click.echo(info_json(summary))
+        return
+    click.echo(render_info(summary))
     if auc:
         from analytics.realism import auc_over_time
         from replay.reader import read_session
