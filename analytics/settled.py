@@ -24,6 +24,7 @@ from recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
 from recorder.scene import BIN_WALL_TOP
 from replay.reader import compose, quat_to_matrix
 from schemas import topics
+from schemas.timebase import reader_origin_ns
 
 
 @dataclass(frozen=True)
@@ -75,14 +76,16 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
     outcome = None
     try:
         with open(path, "rb") as f:
-            for _, channel, msg in make_reader(f).iter_messages(topics=wanted):
+            reader = make_reader(f)
+            origin = reader_origin_ns(reader)
+            for _, channel, msg in reader.iter_messages(topics=wanted):
                 topic = channel.topic
                 if topic == topics.WRIST_POSE.name:
-                    wrist_t.append(msg.log_time)
+                    wrist_t.append(msg.log_time - origin)
                     wrist.append(_pose(topics.WRIST_POSE.message_type.FromString(msg.data)))
                 elif topic == topics.MARKER_POSES.name:
                     poses = topics.MARKER_POSES.message_type.FromString(msg.data).poses
-                    mark_t.append(msg.log_time)
+                    mark_t.append(msg.log_time - origin)
                     marks.append([[p.position.x, p.position.y, p.position.z] for p in poses])
                 elif topic == topics.STATIC_TRANSFORMS.name:
                     tf = topics.STATIC_TRANSFORMS.message_type.FromString(msg.data)
@@ -99,7 +102,7 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
     for t, xyz in zip(mark_t, marks, strict=True):
         k = max(0, int(np.searchsorted(wrist_t, t, side="right")) - 1)
         held.append(held_count(np.asarray(xyz), compose(wrist[k], palm_in_wrist)))
-    times = np.asarray(mark_t, dtype=np.int64) * 1e-9  # log times: from the grasp start
+    times = np.asarray(mark_t, dtype=np.int64) * 1e-9  # simulation time from the grasp start
     return HeldTrace(grasp_id, times, np.asarray(held, dtype=int), outcome)
 
 

@@ -34,6 +34,7 @@ from recorder.scene import HAND_XML, SCENE_XML
 from recorder.session import grasp_id_of, load_session
 from replay.reader import GraspRecord, grasp_files, quat_to_matrix, read_usable
 from schemas import topics
+from schemas.timebase import reader_origin_ns
 
 BATCH = 32  # grasps read (and logged) together
 STEP_KEYS = ("background", "colour", "edges", "markers")  # vision steps, Fig. 8 (b)-(e)
@@ -695,13 +696,15 @@ def read_world(path: Path) -> WorldTrace | None:
     wanted = [topics.WRIST_POSE.name, topics.MARKER_POSES.name]
     try:
         with open(path, "rb") as f:
-            for _, channel, msg in make_reader(f).iter_messages(topics=wanted):
+            reader = make_reader(f)
+            origin = reader_origin_ns(reader)  # times: simulation time after the recorded start
+            for _, channel, msg in reader.iter_messages(topics=wanted):
                 if channel.topic == topics.WRIST_POSE.name:
-                    wrist_t.append(msg.log_time * 1e-9)
+                    wrist_t.append((msg.log_time - origin) * 1e-9)
                     wrist.append(_pose7(topics.WRIST_POSE.message_type.FromString(msg.data)))
                 else:
                     poses = topics.MARKER_POSES.message_type.FromString(msg.data).poses
-                    mark_t.append(msg.log_time * 1e-9)
+                    mark_t.append((msg.log_time - origin) * 1e-9)
                     marks.append(
                         [
                             [p.position.x, p.position.y, p.position.z]

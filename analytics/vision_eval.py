@@ -33,6 +33,7 @@ from grasplog.errors import DataError, GrasplogError, RecordingError, SessionErr
 from recorder.session import grasp_path, load_session
 from replay.reader import GraspRecord, grasp_files, quat_to_matrix, read_grasp
 from schemas import topics
+from schemas.timebase import origin_of
 
 VISION_DIR = Path("derived") / "vision"
 TABLE_FILE = "grasps.parquet"
@@ -254,9 +255,10 @@ def marker_poses_at_image(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
     from mcap.reader import make_reader
 
     snaps: list[tuple[float, bytes]] = []
+    origin = origin_of(record.metadata)  # times: simulation time after the recorded start
     with open(record.path, "rb") as f:
         for _, _, msg in make_reader(f).iter_messages(topics=[topics.MARKER_POSES.name]):
-            snaps = [*snaps[-1:], (msg.log_time * 1e-9, msg.data)]
+            snaps = [*snaps[-1:], ((msg.log_time - origin) * 1e-9, msg.data)]
     if not snaps:
         return np.zeros((0, 7)), np.zeros((0, 7))
 

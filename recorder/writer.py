@@ -3,8 +3,10 @@
 Layout (see ``schemas/topics.py``): encoders as ``foxglove.JointStates``, wrist pose as
 ``foxglove.FrameTransform``, palm-camera frames as ``foxglove.CompressedImage`` with a
 ``foxglove.CameraCalibration``, marker ground truth as ``foxglove.PosesInFrame``, and
-grasplog's own ``GraspPhase`` / ``GraspOutcome``.  ``log_time`` is simulation time in
-integer nanoseconds from the start of the grasp.
+grasplog's own ``GraspPhase`` / ``GraspOutcome``.  Times (``log_time``, ``publish_time``
+and the messages' timestamps) are integer nanoseconds of the recorded session start plus
+simulation time from the start of the grasp (:mod:`schemas.timebase`; the origin is the
+metadata's ``time_origin_ns``).
 
 A file is written under ``<dir>/.partial/`` and moved into place only once complete, so
 a crash never leaves a half-written file where a complete one is expected.
@@ -37,6 +39,7 @@ from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
 from schemas import SCHEMA_VERSION, topics
 from schemas.descriptors import file_descriptor_set
 from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker
+from schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns, shift_timestamps
 
 PARTIAL_DIR = ".partial"
 
@@ -213,6 +216,7 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "scene": json.dumps(session["scene"], sort_keys=True),
         "versions": json.dumps(session["versions"], sort_keys=True),
         "approach": json.dumps(trace.approach, sort_keys=True),
+        TIME_ORIGIN_KEY: str(grasp_origin_ns(session, trace.grasp_id)),
         **({"live": json.dumps(session["live"], sort_keys=True)} if "live" in session else {}),
     }
 
@@ -236,8 +240,9 @@ def write_grasp(
     library = f"grasplog {session['versions']['grasplog']}"
     # decisions are written by live abort runs (grasplog run), not by plain recording
     channel_topics = [t for t in topics.GRASP_TOPICS if t is not topics.ABORT or trace.decisions]
+    metadata = grasp_metadata(trace, session)
     return write_mcap_atomic(
-        path, channel_topics, grasp_metadata(trace, session), messages, library
+        path, channel_topics, metadata, messages, library, int(metadata[TIME_ORIGIN_KEY])
     )
 
 
@@ -247,12 +252,14 @@ def write_mcap_atomic(
     metadata: dict[str, str],
     messages: Iterable[tuple[float, topics.Topic, Message]],
     library: str,
+    time_origin_ns: int = 0,
 ) -> Path:
     """Write one self-contained MCAP file (zstd chunks) atomically and return ``path``.
 
     The file is written under ``<dir>/.partial/`` and moved into place only when
     complete. ``messages`` are ``(time s, topic, message)`` in time order; log and
-    publish times are those seconds in integer nanoseconds.
+    publish times are ``time_origin_ns`` plus those seconds in integer nanoseconds, and
+    the messages' own timestamps are moved by the same origin.
     """
     path = Path(path)
     partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
@@ -275,7 +282,9 @@ def write_mcap_atomic(
         for t, topic, msg in messages:
             seq = sequence.get(topic.name, 0)
             sequence[topic.name] = seq + 1
-            ns = _ns(t)
+            ns = time_origin_ns + _ns(t)
+            if time_origin_ns:
+                shift_timestamps(msg, time_origin_ns)
             writer.add_message(
                 channels[topic.name],
                 log_time=ns,

@@ -25,6 +25,7 @@ from grasplog.errors import RecordingError, SchemaVersionError, SessionError
 from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, load_session
 from schemas import SCHEMA_VERSION, SUPPORTED_SCHEMA_VERSIONS, topics
 from schemas.grasplog_pb2 import GraspOutcome
+from schemas.timebase import origin_of
 
 _ENCODER_POSITION = "position"
 
@@ -193,6 +194,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
     image_time = None
     problem = ""
     decisions = []
+    origin = 0
     decode = {
         t.name: t.message_type
         for t in (
@@ -211,6 +213,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
             for meta_record, topic, record in stream_records(f, path):
                 if meta_record is not None:
                     meta = meta_record
+                    origin = origin_of(meta)  # recorded start: times are sim time after it
                     continue
                 if topic == topics.WRIST_POSE.name:
                     last_wrist = record.data  # only the last one is decoded
@@ -222,7 +225,7 @@ def read_grasp(path: Path, images: bool = True) -> GraspRecord:
                 if msg_type is None:
                     continue
                 msg = msg_type.FromString(record.data)
-                t = record.log_time * 1e-9
+                t = (record.log_time - origin) * 1e-9
                 if topic == topics.ENCODERS.name:
                     enc_t.append(t)
                     enc_pos.append([j.position for j in msg.joints])
