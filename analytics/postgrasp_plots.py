@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -53,6 +54,8 @@ FAILURE_COLOUR = "#9ecae1"  # light: failures
 TRUTH_COLOUR = "#d62728"  # the example's true state
 MODE_COLOUR = "#f032e6"  # its most likely cell, or the chosen action p
 CMAP = "viridis"  # densities and probabilities
+NO_DATA_COLOUR = "#d9d9d9"  # cells without data (phi outside the trials' errors)
+THIN_DATA = 50  # fewer sensing grasps than this: the figures say the prior is rough
 ERROR_LABELS = {
     "axial": "axial error (mm)",
     "lateral": "lateral error (mm)",
@@ -91,13 +94,14 @@ def _cell_mass(density: np.ndarray, axis) -> np.ndarray:
 
 
 def _heatmap(fig: Figure, ax: Axes, x, y, values, label: str, vmax: float | None = None) -> None:
-    """``values[i_x, i_y]`` on centres ``x``, ``y`` with a colour bar."""
+    """``values[i_x, i_y]`` on centres ``x``, ``y`` with a colour bar; NaN cells (no data)
+    are light grey."""
     mesh = ax.pcolormesh(
         x,
         y,
-        np.asarray(values, dtype=float).T,
+        np.ma.masked_invalid(np.asarray(values, dtype=float).T),
         shading="nearest",
-        cmap=CMAP,
+        cmap=colormaps[CMAP].with_extremes(bad=NO_DATA_COLOUR),
         vmin=0.0,
         vmax=vmax,
     )
@@ -153,6 +157,12 @@ def prior_figure(res: PostgraspResults) -> Figure:
     axes[0].set_xlabel("θ, marker axis in the palm plane (deg)")
     axes[0].set_ylabel("r, axis offset from the palm centre (mm)")
     axes[0].set_title(f"Sensing states ({len(states)} grasps) in the (θ, r) plane")
+    if len(states) < THIN_DATA:
+        fig.suptitle(
+            f"warning: the prior is estimated from only {len(states)} grasps; "
+            "record more for a smooth density",
+            color="#b35900",
+        )
     axes[0].set_xlim(np.degrees(res.grids["grid_lower"][2]), np.degrees(res.grids["grid_upper"][2]))
     axes[0].grid(alpha=0.3)
     _state_marginals(fig, axes[1:], res, res.grids["prior"], "prior P(x)")
@@ -206,11 +216,11 @@ def requirement_figure(res: PostgraspResults, task: str) -> Figure:
         scatter.set_title(f"{task}: {len(errors)} perturbed trials (any {third} error)")
         phi = fig.add_subplot(grid[row, 1], sharex=scatter, sharey=scatter)
         x, y = _display(a, axes_e[a]), _display(b, axes_e[b])
-        _heatmap(fig, phi, x, y, res.task(task, key), "φ = P(success | e)", vmax=1.0)
+        _heatmap(fig, phi, x, y, res.phi_measured(task, key), "φ = P(success | e)", vmax=1.0)
         phi.plot(0, 0, "+", color="w", ms=10)
         phi.set_xlabel(ERROR_LABELS[a])
         phi.set_ylabel(ERROR_LABELS[b])
-        phi.set_title(f"{task}: requirement φ(e), {third} error = 0")
+        phi.set_title(f"{task}: requirement φ(e), {third} error = 0\ngrey: no trials there")
     probs = np.asarray(res.task(task, "example_probabilities"), dtype=float)
     best = res.task(task, "example_best")
     truth = res.grids["example_truth"]

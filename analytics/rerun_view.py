@@ -1165,7 +1165,8 @@ def _log_postgrasp(res: PostgraspResults, rec) -> None:
     )
     for t in res.tasks:
         for pair, _ in _phi_entities():
-            _log_grid_map(f"postgrasp/{t}/phi/{pair}", res.task(t, f"phi_{pair}"), 1.0, rec)
+            phi = res.phi_measured(t, f"phi_{pair}")  # NaN (grey): outside the trials
+            _log_grid_map(f"postgrasp/{t}/phi/{pair}", phi, 1.0, rec)
         probs = res.task(t, "example_probabilities")
         _log_grid_map(f"postgrasp/{t}/example", np.nanmax(probs, axis=2), 1.0, rec)
         best = res.task(t, "example_best")
@@ -1220,8 +1221,9 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
     out += [
         "",
         "Images: viridis, one pixel per grid cell; prior and posterior scaled to their "
-        "maximum, φ and P(a_p|z) on 0–1. Maps: x_palm →, y_palm ↑; φ slices: first error →, "
-        "second ↑. " + _extent_line(res),
+        "maximum, φ and P(a_p|z) on 0–1; grey φ cells lie outside the trials' errors "
+        "(no data: φ is taken as 0 there). Maps: x_palm →, y_palm ↑; φ slices: first "
+        "error →, second ↑. " + _extent_line(res),
     ]
     return "\n".join(out)
 

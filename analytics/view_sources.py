@@ -309,6 +309,23 @@ class PostgraspResults:
         g, h = self.grids, self.spacing()
         return [g["grid_lower"][k] + (np.arange(g["grid_shape"][k]) + 0.5) * h[k] for k in range(3)]
 
+    def phi_measured(self, task: str, key: str) -> np.ndarray:
+        """A phi slice (``key`` of :data:`PHI_SLICES`) with NaN outside the box of the
+        trials' errors: there ``phi`` is set to 0 for want of data, not measured."""
+        a, b = PHI_SLICES[key]
+        errors = np.asarray(self.task(task, "trial_errors"), dtype=float)
+        k = {"axial": 0, "lateral": 1, "tilt": 2}
+        lo, hi = errors.min(axis=0), errors.max(axis=0)
+        axes = self.error_axes()
+
+        def inside(name: str) -> np.ndarray:
+            v = np.asarray(axes[name], dtype=float)
+            return (v >= lo[k[name]] - 1e-12) & (v <= hi[k[name]] + 1e-12)
+
+        phi = np.asarray(self.task(task, key), dtype=float).copy()
+        phi[~np.outer(inside(a), inside(b))] = np.nan
+        return phi
+
     def error_axes(self) -> dict[str, np.ndarray]:
         """The error axes of the phi slices: ``axial``, ``lateral`` (m), ``tilt`` (rad)."""
         return {k: self.grids[f"error_{k}"] for k in ("axial", "lateral", "tilt")}
@@ -639,13 +656,21 @@ def marker_segments_palm(
     return np.stack([centres - half * directions, centres + half * directions], axis=1)
 
 
+NO_DATA_RGB = (128, 128, 128)  # cells without data (NaN) in colour-mapped images
+
+
 def colormap(values: np.ndarray, vmin: float = 0.0, vmax: float | None = None) -> np.ndarray:
-    """RGB uint8 image (viridis) of a 2-D array; ``vmax`` None scales to its maximum."""
-    v = np.nan_to_num(np.asarray(values, dtype=float))
+    """RGB uint8 image (viridis) of a 2-D array; ``vmax`` None scales to its maximum.
+
+    NaN cells (no data) are grey, :data:`NO_DATA_RGB`."""
+    raw = np.asarray(values, dtype=float)
+    v = np.nan_to_num(raw)
     top = float(v.max()) if vmax is None else float(vmax)
     scaled = np.clip((v - vmin) / (top - vmin if top > vmin else 1.0), 0.0, 1.0)
     bgr = cv2.applyColorMap(np.round(255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
-    return bgr[:, :, ::-1].copy()
+    rgb = bgr[:, :, ::-1].copy()
+    rgb[np.isnan(raw)] = NO_DATA_RGB
+    return rgb
 
 
 def grid_image(values: np.ndarray) -> np.ndarray:

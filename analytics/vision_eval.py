@@ -726,21 +726,58 @@ def render_report(report: VisionReport) -> str:
 # -- step images ------------------------------------------------------------------------------
 
 
+LABEL_HEIGHT = 18  # pixels of the label strip above each montage tile
+MARKER_LEGEND = (  # the step-4 drawing of analytics.vision (RGB)
+    ((255, 0, 255), "outline: marker from an edge"),
+    ((255, 80, 0), "outline: end-on cluster"),
+    ((255, 0, 0), "axis"),
+    ((0, 255, 0), "chosen edge"),
+)
+
+
+def _label(width: int, text: str) -> np.ndarray:
+    strip = np.zeros((LABEL_HEIGHT, width, 3), np.uint8)
+    cv2.putText(
+        strip, text, (3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA
+    )
+    return strip
+
+
+def _legend(width: int) -> np.ndarray:
+    """A strip with the colours of the step-4 overlay and what each means."""
+    strip = np.zeros((LABEL_HEIGHT, width, 3), np.uint8)
+    x = 4
+    for colour, text in MARKER_LEGEND:
+        cv2.rectangle(strip, (x, 5), (x + 10, 13), colour, -1)
+        cv2.putText(
+            strip,
+            text,
+            (x + 14, 13),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.38,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
+        x += 24 + 7 * len(text)
+    return strip
+
+
 def step_montage(
     frame: np.ndarray, calibration: np.ndarray, result: vision.VisionResult, title: str = ""
 ) -> np.ndarray:
-    """A 2x3 RGB montage: input, calibration, then the four steps (Fig. 8)."""
+    """A 2x3 RGB montage: input, calibration, then the four steps (Fig. 8).
+
+    Each tile's label sits in a strip above it (so it never covers what the step drew,
+    e.g. the step-4 "count N"), and a strip below names the overlay colours."""
     tiles = [("input " + title, frame), ("calibration", calibration)]
-    tiles += [(f"{i + 1}. {k}", result.steps[k]) for i, k in enumerate(vision.STEP_KEYS)]
-    out = []
-    for name, img in tiles:
-        img = img.copy()
-        cv2.rectangle(img, (0, 0), (img.shape[1], 16), (0, 0, 0), -1)
-        cv2.putText(
-            img, name, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA
-        )
-        out.append(img)
-    return np.vstack([np.hstack(out[:3]), np.hstack(out[3:])])
+    notes = {"edges": " (cyan: Hough lines)"}
+    tiles += [
+        (f"{i + 1}. {k}{notes.get(k, '')}", result.steps[k]) for i, k in enumerate(vision.STEP_KEYS)
+    ]
+    out = [np.vstack([_label(img.shape[1], name), img]) for name, img in tiles]
+    grid = np.vstack([np.hstack(out[:3]), np.hstack(out[3:])])
+    return np.vstack([grid, _legend(grid.shape[1])])
 
 
 def save_step_images(
