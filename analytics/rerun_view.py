@@ -9,25 +9,27 @@ default blueprint of :func:`build_blueprint`, so the first view is already laid 
 Timelines
 ---------
 ``grasp``         sequence: the grasp id.  Every per-grasp row carries it; step it to
-                  flip through grasps (frame, vision steps, annotations, outcome).
+                  flip through grasps.  The default timeline with several grasps; the
+                  viewer opens on the first grasp (a time selection on it, looped).
 ``session_time``  duration: the grasps laid end to end, grasp ``g`` occupying the slot
                   ``[g * slot, (g + 1) * slot)`` (``slot`` = recorded grasp length
-                  rounded up, ~4 s).  The default timeline: the plots follow the time
-                  cursor and show the slot that ends at it, so the grasp whose frame is
-                  on screen is the grasp that is plotted; play it to watch grasp after
-                  grasp (the 3D hand moves along its recorded path).
+                  rounded up, ~4 s); play it to watch grasp after grasp (the 3D hand
+                  moves along its recorded path).
 ``grasp_time``    duration: seconds within the grasp (0 = start of the descent).  On the
-                  time series and the 3D world; with one grasp in view (``--grasp ID``)
-                  it is that grasp's own clock, with several the grasps overlay.
+                  time series and the 3D world; with one grasp in view (``--grasp ID``,
+                  or ``--parts DIR --part-size 1``) it is that grasp's own clock, on every
+                  row, and the default timeline.
 
-On ``grasp`` the plots show every grasp at its index (p(t) and the aborts per grasp, an
-overview); the per-grasp plots are read on ``session_time``.
-
-Per-grasp rows (images, overlays, annotations, outcomes) are logged at the moment the
-palm-camera frame was taken (``image_time`` within the slot); time-series rows at their
-sample times, with one NaN row after each grasp so lines break between grasps.  The
-five encoder channels share one entity (five series of one row each time step): one
-row id and one set of timestamps for all of them, a third of the bytes of five entities.
+Every panel shows the same grasp at any time: the per-grasp rows (frame, overlays,
+vision steps, annotations, outcomes and the per-grasp plots of
+:mod:`analytics.rerun_grasp_plots`: signature and p(t) drawn against time within the
+grasp) are logged at one index per grasp, ``grasp = g`` and the start of its slot on
+``session_time`` (with one grasp also its ``image_time`` on ``grasp_time``), and read
+latest-at.  The time series (``grasps/signature``, ``grasps/probability``) are logged at
+their sample times, with one NaN row after each grasp so lines break between grasps;
+with one grasp they are the plots of the default layout.  The five encoder channels
+share one entity (five series of one row each time step): one row id and one set of
+timestamps for all of them, a third of the bytes of five entities.
 
 Entity paths
 ------------
@@ -43,6 +45,12 @@ path                                content                                   ro
                                     t = 0)                                    grasp
 ``grasps/probability/abort``        Scalars, p at the abort point where rule  1 per
                                     (1) aborted the grasp (red cross)         aborted
+``grasps/plot/signature``           LineStrips2D, the grasp's signature vs    1 per
+                                    time in the grasp; ``/axes`` ``/grid``    grasp
+                                    ``/labels`` ``/legend`` static
+``grasps/plot/probability/<part>``  p(t) (``p``, ``p_points``), cut-off       1 per
+                                    (``cutoff``), ``abort``; static axes and  grasp
+                                    ``abort_points`` t_i
 ``grasps/camera``                   Transform3D (camera in world) + Pinhole   static
 ``grasps/camera/calibration``       EncodedImage, empty-hand calibration      static
 ``grasps/camera/frame``             EncodedImage, palm-camera JPEG as         1 per
@@ -66,8 +74,8 @@ path                                content                                   ro
 ``session/outcomes/<series>``       Scalars per grasp: ``held`` (truth),      1 per
                                     ``vision_count`` (vision results)         grasp
 ``session/outcome_histogram``       BarChart, grasps by markers held          static
-``session/tau/<set>``               BarChart, tau vs n: ``tuned``,            static
-                                    ``holdout`` (replay table)
+``session/tau/<set>``               BarChart, tau vs n at log2 n: ``tuned``,  static
+                                    ``holdout``; ``<set>_infinite``: tau = ∞
 ``session/tau/table``               TextDocument, the tau-vs-n table          static
 ``session/summary``                 TextDocument: session, results, notes     static
 ``postgrasp/prior``                 Image, prior P(x) of the post-grasp       static
@@ -632,6 +640,20 @@ def _log_camera(first: GraspRecord, rec) -> None:
         "grasps/camera",
         rr.Transform3D(translation=pose[:3], quaternion=xyzw(pose[3:])),
         rr.Pinhole(image_from_camera=first.camera_k, resolution=[width, height]),
+        static=True,
+        recording=rec,
+    )
+    # what the overlay colours mean, in the frame's top left corner
+    rr.log(
+        "grasps/camera/frame/legend",
+        rr.Points2D(
+            [[14, 14], [14, 32]],
+            colors=[TRUTH_COLOUR, VISION_COLOUR],
+            radii=5.0,
+            labels=["truth (simulator)", "vision (Sec. VI-B)"],
+            show_labels=True,
+            draw_order=30.0,
+        ),
         static=True,
         recording=rec,
     )

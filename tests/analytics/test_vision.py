@@ -262,7 +262,8 @@ def test_cli_report_and_step_images(tiny_session, tmp_path):
     png = tmp_path / "grasp_000000_vision.png"
     assert str(png) in out.stdout
     img = cv2.imread(str(png))
-    assert img.shape == (2 * 240, 3 * 320, 3)
+    strip = VE.LABEL_HEIGHT  # a label above each tile, the colour legend below
+    assert img.shape == (2 * (240 + strip) + strip, 3 * 320, 3)
 
 
 @pytest.mark.parametrize(
