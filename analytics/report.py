@@ -83,6 +83,8 @@ def summary_rows(data: ReportData) -> list[list[str]]:
         ["success rate f", f"{rf.fmt(f)} (95% CI {rf.fmt(lo)}–{rf.fmt(hi)})"],
         ["τ/T without early abort (1/f)", rf.fmt(1 / f if f > 0 else float("inf"))],
     ]
+    if data.aborted:
+        rows.append(["aborted attempts (not counted)", str(data.aborted)])
     if data.unreadable:
         rows.append(["unreadable grasp files", ", ".join(data.unreadable[:10])])
     return rows

@@ -61,6 +61,7 @@ class ReportData:
     settled: np.ndarray  # (K,) seconds: outcome settled from then on
     grasp_duration: float  # T, seconds
     unreadable: list[str] = field(default_factory=list)  # grasp file names left out
+    aborted: int = 0  # live attempts stopped by rule (1): not in the outcomes
     table: dict | None = None  # replay table.json
     information: dict | None = None  # replay information.json
     probabilities: pl.DataFrame | None = None  # replay probabilities.parquet
@@ -125,6 +126,10 @@ def read_report_data(
     session_dir = Path(session_dir)
     session = load_session(session_dir)
     traces, unreadable = _outcomes(session_dir, progress)
+    aborted = sum(t.aborted for t in traces)
+    traces = [t for t in traces if not t.aborted]
+    if not traces:
+        raise SessionError(f"{session_dir}: every attempt was aborted; no outcome to report")
     scene = session.get("scene", {})
     from recorder.scene import SceneParams, session_scene_version
 
@@ -137,6 +142,7 @@ def read_report_data(
         settled=np.array([t.settled_time for t in traces], dtype=float),
         grasp_duration=float(T),
         unreadable=unreadable,
+        aborted=aborted,
     )
     replay = derived_dir(session_dir)
     cmd = f"grasplog replay {session_dir}"

@@ -35,6 +35,7 @@ class HeldTrace:
     t: np.ndarray  # (F,) seconds within the grasp, the marker samples
     held: np.ndarray  # (F,) markers held at each sample
     outcome: int  # markers held in the recorded outcome
+    aborted: bool = False  # a live attempt stopped by rule (1) before T (grasplog run)
 
     @property
     def settled_time(self) -> float:
@@ -70,14 +71,19 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
         topics.MARKER_POSES.name,
         topics.STATIC_TRANSFORMS.name,
         topics.OUTCOME.name,
+        topics.ABORT.name,
     ]
     wrist_t, wrist, mark_t, marks = [], [], [], []
     palm_in_wrist = None
     outcome = None
+    aborted = False
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)
             origin = reader_origin_ns(reader)
+            meta = next((m.metadata for m in reader.iter_metadata() if m.name == "grasplog"), {})
+            T = meta.get("grasp_duration")
+            T_ns = int(round(1e9 * float(T))) if T is not None else 2**62
             for _, channel, msg in reader.iter_messages(topics=wanted):
                 topic = channel.topic
                 if topic == topics.WRIST_POSE.name:
@@ -91,6 +97,9 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
                     tf = topics.STATIC_TRANSFORMS.message_type.FromString(msg.data)
                     if tf.child_frame_id == topics.PALM_FRAME:
                         palm_in_wrist = _pose(tf)
+                elif topic == topics.ABORT.name:  # rule (1) fired before T: aborted
+                    stop = bool(topics.ABORT.message_type.FromString(msg.data).abort)
+                    aborted |= stop and msg.log_time - origin < T_ns - 1_000_000
                 else:
                     outcome = int(topics.OUTCOME.message_type.FromString(msg.data).n_markers)
     except Exception:  # noqa: BLE001 - any damaged file is left out of the curve
@@ -103,7 +112,7 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
         k = max(0, int(np.searchsorted(wrist_t, t, side="right")) - 1)
         held.append(held_count(np.asarray(xyz), compose(wrist[k], palm_in_wrist)))
     times = np.asarray(mark_t, dtype=np.int64) * 1e-9  # simulation time from the grasp start
-    return HeldTrace(grasp_id, times, np.asarray(held, dtype=int), outcome)
+    return HeldTrace(grasp_id, times, np.asarray(held, dtype=int), outcome, aborted)
 
 
 def settled_fraction(settled: np.ndarray, t: np.ndarray) -> np.ndarray:
