@@ -62,10 +62,12 @@ def test_write_read_round_trip(tmp_path):
         assert a.theta == pytest.approx(b.theta)
     np.testing.assert_allclose(rec.camera_k, sim.intrinsics())
     assert rec.image_jpeg[:2] == b"\xff\xd8" and rec.calibration_jpeg[:2] == b"\xff\xd8"
-    # log times are integer nanoseconds of simulation time from the grasp start
+    # log times are integer nanoseconds: the recorded origin plus simulation time
+    origin = int(rec.metadata["time_origin_ns"])
     with open(path, "rb") as f:
         times = [
-            m.log_time for _, _, m in make_reader(f).iter_messages(topics=[topics.ENCODERS.name])
+            m.log_time - origin
+            for _, _, m in make_reader(f).iter_messages(topics=[topics.ENCODERS.name])
         ]
     assert times[0] == int(round(1e9 / QUICK_SCENE.encoder_rate))
     assert np.all(np.diff(times) == times[0])
