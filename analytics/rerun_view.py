@@ -647,7 +647,7 @@ def _log_camera(first: GraspRecord, rec) -> None:
     rr.log(
         "grasps/camera/frame/legend",
         rr.Points2D(
-            [[14, 14], [14, 32]],
+            [[70, 14], [70, 32]],  # labels are centred on their points
             colors=[TRUTH_COLOUR, VISION_COLOUR],
             radii=5.0,
             labels=["truth (simulator)", "vision (Sec. VI-B)"],
