@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -53,6 +54,8 @@ FAILURE_COLOUR = "#9ecae1"  # light: failures
 TRUTH_COLOUR = "#d62728"  # the example's true state
 MODE_COLOUR = "#f032e6"  # its most likely cell, or the chosen action p
 CMAP = "viridis"  # densities and probabilities
+NO_DATA_COLOUR = "#d9d9d9"  # cells without data (phi outside the trials' errors)
+THIN_DATA = 50  # fewer sensing grasps than this: the figures say the prior is rough
 ERROR_LABELS = {
     "axial": "axial error (mm)",
     "lateral": "lateral error (mm)",
@@ -91,13 +94,14 @@ def _cell_mass(density: np.ndarray, axis) -> np.ndarray:
 
 
 def _heatmap(fig: Figure, ax: Axes, x, y, values, label: str, vmax: float | None = None) -> None:
-    """``values[i_x, i_y]`` on centres ``x``, ``y`` with a colour bar."""
+    """``values[i_x, i_y]`` on centres ``x``, ``y`` with a colour bar; NaN cells (no data)
+    are light grey."""
     mesh = ax.pcolormesh(
         x,
         y,
-        np.asarray(values, dtype=float).T,
+        np.ma.masked_invalid(np.asarray(values, dtype=float).T),
         shading="nearest",
-        cmap=CMAP,
+        cmap=colormaps[CMAP].with_extremes(bad=NO_DATA_COLOUR),
         vmin=0.0,
         vmax=vmax,
     )
@@ -153,6 +157,12 @@ def prior_figure(res: PostgraspResults) -> Figure:
     axes[0].set_xlabel("θ, marker axis in the palm plane (deg)")
     axes[0].set_ylabel("r, axis offset from the palm centre (mm)")
     axes[0].set_title(f"Sensing states ({len(states)} grasps) in the (θ, r) plane")
+    if len(states) < THIN_DATA:
+        fig.suptitle(
+            f"warning: the prior is estimated from only {len(states)} grasps; "
+            "record more for a smooth density",
+            color="#b35900",
+        )
     axes[0].set_xlim(np.degrees(res.grids["grid_lower"][2]), np.degrees(res.grids["grid_upper"][2]))
     axes[0].grid(alpha=0.3)
     _state_marginals(fig, axes[1:], res, res.grids["prior"], "prior P(x)")
@@ -171,7 +181,7 @@ def posterior_figure(res: PostgraspResults) -> Figure:
     _mark_state(axes, most_likely, "most likely cell", "P", MODE_COLOUR)
     for ax in axes:
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-    fig.suptitle(f"Posterior of example grasp {res.example_id}")
+    fig.suptitle(f"Posterior of the example, {res.example_name}")
     return fig
 
 
@@ -206,17 +216,17 @@ def requirement_figure(res: PostgraspResults, task: str) -> Figure:
         scatter.set_title(f"{task}: {len(errors)} perturbed trials (any {third} error)")
         phi = fig.add_subplot(grid[row, 1], sharex=scatter, sharey=scatter)
         x, y = _display(a, axes_e[a]), _display(b, axes_e[b])
-        _heatmap(fig, phi, x, y, res.task(task, key), "φ = P(success | e)", vmax=1.0)
+        _heatmap(fig, phi, x, y, res.phi_measured(task, key), "φ = P(success | e)", vmax=1.0)
         phi.plot(0, 0, "+", color="w", ms=10)
         phi.set_xlabel(ERROR_LABELS[a])
         phi.set_ylabel(ERROR_LABELS[b])
-        phi.set_title(f"{task}: requirement φ(e), {third} error = 0")
+        phi.set_title(f"{task}: requirement φ(e), {third} error = 0\ngrey: no trials there")
     probs = np.asarray(res.task(task, "example_probabilities"), dtype=float)
     best = res.task(task, "example_best")
     truth = res.grids["example_truth"]
     ax_map, ax_theta = fig.add_subplot(grid[0, 2]), fig.add_subplot(grid[1, 2])
     _palm_map(fig, ax_map, res, np.nanmax(probs, axis=2), "P(a_p = 1 | z), max over θ", vmax=1)
-    ax_map.set_title(f"{task}: P(a_p|z) ∀p, max over θ\nexample grasp {res.example_id}")
+    ax_map.set_title(f"{task}: P(a_p|z) ∀p, max over θ\nexample: {res.example_name}")
     _theta_curve(ax_theta, res, np.nanmax(probs, axis=(0, 1)), "P(a_p = 1 | z)", color="k")
     ax_theta.set_ylim(0.0, 1.02)
     ax_theta.set_title(f"{task}: P(a_p|z), max over (x_palm, y_palm)")
@@ -245,7 +255,7 @@ def _task_text(res: PostgraspResults, task: str) -> str:
         f"success rate {np.mean(res.task(task, 'trial_outcomes')):.2f}",
         f"φ(0) = {_num(info.get('phi0'))}",
         "",
-        f"example grasp {res.example_id}",
+        f"example: {res.example_name}",
         f"true state  {state(truth)}",
         f"chosen p    {state(best)}",
         f"max P(a_p|z) = {np.nanmax(probs):.3f}",

@@ -9,25 +9,27 @@ default blueprint of :func:`build_blueprint`, so the first view is already laid 
 Timelines
 ---------
 ``grasp``         sequence: the grasp id.  Every per-grasp row carries it; step it to
-                  flip through grasps (frame, vision steps, annotations, outcome).
+                  flip through grasps.  The default timeline with several grasps; the
+                  viewer opens on the first grasp (a time selection on it, looped).
 ``session_time``  duration: the grasps laid end to end, grasp ``g`` occupying the slot
                   ``[g * slot, (g + 1) * slot)`` (``slot`` = recorded grasp length
-                  rounded up, ~4 s).  The default timeline: the plots follow the time
-                  cursor and show the slot that ends at it, so the grasp whose frame is
-                  on screen is the grasp that is plotted; play it to watch grasp after
-                  grasp (the 3D hand moves along its recorded path).
+                  rounded up, ~4 s); play it to watch grasp after grasp (the 3D hand
+                  moves along its recorded path).
 ``grasp_time``    duration: seconds within the grasp (0 = start of the descent).  On the
-                  time series and the 3D world; with one grasp in view (``--grasp ID``)
-                  it is that grasp's own clock, with several the grasps overlay.
+                  time series and the 3D world; with one grasp in view (``--grasp ID``,
+                  or ``--parts DIR --part-size 1``) it is that grasp's own clock, on every
+                  row, and the default timeline.
 
-On ``grasp`` the plots show every grasp at its index (p(t) and the aborts per grasp, an
-overview); the per-grasp plots are read on ``session_time``.
-
-Per-grasp rows (images, overlays, annotations, outcomes) are logged at the moment the
-palm-camera frame was taken (``image_time`` within the slot); time-series rows at their
-sample times, with one NaN row after each grasp so lines break between grasps.  The
-five encoder channels share one entity (five series of one row each time step): one
-row id and one set of timestamps for all of them, a third of the bytes of five entities.
+Every panel shows the same grasp at any time: the per-grasp rows (frame, overlays,
+vision steps, annotations, outcomes and the per-grasp plots of
+:mod:`analytics.rerun_grasp_plots`: signature and p(t) drawn against time within the
+grasp) are logged at one index per grasp, ``grasp = g`` and the start of its slot on
+``session_time`` (with one grasp also its ``image_time`` on ``grasp_time``), and read
+latest-at.  The time series (``grasps/signature``, ``grasps/probability``) are logged at
+their sample times, with one NaN row after each grasp so lines break between grasps;
+with one grasp they are the plots of the default layout.  The five encoder channels
+share one entity (five series of one row each time step): one row id and one set of
+timestamps for all of them, a third of the bytes of five entities.
 
 Entity paths
 ------------
@@ -43,6 +45,12 @@ path                                content                                   ro
                                     t = 0)                                    grasp
 ``grasps/probability/abort``        Scalars, p at the abort point where rule  1 per
                                     (1) aborted the grasp (red cross)         aborted
+``grasps/plot/signature``           LineStrips2D, the grasp's signature vs    1 per
+                                    time in the grasp; ``/axes`` ``/grid``    grasp
+                                    ``/labels`` ``/legend`` static
+``grasps/plot/probability/<part>``  p(t) (``p``, ``p_points``), cut-off       1 per
+                                    (``cutoff``), ``abort``; static axes and  grasp
+                                    ``abort_points`` t_i
 ``grasps/camera``                   Transform3D (camera in world) + Pinhole   static
 ``grasps/camera/calibration``       EncodedImage, empty-hand calibration      static
 ``grasps/camera/frame``             EncodedImage, palm-camera JPEG as         1 per
@@ -66,8 +74,8 @@ path                                content                                   ro
 ``session/outcomes/<series>``       Scalars per grasp: ``held`` (truth),      1 per
                                     ``vision_count`` (vision results)         grasp
 ``session/outcome_histogram``       BarChart, grasps by markers held          static
-``session/tau/<set>``               BarChart, tau vs n: ``tuned``,            static
-                                    ``holdout`` (replay table)
+``session/tau/<set>``               BarChart, tau vs n at log2 n: ``tuned``,  static
+                                    ``holdout``; ``<set>_infinite``: tau = ∞
 ``session/tau/table``               TextDocument, the tau-vs-n table          static
 ``session/summary``                 TextDocument: session, results, notes     static
 ``postgrasp/prior``                 Image, prior P(x) of the post-grasp       static
@@ -109,7 +117,9 @@ import numpy as np
 import polars as pl
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.components import AbsoluteTimeRange
 
+from analytics import rerun_grasp_plots as gp
 from analytics.view_sources import (
     PHI_SLICES,
     POSTGRASP_RULES,
@@ -152,7 +162,7 @@ WORLD_EYE = (0.19, -0.7, 0.6)  # metres: 3D eye in front of the bin and the came
 WORLD_TARGET = (0.19, 0.0, 0.15)  # metres: between the bin and the presenting pose
 
 CHANNEL_COLOURS = {
-    "motor": (230, 230, 230),
+    "motor": (148, 103, 189),  # purple: readable on the viewer's dark and light themes
     "finger_0": (31, 119, 180),
     "finger_1": (255, 127, 14),
     "finger_2": (44, 160, 44),
@@ -184,25 +194,6 @@ class ViewSummary:
 # --------------------------------------------------------------------------- blueprint
 
 
-def _follow_cursor(slot: float) -> dict:
-    """Plot settings that show the ``session_time`` slot ending at the time cursor.
-
-    Only that slot's data is queried (so a plot draws one grasp however long the session
-    is) and the x axis fits it.  The range is per timeline: on ``grasp`` and
-    ``grasp_time`` the plots show everything (every grasp at its index, or overlaid).
-    """
-    return {
-        "axis_x": rrb.TimeAxis(link="LinkToGlobal"),  # signature and p(t) share their x axis
-        "time_ranges": [
-            rrb.VisibleTimeRange(
-                SESSION_TIME,
-                start=rrb.TimeRangeBoundary.cursor_relative(seconds=-slot),
-                end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.05),
-            )
-        ],
-    }
-
-
 def _whole_session() -> rrb.TimeAxis:
     """A time axis showing the whole timeline, whatever the cursor does."""
     everything = rrb.TimeRange(
@@ -212,25 +203,66 @@ def _whole_session() -> rrb.TimeAxis:
 
 
 def _grasp_plots(plan: ViewPlan) -> rrb.Container:
+    """Signature and p(t) of the grasp on screen.
+
+    Several grasps: the per-grasp 2D plots of :mod:`analytics.rerun_grasp_plots`, one row
+    per grasp like the frame, so every panel shows the same grasp at any time.  One grasp:
+    time-series plots on its own clock ``grasp_time`` (hover, zoom), the whole grasp shown.
+    """
+    n = plan.abort_points
+    if plan.single:
+        everything = rrb.TimeAxis(
+            view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+            )
+        )
+        views = [
+            rrb.TimeSeriesView(
+                origin="grasps/signature",
+                name="Grasp signature: encoder angle (rad) vs t within the grasp (s)",
+                plot_legend=rrb.PlotLegend(corner="LeftTop"),
+                axis_x=everything,
+            )
+        ]
+        if plan.has_probability:
+            views.append(
+                rrb.TimeSeriesView(
+                    origin="grasps/probability",
+                    name=f"p(t) = P(success) at the n = {n} abort points, cut-off π(t), abort",
+                    axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
+                    plot_legend=rrb.PlotLegend(corner="LeftTop"),
+                    axis_x=everything,
+                )
+            )
+        return rrb.Vertical(*views, name="Grasp plots")
+
+    def bounds(with_legend: bool) -> rrb.VisualBounds2D:
+        right = gp.PX_PER_S * _plot_seconds(plan) + (150 if with_legend else 20)
+        return rrb.VisualBounds2D(x_range=(-45.0, right), y_range=(-30.0, gp.HEIGHT + 40.0))
+
     views = [
-        rrb.TimeSeriesView(
-            origin="grasps/signature",
-            name="Grasp signature: encoders (rad)",
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
-            **_follow_cursor(plan.slot),
+        rrb.Spatial2DView(
+            origin=gp.SIGNATURE,
+            name="Grasp signature: encoder angle (rad) vs t within the grasp (s)",
+            visual_bounds=bounds(True),
         )
     ]
     if plan.has_probability:
         views.append(
-            rrb.TimeSeriesView(
-                origin="grasps/probability",
-                name=f"Success probability p(t), cut-off π(t), abort (n = {plan.abort_points})",
-                axis_y=rrb.ScalarAxis(range=(0.0, 1.0)),
-                plot_legend=rrb.PlotLegend(corner="LeftTop"),
-                **_follow_cursor(plan.slot),
+            rrb.Spatial2DView(
+                origin=gp.PROBABILITY,
+                name=f"p(t) = P(success) at the n = {n} abort points t_i, cut-off π(t), abort",
+                visual_bounds=bounds(True),
             )
         )
     return rrb.Vertical(*views, name="Grasp plots")
+
+
+def _plot_seconds(plan: ViewPlan) -> float:
+    """Seconds on the x axis of the per-grasp plots: the recorded grasp length."""
+    scene = plan.session.get("scene", {})
+    phases = ("t_descend", "t_close", "t_lift", "t_present", "t_still")
+    return sum(float(scene.get(k, 0.0)) for k in phases) or 3.4
 
 
 def _world_view() -> rrb.View:
@@ -281,73 +313,101 @@ def _overview_tabs(plan: ViewPlan) -> rrb.Container:
         name="Session overview",
     )
     tabs: list[rrb.Container | rrb.View] = [session]
-    if plan.tau_table is not None:
-        tabs.append(
-            rrb.Horizontal(
-                rrb.BarChartView(
-                    origin="session/tau",
-                    name="τ vs n (tuned blue, held-out orange)",
-                    plot_legend=rrb.PlotLegend(visible=False),
-                ),
-                rrb.TextDocumentView(origin="session/tau/table", name="τ table"),
-                name="Expected time τ vs n",
-            )
-        )
-    if plan.postgrasp is not None:
-        tabs.append(_postgrasp_tab(plan.postgrasp))
     tabs.append(rrb.Spatial2DView(origin="grasps/camera/calibration", name="Calibration image"))
     return rrb.Tabs(*tabs, active_tab=0)
 
 
-def _postgrasp_tab(res: PostgraspResults) -> rrb.Container:
-    """Prior and example posterior (Fig. 2), per task phi, P(a_p|z) and calibration."""
+def _tau_tab(plan: ViewPlan) -> rrb.Container:
+    """Table I: tau vs n as bars at log2 n, with the table (and what ∞ means) beside it."""
+    ns = ", ".join(str(r["n"]) for r in plan.tau_table["rows"])
+    return rrb.Horizontal(
+        rrb.BarChartView(
+            origin="session/tau",
+            name=f"τ/T (y) vs n (x at log2 n: n = {ns}); blue tuned, orange held-out, red τ = ∞",
+            plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
+        ),
+        rrb.TextDocumentView(origin="session/tau/table", name="Table I: τ/T per n"),
+        column_shares=[3, 2],
+        name="Table I: τ vs n",
+    )
+
+
+def _postgrasp_tabs(res: PostgraspResults) -> list[rrb.Container]:
+    """Top-level tabs: prior and example posterior (Fig. 2) with the results table, then
+    one per task: calibration, the example's P(a_p|z) and the phi slices (Figs. 3-4)."""
     margin = 0.08 * CALIBRATION_SCALE
     bounds = (-margin, CALIBRATION_SCALE + margin)
+    example = res.example_name
     per_task = [
         rrb.Grid(
             rrb.Spatial2DView(
                 origin=f"postgrasp/{t}/calibration",
-                name=f"{t}: observed vs predicted % (belief blue, most-likely orange)",
+                name=f"{t}: observed vs predicted success % (belief blue, most-likely orange)",
                 visual_bounds=rrb.VisualBounds2D(x_range=bounds, y_range=bounds),
             ),
-            rrb.Spatial2DView(origin=f"postgrasp/{t}/example", name=f"{t}: P(a_p|z) over (x, y)"),
+            rrb.Spatial2DView(
+                origin=f"postgrasp/{t}/example",
+                name=f"{t}: P(a_p|z) of {example}, x_palm →, y_palm ↑",
+            ),
             *(
-                rrb.Spatial2DView(origin=f"postgrasp/{t}/phi/{pair}", name=f"{t}: φ({a} →, {b} ↑)")
+                rrb.Spatial2DView(
+                    origin=f"postgrasp/{t}/phi/{pair}", name=f"{t}: φ(e), {a} error →, {b} error ↑"
+                )
                 for pair, (a, b) in _phi_entities()
             ),
             grid_columns=3,
-            name=t,
+            name=f"Post-grasp: {t}",
         )
         for t in res.tasks
     ]
-    return rrb.Horizontal(
-        rrb.Vertical(
-            rrb.Spatial2DView(origin="postgrasp/prior", name="Prior P(x) over (x, y)"),
-            rrb.Spatial2DView(origin="postgrasp/posterior", name=f"P(x|z), {res.example_id}"),
-        ),
-        rrb.Tabs(*per_task, active_tab=0),
+    overview = rrb.Horizontal(
+        rrb.Spatial2DView(origin="postgrasp/prior", name="Prior P(x), x_palm →, y_palm ↑"),
+        rrb.Spatial2DView(origin="postgrasp/posterior", name=f"P(x|z) of {example}"),
         rrb.TextDocumentView(origin="postgrasp/table", name="Post-grasp results"),
-        column_shares=[1, 3, 2],
+        column_shares=[2, 2, 3],
         name="Post-grasp",
+    )
+    return [overview, *per_task]
+
+
+def _time_panel(plan: ViewPlan, timeline: str) -> rrb.TimePanel:
+    """The time panel on ``timeline``, with the first grasp selected (played in a loop)."""
+    first = plan.files[0][0] if plan.files else 0
+    if timeline == GRASP:
+        span = AbsoluteTimeRange(min=first, max=first)
+    else:
+        start = 0.0 if timeline == GRASP_TIME else first * plan.slot
+        span = AbsoluteTimeRange(
+            min=int(round(1e9 * start)), max=int(round(1e9 * (start + plan.slot)))
+        )
+    return rrb.TimePanel(
+        timeline=timeline, state="collapsed", time_selection=span, loop_mode="Selection"
     )
 
 
-def build_blueprint(plan: ViewPlan, timeline: str = SESSION_TIME) -> rrb.Blueprint:
+def build_blueprint(plan: ViewPlan, timeline: str | None = None) -> rrb.Blueprint:
     """The default layout: grasp plots and images on top, annotations and overview below.
 
     Panels appear only for what the session has: the p(t) plot with replay results, the
     vision steps when the pipeline is importable, the tau plot with the replay table, the
-    post-grasp tab with ``derived/postgrasp/`` results.
+    post-grasp tab with ``derived/postgrasp/`` results.  The default timeline is
+    ``grasp_time`` for one grasp, else ``grasp`` (step it to flip through grasps).
     """
+    timeline = timeline or (GRASP_TIME if plan.single else GRASP)
     grasp_row = rrb.Horizontal(_grasp_plots(plan), _image_views(plan), column_shares=[1, 1])
     bottom = rrb.Horizontal(
         rrb.TextDocumentView(origin="grasps/annotations", name="Grasp"),
         _overview_tabs(plan),
         column_shares=[1, 2],
     )
+    tabs: list[rrb.Container] = [rrb.Vertical(grasp_row, bottom, row_shares=[5, 2], name="Grasps")]
+    if plan.tau_table is not None:
+        tabs.append(_tau_tab(plan))
+    if plan.postgrasp is not None:
+        tabs += _postgrasp_tabs(plan.postgrasp)
     return rrb.Blueprint(
-        rrb.Vertical(grasp_row, bottom, row_shares=[5, 2]),
-        rrb.TimePanel(timeline=timeline, state="collapsed"),
+        rrb.Tabs(*tabs, active_tab=0) if len(tabs) > 1 else tabs[0],
+        _time_panel(plan, timeline),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
@@ -369,10 +429,28 @@ def _indexes(
     return cols
 
 
-def _at_event(view: GraspView, rec: rr.RecordingStream | None) -> None:
-    """Set the current time to the grasp's per-grasp event (for single ``rr.log`` rows)."""
+def _at_event(view: GraspView, rec: rr.RecordingStream | None, single: bool = False) -> None:
+    """Set the current time to the grasp's per-grasp event (for single ``rr.log`` rows).
+
+    On ``session_time`` that is the start of the grasp's slot, so that the frame, the
+    per-grasp plots and the annotations change together with the 3D hand at the slot
+    boundary; on ``grasp_time`` (one grasp viewed) it is the moment the frame was taken.
+    """
     rr.set_time(GRASP, sequence=view.grasp_id, recording=rec)
-    rr.set_time(SESSION_TIME, duration=view.start + view.event_time, recording=rec)
+    rr.set_time(SESSION_TIME, duration=view.start, recording=rec)
+    if single:
+        rr.set_time(GRASP_TIME, duration=view.event_time, recording=rec)
+    else:
+        rr.disable_timeline(GRASP_TIME, recording=rec)
+
+
+def _event_indexes(views: list[GraspView], single: bool) -> list[rr.TimeColumn]:
+    """Indexes of per-grasp rows sent as columns, the same times as :func:`_at_event`."""
+    return _indexes(
+        np.array([v.grasp_id for v in views]),
+        np.array([v.event_time for v in views]) if single else None,
+        np.array([v.start for v in views]),
+    )
 
 
 def _series(
@@ -488,14 +566,14 @@ def _live_rows(view: GraspView) -> pl.DataFrame:
     )
 
 
-def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> None:
+def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> dict[int, pl.DataFrame]:
     """p(t) at the abort points, the cut-off pi(t), and the abort decision (Fig. 4).
 
     A live attempt shows the p_i it saw and where it was aborted (its own decisions);
-    a recorded grasp shows replay's offline p_i."""
+    a recorded grasp shows replay's offline p_i.  Returns the rows per grasp id."""
     live = {v.grasp_id: _live_rows(v) for v in views if v.record.decisions}
     if plan.probabilities is None and not live:
-        return
+        return {}
     by_id = {}
     if plan.probabilities is not None:
         ids = [v.grasp_id for v in views]
@@ -526,24 +604,21 @@ def _log_probability(views: list[GraspView], plan: ViewPlan, rec) -> None:
             columns=rr.Scalars.columns(scalars=np.array([a["p"][0] for _, a in aborts])),
             recording=rec,
         )
+    return by_id
 
 
-def _log_frames(views: list[GraspView], rec) -> None:
+def _log_frames(views: list[GraspView], rec, single: bool = False) -> None:
     """The palm-camera frames, as the JPEG bytes that were recorded (one chunk per batch)."""
     have = [v for v in views if v.record.image_jpeg]
     for v in views:
         if not v.record.image_jpeg:  # do not leave the previous grasp's frame on screen
-            _at_event(v, rec)
+            _at_event(v, rec, single)
             rr.log("grasps/camera/frame", rr.Clear(recursive=False), recording=rec)
     if not have:
         return
     rr.send_columns(
         "grasps/camera/frame",
-        indexes=_indexes(
-            np.array([v.grasp_id for v in have]),
-            None,
-            np.array([v.start + v.event_time for v in have]),
-        ),
+        indexes=_event_indexes(have, single),
         columns=rr.EncodedImage.columns(
             blob=[v.record.image_jpeg for v in have], media_type=["image/jpeg"] * len(have)
         ),
@@ -565,6 +640,20 @@ def _log_camera(first: GraspRecord, rec) -> None:
         "grasps/camera",
         rr.Transform3D(translation=pose[:3], quaternion=xyzw(pose[3:])),
         rr.Pinhole(image_from_camera=first.camera_k, resolution=[width, height]),
+        static=True,
+        recording=rec,
+    )
+    # what the overlay colours mean, in the frame's top left corner
+    rr.log(
+        "grasps/camera/frame/legend",
+        rr.Points2D(
+            [[70, 14], [70, 32]],  # labels are centred on their points
+            colors=[TRUTH_COLOUR, VISION_COLOUR],
+            radii=5.0,
+            labels=["truth (simulator)", "vision (Sec. VI-B)"],
+            show_labels=True,
+            draw_order=30.0,
+        ),
         static=True,
         recording=rec,
     )
@@ -608,18 +697,16 @@ def _log_overlays(view: GraspView, truth: list, vision: list | None, rec) -> Non
         )
 
 
-def _log_vision_steps(views: list[GraspView], runs: dict[int, VisionRun], rec) -> None:
+def _log_vision_steps(
+    views: list[GraspView], runs: dict[int, VisionRun], rec, single: bool = False
+) -> None:
     """The step images of a batch, one column chunk per step; failures are cleared."""
     for key in STEP_KEYS:
         have = [v for v in views if key in getattr(runs.get(v.grasp_id), "steps", {})]
         if have:
             rr.send_columns(
                 f"grasps/camera/vision/{key}",
-                indexes=_indexes(
-                    np.array([v.grasp_id for v in have]),
-                    None,
-                    np.array([v.start + v.event_time for v in have]),
-                ),
+                indexes=_event_indexes(have, single),
                 columns=rr.EncodedImage.columns(
                     blob=[runs[v.grasp_id].steps[key] for v in have],
                     media_type=["image/jpeg"] * len(have),
@@ -628,7 +715,7 @@ def _log_vision_steps(views: list[GraspView], runs: dict[int, VisionRun], rec) -
             )
         for v in views:
             if v not in have:
-                _at_event(v, rec)
+                _at_event(v, rec, single)
                 rr.log(f"grasps/camera/vision/{key}", rr.Clear(recursive=False), recording=rec)
 
 
@@ -694,6 +781,57 @@ def _annotation(
     if poses:
         lines += ["| marker (palm frame) | x mm | y mm | axis |", "|---|---|---|---|", *poses]
     return "\n".join(lines)
+
+
+def _log_grasp_plots(
+    view: GraspView,
+    rows: pl.DataFrame | None,
+    plan: ViewPlan,
+    frames: tuple[gp.PlotFrame, gp.PlotFrame],
+    colours: list,
+    rec,
+) -> None:
+    """The grasp's signature and p(t) as per-grasp 2D plots (at the current time)."""
+    r = view.record
+    gp.log_signature(frames[0], r.encoder_t, r.encoder_position, colours, rec)
+    if not plan.has_probability:
+        return
+    abort = None
+    if rows is not None and rows.height:
+        hit = rows.filter(pl.col("aborted")).head(1)
+        if hit.height:
+            abort = (float(hit["t"][0]), float(hit["p"][0]))
+        t, p, cut = rows["t"].to_numpy(), rows["p"].to_numpy(), rows["cutoff"].to_numpy()
+    else:
+        t = p = cut = np.zeros(0)
+    gp.log_probability(
+        frames[1],
+        t,
+        p,
+        cut,
+        abort,
+        {"p": P_COLOUR, "cutoff": CUTOFF_COLOUR, "abort": ABORT_COLOUR},
+        rec,
+    )
+
+
+def _log_plot_axes(plan: ViewPlan, first: GraspRecord, rec) -> tuple[gp.PlotFrame, gp.PlotFrame]:
+    """Static axes of the per-grasp plots; returns their frames (signature, p(t))."""
+    T = float(first.grasp_duration)
+    duration = max(T, _plot_seconds(plan))
+    sig = gp.signature_frame(duration, first.encoder_position)
+    legend = [
+        (c.replace("_", " "), CHANNEL_COLOURS.get(c, (200, 200, 200))) for c in first.channels
+    ]
+    gp.log_axes(gp.SIGNATURE, sig, "encoder angle (rad)", None, rec, legend)
+    prob = gp.PlotFrame(duration, 0.0, 1.0)
+    if plan.has_probability:
+        n = plan.abort_points or 1
+        points = T * np.arange(1, n + 1) / n
+        legend = [("p(t) = P(success)", P_COLOUR), ("π(t) cut-off", CUTOFF_COLOUR)]
+        legend.append(("abort (rule 1)", ABORT_COLOUR))
+        gp.log_axes(gp.PROBABILITY, prob, "P(success)", points, rec, legend)
+    return sig, prob
 
 
 def _log_annotations(view: GraspView, text: str, rec) -> None:
@@ -805,7 +943,7 @@ def _log_markers(views: list[GraspView], rec) -> None:
 def _log_outcomes(views: list[GraspView], vision: dict[int, int], counts: list[int], rec) -> None:
     """Per-grasp outcome series: markers held (ground truth) and the vision count."""
     ids = np.array([v.grasp_id for v in views])
-    st = np.array([v.start + v.event_time for v in views])
+    st = np.array([v.start for v in views])
     held = np.array([v.record.n_markers for v in views], dtype=float)
     counts.extend(int(h) for h in held)
     rr.send_columns(
@@ -850,13 +988,17 @@ def _value(row: dict, key: str) -> float:
 def _log_tau(table: dict, rec) -> None:
     """tau vs n from replay (tuned and held-out thresholds) as grouped bars and a table.
 
-    A tau that is not finite (every grasp aborted: no success is ever reached) has no bar;
-    the table says so.
+    Bars stand at log2 n, so n = 1, 2, 4, 8, 16 are evenly spaced.  A tau that is infinite
+    (with those cut-offs no grasp reaches success; ``null`` in ``table.json``) is a red bar
+    to the top of the plot, named ``<set>_infinite``, and ∞ in the table.
     """
     rows = table["rows"]
-    n = np.array([r["n"] for r in rows], dtype=float)
-    gap = float(np.min(np.diff(n))) if len(n) > 1 else 1.0
-    width = 0.35 * gap
+    x = np.log2(np.array([r["n"] for r in rows], dtype=float))  # n = 1, 2, 4 .. evenly apart
+    width = 0.35
+    finite = [
+        v for r in rows for k in ("tau_tuned", "tau_holdout") if np.isfinite(v := _value(r, k))
+    ]
+    top = 1.15 * max(finite, default=1.0)
     for name, key, shift, colour in (
         ("tuned", "tau_tuned", -width, P_COLOUR),  # a bar starts at its abscissa
         ("holdout", "tau_holdout", 0.0, CUTOFF_COLOUR),
@@ -866,11 +1008,25 @@ def _log_tau(table: dict, rec) -> None:
         rr.log(
             f"session/tau/{name}",
             rr.BarChart(
-                tau[ok], abscissa=(n + shift)[ok], widths=np.full(ok.sum(), width), color=colour
+                tau[ok], abscissa=(x + shift)[ok], widths=np.full(ok.sum(), width), color=colour
             ),
             static=True,
             recording=rec,
         )
+        # tau = inf (null in table.json: no grasp reaches success): a red bar to the top
+        inf = np.array([math.isinf(_tau(r, key)) for r in rows])
+        if inf.any():
+            rr.log(
+                f"session/tau/{name}_infinite",
+                rr.BarChart(
+                    np.full(inf.sum(), top),
+                    abscissa=(x + shift)[inf],
+                    widths=np.full(inf.sum(), width),
+                    color=ABORT_COLOUR,
+                ),
+                static=True,
+                recording=rec,
+            )
     rr.log(
         "session/tau/table",
         rr.TextDocument(tau_markdown(table), media_type="text/markdown"),
@@ -885,6 +1041,14 @@ def _fmt(x: float, pattern: str = "{:.2f}") -> str:
     return "∞" if math.isinf(x) else pattern.format(x)
 
 
+def _tau(row: dict, key: str) -> float:
+    """A tau of the replay table: ``null`` there is infinite (no grasp reaches success,
+    see the file's ``null_values``); a key that is absent is NaN (not evaluated)."""
+    if key not in row:
+        return float("nan")
+    return float("inf") if row[key] is None else float(row[key])
+
+
 def tau_markdown(table: dict) -> str:
     """The tau-vs-n table (Table I style) as markdown; tau in units of T."""
     out = [
@@ -894,18 +1058,20 @@ def tau_markdown(table: dict) -> str:
     for r in table["rows"]:
         ci = list(r.get("tau_holdout_ci") or [None, None])
         lo, hi = (float("nan") if c is None else float(c) for c in ci[:2])
+        if math.isinf(_tau(r, "tau_holdout")):
+            hi = float("inf")
         pct = "{:.1f}%"
         out.append(
-            f"| {r['n']} | {_fmt(_value(r, 'tau_tuned'))} | {_fmt(_value(r, 'tau_holdout'))} | "
+            f"| {r['n']} | {_fmt(_tau(r, 'tau_tuned'))} | {_fmt(_tau(r, 'tau_holdout'))} | "
             f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(100 * _value(r, 'improvement_tuned'), pct)} | "
             f"{_fmt(100 * _value(r, 'improvement_holdout'), pct)} |"
         )
     if "baseline_tau" in table:
         out += ["", f"No early abort (τ = T/f): {_fmt(_value(table, 'baseline_tau'))}"]
-    if any(math.isinf(_value(r, "tau_holdout")) for r in table["rows"]):
+    if any(math.isinf(_tau(r, k)) for r in table["rows"] for k in ("tau_tuned", "tau_holdout")):
         out += [
             "",
-            "∞: with these cut-offs no held-out grasp reaches success (all aborted or failed).",
+            "∞ (red bar): with these cut-offs no grasp reaches success (all aborted or failed).",
         ]
     return "\n".join(out)
 
@@ -1021,7 +1187,8 @@ def _log_postgrasp(res: PostgraspResults, rec) -> None:
     )
     for t in res.tasks:
         for pair, _ in _phi_entities():
-            _log_grid_map(f"postgrasp/{t}/phi/{pair}", res.task(t, f"phi_{pair}"), 1.0, rec)
+            phi = res.phi_measured(t, f"phi_{pair}")  # NaN (grey): outside the trials
+            _log_grid_map(f"postgrasp/{t}/phi/{pair}", phi, 1.0, rec)
         probs = res.task(t, "example_probabilities")
         _log_grid_map(f"postgrasp/{t}/example", np.nanmax(probs, axis=2), 1.0, rec)
         best = res.task(t, "example_best")
@@ -1049,7 +1216,7 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
     out = [
         "### Post-grasp decisions (Eq. 3 belief vs most-likely pose)",
         "",
-        f"Example grasp {res.example_id}. Success rate of the validation grasps when the "
+        f"Example: {res.example_name}. Success rate of the validation grasps when the "
         "lowest-predicted fraction is rejected (n accepted).",
         "",
         "| task | rule | ECE | "
@@ -1076,8 +1243,9 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
     out += [
         "",
         "Images: viridis, one pixel per grid cell; prior and posterior scaled to their "
-        "maximum, φ and P(a_p|z) on 0–1. Maps: x_palm →, y_palm ↑; φ slices: first error →, "
-        "second ↑. " + _extent_line(res),
+        "maximum, φ and P(a_p|z) on 0–1; grey φ cells lie outside the trials' errors "
+        "(no data: φ is taken as 0 there). Maps: x_palm →, y_palm ↑; φ slices: first "
+        "error →, second ↑. " + _extent_line(res),
     ]
     return "\n".join(out)
 
@@ -1133,17 +1301,21 @@ def _log_batch(
     counts: list[int],
     shape: HandShape | None,
     rec,
+    frames: tuple[gp.PlotFrame, gp.PlotFrame],
 ) -> None:
     """Everything per grasp for one batch of grasps."""
+    single = plan.single
     _log_signature(views, rec)
-    _log_probability(views, plan, rec)
-    _log_frames(views, rec)
+    prob_rows = _log_probability(views, plan, rec)
+    _log_frames(views, rec, single)
     runs = vision.run(views)
     if vision.pipeline is not None:
-        _log_vision_steps(views, runs, rec)
+        _log_vision_steps(views, runs, rec, single)
     marker = marker_shape()
+    colours = [CHANNEL_COLOURS.get(c, (200, 200, 200)) for c in views[0].record.channels]
     for v in views:
-        _at_event(v, rec)
+        _at_event(v, rec, single)
+        _log_grasp_plots(v, prob_rows.get(v.grasp_id), plan, frames, colours, rec)
         run = runs.get(v.grasp_id)
         if run is not None:
             drawn = run.lines_px
@@ -1212,13 +1384,13 @@ def log_session(
         vision_rows = {int(r["grasp_id"]): r for r in plan.vision_table.iter_rows(named=True)}
     counts: list[int] = []
     shape = _log_world_static(rec) if plan.world else None
-    first = True
+    frames = None
     for views in read_views(plan, summary.skipped):
-        if first:
+        if frames is None:
             _log_series_styles(plan, views[0].record.channels, rec)
             _log_camera(views[0].record, rec)
-            first = False
-        _log_batch(views, plan, vision, vision_rows, counts, shape, rec)
+            frames = _log_plot_axes(plan, views[0].record, rec)
+        _log_batch(views, plan, vision, vision_rows, counts, shape, rec, frames)
         summary.grasps += [v.grasp_id for v in views]
         if progress:
             progress(len(summary.grasps) + len(summary.skipped), len(plan.files))
@@ -1237,3 +1409,69 @@ def log_session(
         _log_postgrasp(plan.postgrasp, rec)
     _log_summary(plan, summary, counts, rec)
     return summary
+
+
+def part_name(first: int, last: int) -> str:
+    """File name of a ``--parts`` recording: ``grasp_000005.rrd`` or ``grasps_000000-000049.rrd``."""
+    return f"grasp_{first:06d}.rrd" if first == last else f"grasps_{first:06d}-{last:06d}.rrd"
+
+
+def log_parts(
+    session_dir: Path,
+    out_dir: Path,
+    grasps: Iterable[int] | None = None,
+    abort_points: int | None = None,
+    *,
+    part_size: int = 50,
+    vision_steps: bool = True,
+    world: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+    plan: ViewPlan | None = None,
+) -> tuple[ViewSummary, list[Path]]:
+    """The session as several Rerun recordings of ``part_size`` grasps each, in ``out_dir``.
+
+    A large session is never one long wait, and any part (or, with ``part_size`` 1, any
+    grasp on its own clock ``grasp_time``, 0..T) opens alone.  The session's derived
+    results are read once; each file is written under a temporary name and moved into
+    place when complete.  Returns what was logged and the files written.
+    """
+    import dataclasses
+    import os
+
+    if part_size < 1:
+        raise SessionError(f"--part-size must be at least 1 (got {part_size})")
+    plan = plan or plan_view(session_dir, grasps, abort_points, vision_steps, world)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    total = ViewSummary([], [], list(plan.notes), plan.slot)
+    sid = plan.session.get("session_id", "")
+    written = []
+    for k in range(0, len(plan.files), part_size):
+        files = plan.files[k : k + part_size]
+        ids = [g for g, _ in files]
+        probs = plan.probabilities
+        if probs is not None:
+            probs = probs.filter(pl.col("grasp_id").is_in(ids))
+            probs = probs if probs.height else None
+        sub = dataclasses.replace(plan, files=files, probabilities=probs, notes=[])
+        final = out_dir / part_name(ids[0], ids[-1])
+        tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+        rec = rr.RecordingStream(APP_ID, recording_id=f"{sid}-{ids[0]}-{ids[-1]}")
+        rec.save(str(tmp))
+        try:
+            done = log_session(plan.session_dir, recording=rec, plan=sub)
+        except SessionError as e:  # no file of this part is readable: note it, go on
+            rec.disconnect()
+            tmp.unlink(missing_ok=True)
+            total.skipped += [(g, str(e)) for g in ids]
+        else:
+            rec.flush()
+            rec.disconnect()
+            os.replace(tmp, final)
+            written.append(final)
+            total.grasps += done.grasps
+            total.skipped += done.skipped
+            total.notes += [n for n in done.notes if n not in total.notes]
+        if progress:
+            progress(len(total.grasps) + len(total.skipped), len(plan.files))
+    return total, written

@@ -109,6 +109,11 @@ class ViewPlan:
     notes: list[str] = field(default_factory=list)
 
     @property
+    def single(self) -> bool:
+        """One grasp viewed: ``grasp_time`` is its own clock and the default timeline."""
+        return len(self.files) == 1
+
+    @property
     def has_probability(self) -> bool:
         """Replay's p_i exist, or this is a live run (its attempts carry their decisions)."""
         return self.probabilities is not None or bool(self.session.get("live"))
@@ -274,6 +279,19 @@ class PostgraspResults:
         """``session id:grasp id`` of the example grasp."""
         return str(np.ravel(self.grids["example_id"])[0])
 
+    @property
+    def example_name(self) -> str:
+        """The example grasp by name: ``grasp 3 of s7`` (the session's directory when the
+        results sit in its ``derived/postgrasp``), not the opaque ``session id:grasp id``."""
+        sid, _, gid = self.example_id.rpartition(":")
+        session_dir = self.out_dir.parent.parent
+        try:
+            if json.loads((session_dir / "session.json").read_text())["session_id"] == sid:
+                return f"grasp {gid} of {session_dir.name}"
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        return f"grasp {gid} of session {sid[:8]}" if sid else f"grasp {gid}"
+
     def task(self, task: str, key: str) -> np.ndarray:
         """A per-task array of the grids file, e.g. ``task("place", "example_best")``."""
         return self.grids[f"{task}_{key}"]
@@ -287,6 +305,23 @@ class PostgraspResults:
         """Cell centres along ``x_palm``, ``y_palm``, ``theta``: ``lower + (i + 1/2) h``."""
         g, h = self.grids, self.spacing()
         return [g["grid_lower"][k] + (np.arange(g["grid_shape"][k]) + 0.5) * h[k] for k in range(3)]
+
+    def phi_measured(self, task: str, key: str) -> np.ndarray:
+        """A phi slice (``key`` of :data:`PHI_SLICES`) with NaN outside the box of the
+        trials' errors: there ``phi`` is set to 0 for want of data, not measured."""
+        a, b = PHI_SLICES[key]
+        errors = np.asarray(self.task(task, "trial_errors"), dtype=float)
+        k = {"axial": 0, "lateral": 1, "tilt": 2}
+        lo, hi = errors.min(axis=0), errors.max(axis=0)
+        axes = self.error_axes()
+
+        def inside(name: str) -> np.ndarray:
+            v = np.asarray(axes[name], dtype=float)
+            return (v >= lo[k[name]] - 1e-12) & (v <= hi[k[name]] + 1e-12)
+
+        phi = np.asarray(self.task(task, key), dtype=float).copy()
+        phi[~np.outer(inside(a), inside(b))] = np.nan
+        return phi
 
     def error_axes(self) -> dict[str, np.ndarray]:
         """The error axes of the phi slices: ``axial``, ``lateral`` (m), ``tilt`` (rad)."""
@@ -618,13 +653,21 @@ def marker_segments_palm(
     return np.stack([centres - half * directions, centres + half * directions], axis=1)
 
 
+NO_DATA_RGB = (128, 128, 128)  # cells without data (NaN) in colour-mapped images
+
+
 def colormap(values: np.ndarray, vmin: float = 0.0, vmax: float | None = None) -> np.ndarray:
-    """RGB uint8 image (viridis) of a 2-D array; ``vmax`` None scales to its maximum."""
-    v = np.nan_to_num(np.asarray(values, dtype=float))
+    """RGB uint8 image (viridis) of a 2-D array; ``vmax`` None scales to its maximum.
+
+    NaN cells (no data) are grey, :data:`NO_DATA_RGB`."""
+    raw = np.asarray(values, dtype=float)
+    v = np.nan_to_num(raw)
     top = float(v.max()) if vmax is None else float(vmax)
     scaled = np.clip((v - vmin) / (top - vmin if top > vmin else 1.0), 0.0, 1.0)
     bgr = cv2.applyColorMap(np.round(255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
-    return bgr[:, :, ::-1].copy()
+    rgb = bgr[:, :, ::-1].copy()
+    rgb[np.isnan(raw)] = NO_DATA_RGB
+    return rgb
 
 
 def grid_image(values: np.ndarray) -> np.ndarray:

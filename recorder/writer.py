@@ -3,8 +3,10 @@
 Layout (see ``schemas/topics.py``): encoders as ``foxglove.JointStates``, wrist pose as
 ``foxglove.FrameTransform``, palm-camera frames as ``foxglove.CompressedImage`` with a
 ``foxglove.CameraCalibration``, marker ground truth as ``foxglove.PosesInFrame``, and
-grasplog's own ``GraspPhase`` / ``GraspOutcome``.  ``log_time`` is simulation time in
-integer nanoseconds from the start of the grasp.
+grasplog's own ``GraspPhase`` / ``GraspOutcome``.  Times (``log_time``, ``publish_time``
+and the messages' timestamps) are integer nanoseconds of the recorded session start plus
+simulation time from the start of the grasp (:mod:`schemas.timebase`; the origin is the
+metadata's ``time_origin_ns``).
 
 A file is written under ``<dir>/.partial/`` and moved into place only once complete, so
 a crash never leaves a half-written file where a complete one is expected.
@@ -43,6 +45,7 @@ from schemas.grasplog_pb2 import (
     HeldMarker,
     TaskDecision,
 )
+from schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns, shift_timestamps
 
 PARTIAL_DIR = ".partial"
 
@@ -237,6 +240,7 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "scene": json.dumps(session["scene"], sort_keys=True),
         "versions": json.dumps(session["versions"], sort_keys=True),
         "approach": json.dumps(trace.approach, sort_keys=True),
+        TIME_ORIGIN_KEY: str(grasp_origin_ns(session, trace.grasp_id)),
         **({"live": json.dumps(session["live"], sort_keys=True)} if "live" in session else {}),
     }
 
@@ -261,8 +265,9 @@ def write_grasp(
     # decisions are written by live abort runs (grasplog run), not by plain recording
     absent = {topics.ABORT.name: not trace.decisions, topics.TASK_DECISION.name: trace.task is None}
     channel_topics = [t for t in topics.GRASP_TOPICS if not absent.get(t.name, False)]
+    metadata = grasp_metadata(trace, session)
     return write_mcap_atomic(
-        path, channel_topics, grasp_metadata(trace, session), messages, library
+        path, channel_topics, metadata, messages, library, int(metadata[TIME_ORIGIN_KEY])
     )
 
 
@@ -272,18 +277,20 @@ def write_mcap_atomic(
     metadata: dict[str, str],
     messages: Iterable[tuple[float, topics.Topic, Message]],
     library: str,
+    time_origin_ns: int = 0,
 ) -> Path:
     """Write one self-contained MCAP file (zstd chunks) atomically and return ``path``.
 
     The file is written under ``<dir>/.partial/`` and moved into place only when
     complete. ``messages`` are ``(time s, topic, message)`` in time order; log and
-    publish times are those seconds in integer nanoseconds.
+    publish times are ``time_origin_ns`` plus those seconds in integer nanoseconds, and
+    the messages' own timestamps are moved by the same origin.
     """
     path = Path(path)
     partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
     partial.parent.mkdir(parents=True, exist_ok=True)
     try:
-        _write_mcap(partial, channel_topics, metadata, messages, library)
+        _write_mcap(partial, channel_topics, metadata, messages, library, time_origin_ns)
     except BaseException:
         partial.unlink(missing_ok=True)  # a failed write (full disk...) leaves nothing behind
         raise
@@ -299,7 +306,9 @@ def remove_empty_partial(directory: Path) -> None:
         pass  # absent, or a write in flight
 
 
-def _write_mcap(partial: Path, channel_topics, metadata, messages, library: str) -> None:
+def _write_mcap(
+    partial: Path, channel_topics, metadata, messages, library: str, time_origin_ns: int
+) -> None:
     with open(partial, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library=library)
@@ -318,7 +327,9 @@ def _write_mcap(partial: Path, channel_topics, metadata, messages, library: str)
         for t, topic, msg in messages:
             seq = sequence.get(topic.name, 0)
             sequence[topic.name] = seq + 1
-            ns = _ns(t)
+            ns = time_origin_ns + _ns(t)
+            if time_origin_ns:
+                shift_timestamps(msg, time_origin_ns)
             writer.add_message(
                 channels[topic.name],
                 log_time=ns,

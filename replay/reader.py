@@ -25,6 +25,7 @@ from replay.damage import READ_ERRORS, describe
 from replay.damage import stream_records as _stream
 from schemas import READ_MAJORS, SCHEMA_VERSION, parse_schema_version, topics
 from schemas.grasplog_pb2 import GraspOutcome
+from schemas.timebase import origin_of
 
 _ENCODER_POSITION = "position"
 
@@ -229,6 +230,7 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     task = None
     counts = None
     raw: dict[str, list[tuple[float, bytes]]] = {name: [] for name in keep}
+    origin = 0
     decode = {
         t.name: t.message_type
         for t in (
@@ -248,26 +250,27 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
             for meta_record, topic, record in stream_records(f, path):
                 if meta_record is not None:
                     meta = meta_record
+                    origin = origin_of(meta)  # recorded start: times are sim time after it
                     continue
                 if topic is None:
                     counts = record  # the data section ended intact
                     continue
                 if topic in raw:
-                    raw[topic].append((record.log_time * 1e-9, record.data))
+                    raw[topic].append(((record.log_time - origin) * 1e-9, record.data))
                 if topic == topics.WRIST_POSE.name:
                     last_wrist = record.data  # only the last one is decoded
                     continue
                 if topic == topics.MARKER_POSES.name:  # likewise, the last two
                     marker_snapshots = [
                         *marker_snapshots[-1:],
-                        (record.log_time * 1e-9, record.data),
+                        ((record.log_time - origin) * 1e-9, record.data),
                     ]
                     continue
                 msg_type = decode.get(topic)
                 if msg_type is None:
                     continue
                 msg = msg_type.FromString(record.data)
-                t = record.log_time * 1e-9
+                t = (record.log_time - origin) * 1e-9
                 if topic == topics.ENCODERS.name:
                     enc_t.append(t)
                     enc_pos.append([j.position for j in msg.joints])
