@@ -3,6 +3,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# the report's browser test needs a real browser: headless Chromium (Debian package)
+if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null \
+  && command -v apt-get >/dev/null; then
+  echo "test.sh: installing chromium for the report's browser test" >&2
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  { $SUDO apt-get update -qq && $SUDO apt-get install -y -qq chromium >/dev/null; } \
+    || echo "test.sh: chromium not installed; the browser test will skip" >&2
+fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
