@@ -755,6 +755,21 @@ def _abort_line(prob: pl.DataFrame | None, n: int | None) -> str:
     return head + f"not aborted; final p = {prob['p'][-1]:.2f}"
 
 
+def _task_line(task: dict | None) -> str:
+    """The post-grasp decision of a live attempt with a task (``grasplog run --task``)."""
+    if task is None:
+        return ""
+    x, y, axis = task["action"]
+    head = f"**Task {task['task']}** (Eq. 3): "
+    if not task["execute"]:
+        return head + f"aborted, P = {task['probability']:.2f} < {task['threshold']:.2f}"
+    result = "succeeded" if task["success"] else "failed"
+    return head + (
+        f"executed p = ({1000 * x:.1f} mm, {1000 * y:.1f} mm, {math.degrees(axis):.0f}°) "
+        f"with P = {task['probability']:.2f}: {result}"
+    )
+
+
 def _annotation(
     view: GraspView,
     prob: pl.DataFrame | None,
@@ -767,6 +782,8 @@ def _annotation(
     lines = [f"### Grasp {r.grasp_id}: {_outcome_word(r.n_markers)}", ""]
     abort = _abort_line(prob, n)
     lines += [abort, ""] if abort else []
+    task = _task_line(r.task)
+    lines += [task, ""] if task else []
     counts = [f"| ground truth | {r.n_markers} | |"]
     poses = [
         _pose_row(f"truth {i + 1}", *h.position[:2], h.axis_angle) for i, h in enumerate(r.held)

@@ -88,6 +88,25 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_p
         pytest.skip("no successful grasp in 6 attempts")
 
 
+def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
+    from analytics.rerun_view import _annotation
+    from analytics.view_sources import GraspView
+
+    stage = load_task_stage(drop_models, "drop", 0.0)
+    with pytest.raises(DataError):
+        run_live(_cfg(tmp_path / "run", stage, max_attempts=6), None, stage=stage)
+    recs = [read_grasp(p) for p in sorted((tmp_path / "run" / "grasps").glob("*.mcap"))]
+    assert any(rec.task is not None for rec in recs)  # seed 3 succeeds within 6 attempts
+    for rec in recs:
+        text = _annotation(GraspView(rec, 0.0, None), None, None, None, None)
+        if rec.task is None:
+            assert "**Task" not in text
+        else:
+            outcome = "succeeded" if rec.task["success"] else "failed"
+            assert "**Task drop** (Eq. 3): executed" in text and outcome in text
+            assert f"P = {rec.task['probability']:.2f}" in text
+
+
 def test_a_threshold_of_one_aborts_every_task(drop_models, tmp_path):
     stage = load_task_stage(drop_models, "drop", 1.0)
     with pytest.raises(DataError, match="5 attempts gave 0 of 99"):
