@@ -348,6 +348,15 @@ def run_live(
         progress(summary)
     a = len(done)
     while summary.successes < cfg.successes:
+        if a >= cfg.attempt_limit and task_mode:
+            tasks = [x.task for x in summary.attempts if x.task is not None]
+            executed = sum(t["execute"] for t in tasks)
+            raise DataError(
+                f"{a} attempts gave {summary.successes} of {cfg.successes} finished tasks "
+                f"({len(tasks)} successful grasps, {executed} tasks executed, "
+                f"{len(tasks) - executed} aborted): the post-grasp models rarely succeed or "
+                "abort (nearly) every task; check them, or --resume with a higher --max-attempts"
+            )
         if a >= cfg.attempt_limit:
             raise DataError(
                 f"{a} attempts gave {summary.successes} of {cfg.successes} successes "

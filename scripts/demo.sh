@@ -19,9 +19,11 @@ $GL info "$OUT"
 $GL vision "$OUT" -q
 $GL replay "$OUT" --abort-points 1,2,4,8,16 --bootstrap 300
 $GL postgrasp run "$OUT" --sensing 100 --trials 100 --validation 10 -q
-# live abort and retry with the replay's recommended policy (a short run)
-if [ -f "$OUT/runs/live/session.json" ]; then RESUME=--resume; else RESUME=; fi
-$GL run --policy "$OUT/derived/replay" --successes 3 --seed 3 --out "$OUT/runs/live" -q $RESUME
+# live abort and retry with the replay's recommended policy (a short run); redone every
+# time, since its policy is the replay just run
+rm -rf "$OUT/runs/live"
+$GL run --policy "$OUT/derived/replay" --successes 3 --seed 3 --out "$OUT/runs/live" -q
+$GL report "$OUT"
 if $GL view --help >/dev/null 2>&1; then
   $GL view "$OUT" --save "$OUT/derived/session.rrd"
   echo "open it with: .venv/bin/rerun $OUT/derived/session.rrd"

@@ -109,7 +109,10 @@ def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
 
 def test_a_threshold_of_one_aborts_every_task(drop_models, tmp_path):
     stage = load_task_stage(drop_models, "drop", 1.0)
-    with pytest.raises(DataError, match="5 attempts gave 0 of 99"):
+    with pytest.raises(
+        DataError,
+        match=r"5 attempts gave 0 of 99 finished tasks \(\d+ successful grasps, 0 tasks executed",
+    ):
         run_live(_cfg(tmp_path / "run", stage, max_attempts=5), None, stage=stage)
     assert not (tmp_path / "run" / "trials").exists()
     recs = [read_grasp(tmp_path / "run" / "grasps" / f"grasp_{a:06d}.mcap") for a in range(5)]
