@@ -70,16 +70,16 @@ class TaskStage:
 
         return decide_grasp(self.models, z, self.threshold, tasks=(self.task,))[self.task]
 
-    def act(self, trace, attempt: int, seed: int, trials_dir: Path, session_id: str, versions):
-        """Decide for the attempt ``trace`` (one marker held) and execute the action.
+    def act(self, trace, attempt: int, seed: int, session_id: str):
+        """Decide for the attempt ``trace`` (one marker held) and execute the action on the
+        marker's true in-hand state (no I/O).
 
-        The trial acts on the marker's true in-hand state and is written to
-        ``trials_dir/trial_<attempt>.mcap``. Returns a
-        :class:`recorder.grasp.LiveTaskDecision`.
+        Returns ``(LiveTaskDecision, trial)``: ``trial`` is ``(TrialSpec, TrialResult)`` for
+        :meth:`write`, or None when the task was aborted.
         """
         from analytics.postgrasp_eval import inhand_state
         from recorder.grasp import LiveTaskDecision
-        from recorder.trials import TrialSpec, execute_and_write
+        from recorder.trials import TrialSpec, execute
 
         d = self.decide(trace.position[-1])
         action = tuple(float(v) for v in d.p_best)
@@ -87,9 +87,10 @@ class TaskStage:
             np.random.default_rng([seed, TASK_SEED_TAG, attempt]).integers(0, 2**31 - 1)
         )
         if d.abort:
-            return LiveTaskDecision(
+            decision = LiveTaskDecision(
                 self.task, action, d.probability, self.threshold, False, False, trial_seed, 0.0
             )
+            return decision, None
         spec = TrialSpec(
             trial_id=attempt,
             task=self.task,
@@ -102,9 +103,9 @@ class TaskStage:
             predicted=d.probability,
             belief_probability=d.probability,
         )
-        result = execute_and_write(spec, trials_dir, self.params, versions)
+        result = execute(spec, self.params)
         duration = float(result.trajectory[-1, 0]) if len(result.trajectory) else 0.0
-        return LiveTaskDecision(
+        decision = LiveTaskDecision(
             self.task,
             action,
             d.probability,
@@ -113,6 +114,16 @@ class TaskStage:
             bool(result.success),
             trial_seed,
             duration,
+        )
+        return decision, (spec, result)
+
+    def write(self, trial, run_dir: Path, versions: dict) -> Path:
+        """Write an executed trial of :meth:`act` to ``run_dir/trials/<task>/``."""
+        from recorder.trials import write_trial
+
+        spec, result = trial
+        return write_trial(
+            spec, result, Path(run_dir) / "trials" / self.task, self.params, versions
         )
 
 

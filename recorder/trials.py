@@ -160,10 +160,16 @@ def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> b
 
 def execute_and_write(spec: TrialSpec, directory: Path, params, versions: dict):
     """Run one trial, write its file atomically; returns its ``TrialResult``."""
-    from recorder.tasks import run_trial
-    from recorder.writer import write_mcap_atomic
+    result = execute(spec, params)
+    write_trial(spec, result, directory, params, versions)
+    return result
 
-    result = run_trial(
+
+def execute(spec: TrialSpec, params):
+    """Run one trial (no I/O): its ``TrialResult`` with the marker sampled for recording."""
+    from recorder.tasks import run_trial
+
+    return run_trial(
         spec.task,
         np.asarray(spec.state),
         np.asarray(spec.action),
@@ -171,14 +177,19 @@ def execute_and_write(spec: TrialSpec, directory: Path, params, versions: dict):
         params,
         sample_rate=SAMPLE_RATE,
     )
-    write_mcap_atomic(
+
+
+def write_trial(spec: TrialSpec, result, directory: Path, params, versions: dict) -> Path:
+    """Write one executed trial to ``directory/trial_<id>.mcap`` atomically."""
+    from recorder.writer import write_mcap_atomic
+
+    return write_mcap_atomic(
         trial_path(directory, spec.trial_id),
         topics.TRIAL_TOPICS,
         trial_metadata(spec, params, versions),
         _messages(spec, result),
         library=f"grasplog {versions.get('grasplog', '')}",
     )
-    return result
 
 
 # -- workers --------------------------------------------------------------------------------

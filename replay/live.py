@@ -300,6 +300,58 @@ def _after_attempt(sim, seed: int, attempt: int, n_markers: int) -> None:
         sim.fill_bin(int(rng.integers(len(sim.bin_pool))), int(rng.integers(8)))
 
 
+def _attempt(sim, a: int, policy, stage, seed: int, session_id: str, keep_bin: bool = False):
+    """One attempt: the grasp with rule (1), then the task stage if the grasp succeeded.
+
+    Returns ``(trace, trial)``; ``trial`` is the executed task trial to write, or None."""
+    decide = policy.decide if policy is not None else None
+    checkpoints = policy.checkpoints if policy is not None else ()
+    trace = sim.run(a, decide=decide, checkpoints=checkpoints, keep_bin=keep_bin)
+    trial = None
+    if stage is not None and trace.success:
+        trace.task, trial = stage.act(trace, a, seed, session_id)
+    return trace, trial
+
+
+_worker: dict = {}  # in a worker process: the simulator and policy of the run
+
+
+def _setup_worker(scene, seed: int, pool, policy, stage, session_id: str) -> None:
+    from recorder.grasp import GraspSimulator
+
+    _worker.update(
+        sim=GraspSimulator(scene, seed, pool),
+        policy=policy,
+        stage=stage,
+        seed=seed,
+        session_id=session_id,
+    )
+
+
+def _worker_attempt(a: int):
+    """A fresh-bin attempt in a worker (it depends only on the seed and ``a``)."""
+    w = _worker
+    return _attempt(w["sim"], a, w["policy"], w["stage"], w["seed"], w["session_id"])
+
+
+def _limit_error(cfg: RunConfig, summary: RunSummary, a: int) -> DataError:
+    if cfg.task is not None:
+        tasks = [x.task for x in summary.attempts if x.task is not None]
+        executed = sum(t["execute"] for t in tasks)
+        return DataError(
+            f"{a} attempts gave {summary.successes} of {cfg.successes} finished tasks "
+            f"({len(tasks)} successful grasps, {executed} tasks executed, "
+            f"{len(tasks) - executed} aborted): the post-grasp models rarely succeed or "
+            "abort (nearly) every task; check them, or --resume with a higher --max-attempts"
+        )
+    return DataError(
+        f"{a} attempts gave {summary.successes} of {cfg.successes} successes "
+        f"({sum(x.aborted_at is not None for x in summary.attempts)} aborted): the "
+        "policy aborts (nearly) everything or the scene rarely succeeds; check the "
+        "cut-offs, or --resume with a higher --max-attempts"
+    )
+
+
 def run_live(
     cfg: RunConfig,
     policy: ModelPolicy | None,
@@ -307,19 +359,30 @@ def run_live(
     progress: Callable[[RunSummary], None] | None = None,
     run: dict | None = None,
     stage=None,
+    backend=None,
 ) -> RunSummary:
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
 
     ``stage``: an :class:`analytics.live_task.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
-    tasks.
+    tasks. ``backend`` (:mod:`recorder.pool`) runs fresh-bin attempts in parallel: they
+    come back in attempt order and are written and counted here, so the run is the one a
+    single process makes; attempts still in flight at the target are dropped. A
+    sequential bin runs in this process, one attempt after the other.
 
     Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
     (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
     """
     from recorder.grasp import GraspSimulator
+    from recorder.pool import InProcessBackend, WorkerJob
     from recorder.writer import encode_jpeg, write_grasp
 
+    keep = cfg.bin == "sequential"
+    if keep and backend is not None and backend.workers > 1:
+        raise DataError(
+            "--bin sequential runs one attempt after the other (each starts from the bin "
+            "the last one left); use --workers 1"
+        )
     run = run or prepare_run(cfg, resume)
     out = Path(cfg.out)
     clear_partials(out)
@@ -334,41 +397,14 @@ def run_live(
     sim = GraspSimulator(cfg.scene, cfg.seed, pool)
     K = sim.intrinsics()
     calibration = encode_jpeg(sim.render_calibration(), cfg.scene.jpeg_quality)
-    keep = cfg.bin == "sequential"
-    if keep:
-        first = np.random.default_rng([cfg.seed, 0x8E])
-        sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
-        if final_markers is not None:
-            sim.set_markers(final_markers)  # a free joint's qpos is its world pose
-            _after_attempt(sim, cfg.seed, len(done) - 1, cfg.scene.n_markers)
-    decide = policy.decide if policy is not None else None
-    checkpoints = policy.checkpoints if policy is not None else ()
     t0 = time.perf_counter()
     if progress:
         progress(summary)
-    a = len(done)
-    while summary.successes < cfg.successes:
-        if a >= cfg.attempt_limit and task_mode:
-            tasks = [x.task for x in summary.attempts if x.task is not None]
-            executed = sum(t["execute"] for t in tasks)
-            raise DataError(
-                f"{a} attempts gave {summary.successes} of {cfg.successes} finished tasks "
-                f"({len(tasks)} successful grasps, {executed} tasks executed, "
-                f"{len(tasks) - executed} aborted): the post-grasp models rarely succeed or "
-                "abort (nearly) every task; check them, or --resume with a higher --max-attempts"
-            )
-        if a >= cfg.attempt_limit:
-            raise DataError(
-                f"{a} attempts gave {summary.successes} of {cfg.successes} successes "
-                f"({sum(x.aborted_at is not None for x in summary.attempts)} aborted): the "
-                "policy aborts (nearly) everything or the scene rarely succeeds; check the "
-                "cut-offs, or --resume with a higher --max-attempts"
-            )
-        trace = sim.run(a, decide=decide, checkpoints=checkpoints, keep_bin=keep)
-        if task_mode and trace.success:
-            # the trial file is written first: an attempt is done once its grasp file exists
-            trials = out / "trials" / stage.task
-            trace.task = stage.act(trace, a, cfg.seed, trials, run["session_id"], run["versions"])
+
+    def accept(a: int, trace, trial) -> None:
+        """Write attempt ``a`` (its trial first: an attempt is done once its file exists)."""
+        if trial is not None:
+            stage.write(trial, out, run["versions"])
         write_grasp(grasp_path(out, a), trace, run, calibration, K)
         task = None if trace.task is None else asdict(trace.task)  # the reader's fields
         summary.attempts.append(
@@ -376,16 +412,46 @@ def run_live(
                 a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, task
             )
         )
-        if keep:
+        run["grasps"] = a + 1
+        write_json_atomic(out / SESSION_FILE, run)
+        if progress:
+            progress(summary)
+
+    a = len(done)
+    if keep:
+        first = np.random.default_rng([cfg.seed, 0x8E])
+        sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
+        if final_markers is not None:
+            sim.set_markers(final_markers)  # a free joint's qpos is its world pose
+            _after_attempt(sim, cfg.seed, len(done) - 1, cfg.scene.n_markers)
+        while summary.successes < cfg.successes:
+            if a >= cfg.attempt_limit:
+                raise _limit_error(cfg, summary, a)
+            trace, trial = _attempt(sim, a, policy, stage, cfg.seed, run["session_id"], True)
+            accept(a, trace, trial)
             # go on from the poses the file recorded (at rest), so that a resumed run
             # continues exactly where an uninterrupted one would
             sim.set_markers(sim.marker_world_poses())
             _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
-        a += 1
-        run["grasps"] = a
-        write_json_atomic(out / SESSION_FILE, run)
-        if progress:
-            progress(summary)
+            a += 1
+    elif summary.successes < cfg.successes:
+        backend = backend or InProcessBackend()
+        job = WorkerJob(
+            _worker_attempt,
+            _setup_worker,
+            (cfg.scene, cfg.seed, pool, policy, stage, run["session_id"]),
+        )
+        results = backend.run(job, range(a, cfg.attempt_limit), ordered=True)
+        try:
+            for trace, trial in results:
+                accept(a, trace, trial)
+                a += 1
+                if summary.successes >= cfg.successes:
+                    break
+        finally:  # attempts not started are cancelled, those in flight dropped
+            getattr(results, "close", lambda: None)()
+        if summary.successes < cfg.successes:
+            raise _limit_error(cfg, summary, a)
     sim.close()
     summary.seconds = time.perf_counter() - t0
     return summary

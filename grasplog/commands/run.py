@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from grasplog.errors import DataError
+from grasplog.options import backend_options
 
 
 def _load(policy_arg: str, abort_points: int | None):
@@ -22,6 +23,22 @@ def _load(policy_arg: str, abort_points: int | None):
         return None, {"kind": "never"}, SceneParams(), 1, None
     policy = load_policy(Path(policy_arg))
     return (*live_policy(policy, abort_points), policy)
+
+
+def _backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
+    """Where attempts run: this process for a sequential bin (or one worker), else a pool."""
+    from recorder.pool import InProcessBackend, make_backend
+
+    if bin_mode == "sequential":
+        if (workers not in (None, 1)) or backend != "local":
+            raise DataError(
+                "--bin sequential runs one attempt after the other (each starts from the bin "
+                "the last one left); leave out --workers and --backend"
+            )
+        return None
+    if backend == "local" and workers == 1 and not address:
+        return InProcessBackend()
+    return make_backend(backend, workers or 0, address)
 
 
 def _stage(task: str, threshold: float, directory: Path | None, policy):
@@ -141,12 +158,21 @@ def _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, se
     "policy's replay run].",
 )
 @click.option("--max-attempts", type=int, default=None, help="Give up after this many.")
+@click.option(
+    "--workers",
+    "-j",
+    type=click.IntRange(0, 1024),
+    default=None,
+    help="Worker processes for fresh-bin attempts (0 = one per core) [default: one per core "
+    "with --bin fresh, 1 with --bin sequential, which cannot run in parallel].",
+)
+@backend_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run in --out.")
 @click.option("--bootstrap", type=int, default=1000, show_default=True, help="CI resamples.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def command(
     policy_arg, abort_points, successes, seed, out, bin_mode, task, task_threshold,
-    postgrasp_dir, max_attempts, resume, bootstrap, quiet,
+    postgrasp_dir, max_attempts, workers, backend, address, resume, bootstrap, quiet,
 ) -> None:  # fmt: skip
     """Abort and retry live in the simulator until --successes grasps succeed.
 
@@ -183,6 +209,7 @@ def command(
         max_attempts=max_attempts,
         task=stage.describe() if stage is not None else None,
     )
+    pool = _backend(bin_mode, workers, backend, address)
     lock = ExitStack()  # one writer per run directory, held until the run is written
     lock.enter_context(writer_lock(out, "run"))
     run = prepare_run(cfg, resume)
@@ -200,7 +227,9 @@ def command(
         def progress(summary) -> None:
             bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
 
-        summary = run_live(cfg, live, resume=resume, progress=progress, run=run, stage=stage)
+        summary = run_live(
+            cfg, live, resume=resume, progress=progress, run=run, stage=stage, backend=pool
+        )
     lock.close()
     R = ABORT_COST / T
     if stage is not None:

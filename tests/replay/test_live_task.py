@@ -211,3 +211,40 @@ def test_cli_task_errors_are_one_line(drop_models, tmp_path):
     lines = out.stderr.strip().splitlines()
     assert out.returncode != 0 and len(lines) == 1 and "[0, 1]" in lines[0]
     assert not (tmp_path / "r").exists()
+
+
+def _run_caught(cfg, stage, backend=None):
+    try:
+        return run_live(cfg, None, stage=stage, backend=backend).attempts
+    except DataError:
+        return _recorded_attempts(cfg.out, stage is not None)[0]
+
+
+@pytest.mark.parametrize("task", [False, True])
+def test_attempts_on_two_workers_are_the_attempts_of_one_process(drop_models, tmp_path, task):
+    """Fresh-bin attempts on a pool come back in order and are written by the loop: the
+    same files as one process, nothing of the attempts still in flight at the target."""
+    from recorder.pool import LocalBackend
+
+    stage = load_task_stage(drop_models, "drop", 0.0) if task else None
+    runs = {}
+    for name, backend in (("one", None), ("two", LocalBackend(2))):
+        base = dict(out=tmp_path / name, successes=2, seed=3, scene=QUICK_SCENE,
+                    policy={"kind": "test"}, max_attempts=10)  # fmt: skip
+        cfg = RunConfig(**base, task=stage.describe() if task else None)
+        runs[name] = _run_caught(cfg, stage, backend)
+    assert len(runs["one"]) == len(runs["two"]) > 0
+    T = QUICK_SCENE.grasp_duration
+    assert [(a.cost(T, ABORT_COST), a.finished) for a in runs["one"]] == [
+        (a.cost(T, ABORT_COST), a.finished) for a in runs["two"]
+    ]
+    for name in ("one", "two"):
+        files = sorted(p.name for p in (tmp_path / name / "grasps").glob("*.mcap"))
+        assert files == [f"grasp_{a:06d}.mcap" for a in range(len(runs["one"]))]
+    for a in range(len(runs["one"])):
+        one, two = (read_grasp(tmp_path / n / "grasps" / f"grasp_{a:06d}.mcap") for n in runs)
+        np.testing.assert_array_equal(one.encoder_position, two.encoder_position)
+        assert one.task == two.task
+    if task:
+        trials = [sorted(p.name for p in (tmp_path / n).rglob("trial_*.mcap")) for n in runs]
+        assert trials[0] == trials[1]
