@@ -30,6 +30,8 @@ abort cost R.
 
 from __future__ import annotations
 
+import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -313,25 +315,48 @@ def _attempt(sim, a: int, policy, stage, seed: int, session_id: str, keep_bin: b
     return trace, trial
 
 
+STAGED_DIR = ".staged"  # a run's finished attempts not yet taken in order (pool workers)
 _worker: dict = {}  # in a worker process: the simulator and policy of the run
 
 
-def _setup_worker(scene, seed: int, pool, policy, stage, session_id: str) -> None:
+def _staged(out: Path, a: int, kind: str = "grasp") -> Path:
+    return Path(out) / STAGED_DIR / f"{kind}_{a:06d}.mcap"
+
+
+def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
     from recorder.grasp import GraspSimulator
+    from recorder.writer import encode_jpeg
 
+    sim = GraspSimulator(scene, run["seed"], pool)
+    calibration = encode_jpeg(sim.render_calibration(), scene.jpeg_quality)
     _worker.update(
-        sim=GraspSimulator(scene, seed, pool),
-        policy=policy,
-        stage=stage,
-        seed=seed,
-        session_id=session_id,
-    )
+        out=Path(out), run=run, sim=sim, K=sim.intrinsics(), calibration=calibration,
+        policy=policy, stage=stage,
+    )  # fmt: skip
 
 
-def _worker_attempt(a: int):
-    """A fresh-bin attempt in a worker (it depends only on the seed and ``a``)."""
+def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
+    """A fresh-bin attempt in a worker (it depends only on the seed and ``a``), written
+    complete to the run's staging folder; the loop takes it in attempt order."""
+    from recorder.writer import write_grasp
+
     w = _worker
-    return _attempt(w["sim"], a, w["policy"], w["stage"], w["seed"], w["session_id"])
+    run, stage = w["run"], w["stage"]
+    trace, trial = _attempt(w["sim"], a, w["policy"], stage, run["seed"], run["session_id"])
+    if trial is not None:
+        from recorder.trials import write_trial
+
+        # its file is trial_<id> with the id the attempt's: _staged(out, a, "trial")
+        write_trial(*trial, w["out"] / STAGED_DIR, stage.params, run["versions"])
+    write_grasp(_staged(w["out"], a), trace, run, w["calibration"], w["K"])
+    return a, _attempt_record(a, trace, stage is not None), trial is not None
+
+
+def _attempt_record(a: int, trace, task_mode: bool) -> Attempt:
+    task = None if trace.task is None else asdict(trace.task)  # the reader's fields
+    return Attempt(
+        a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, task
+    )
 
 
 def _limit_error(cfg: RunConfig, summary: RunSummary, a: int) -> DataError:
@@ -375,6 +400,7 @@ def run_live(
     """
     from recorder.grasp import GraspSimulator
     from recorder.pool import InProcessBackend, WorkerJob
+    from recorder.trials import trial_path
     from recorder.writer import encode_jpeg, write_grasp
 
     keep = cfg.bin == "sequential"
@@ -394,31 +420,23 @@ def run_live(
     summary.attempts = done
     summary.resumed = len(done)
     pool = bin_pool_for(out, run)
-    sim = GraspSimulator(cfg.scene, cfg.seed, pool)
-    K = sim.intrinsics()
-    calibration = encode_jpeg(sim.render_calibration(), cfg.scene.jpeg_quality)
     t0 = time.perf_counter()
     if progress:
         progress(summary)
 
-    def accept(a: int, trace, trial) -> None:
-        """Write attempt ``a`` (its trial first: an attempt is done once its file exists)."""
-        if trial is not None:
-            stage.write(trial, out, run["versions"])
-        write_grasp(grasp_path(out, a), trace, run, calibration, K)
-        task = None if trace.task is None else asdict(trace.task)  # the reader's fields
-        summary.attempts.append(
-            Attempt(
-                a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, task
-            )
-        )
-        run["grasps"] = a + 1
+    def taken(attempt: Attempt) -> None:
+        """Count an attempt whose file is in place."""
+        summary.attempts.append(attempt)
+        run["grasps"] = attempt.attempt + 1
         write_json_atomic(out / SESSION_FILE, run)
         if progress:
             progress(summary)
 
     a = len(done)
-    if keep:
+    if keep:  # one simulator here, the bin carried from attempt to attempt
+        sim = GraspSimulator(cfg.scene, cfg.seed, pool)
+        K = sim.intrinsics()
+        calibration = encode_jpeg(sim.render_calibration(), cfg.scene.jpeg_quality)
         first = np.random.default_rng([cfg.seed, 0x8E])
         sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
         if final_markers is not None:
@@ -428,31 +446,40 @@ def run_live(
             if a >= cfg.attempt_limit:
                 raise _limit_error(cfg, summary, a)
             trace, trial = _attempt(sim, a, policy, stage, cfg.seed, run["session_id"], True)
-            accept(a, trace, trial)
+            if trial is not None:  # the trial first: an attempt is done once its file exists
+                stage.write(trial, out, run["versions"])
+            write_grasp(grasp_path(out, a), trace, run, calibration, K)
+            taken(_attempt_record(a, trace, task_mode))
             # go on from the poses the file recorded (at rest), so that a resumed run
             # continues exactly where an uninterrupted one would
             sim.set_markers(sim.marker_world_poses())
             _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
             a += 1
+        sim.close()
     elif summary.successes < cfg.successes:
         backend = backend or InProcessBackend()
+        staged = out / STAGED_DIR
+        shutil.rmtree(staged, ignore_errors=True)  # attempts a killed run had not taken
         job = WorkerJob(
-            _worker_attempt,
-            _setup_worker,
-            (cfg.scene, cfg.seed, pool, policy, stage, run["session_id"]),
+            _worker_attempt, _setup_worker, (str(out), run, cfg.scene, pool, policy, stage)
         )
         results = backend.run(job, range(a, cfg.attempt_limit), ordered=True)
         try:
-            for trace, trial in results:
-                accept(a, trace, trial)
-                a += 1
+            for i, attempt, has_trial in results:
+                if has_trial:  # the trial first: an attempt is done once its file exists
+                    where = out / "trials" / stage.task
+                    where.mkdir(parents=True, exist_ok=True)
+                    os.replace(_staged(out, i, "trial"), trial_path(where, i))
+                os.replace(_staged(out, i), grasp_path(out, i))
+                taken(attempt)
+                a = i + 1
                 if summary.successes >= cfg.successes:
                     break
         finally:  # attempts not started are cancelled, those in flight dropped
             getattr(results, "close", lambda: None)()
+            shutil.rmtree(staged, ignore_errors=True)
         if summary.successes < cfg.successes:
             raise _limit_error(cfg, summary, a)
-    sim.close()
     summary.seconds = time.perf_counter() - t0
     return summary
 

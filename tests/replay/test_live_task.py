@@ -241,6 +241,7 @@ def test_attempts_on_two_workers_are_the_attempts_of_one_process(drop_models, tm
     for name in ("one", "two"):
         files = sorted(p.name for p in (tmp_path / name / "grasps").glob("*.mcap"))
         assert files == [f"grasp_{a:06d}.mcap" for a in range(len(runs["one"]))]
+        assert not (tmp_path / name / ".staged").exists()  # in-flight attempts dropped
     for a in range(len(runs["one"])):
         one, two = (read_grasp(tmp_path / n / "grasps" / f"grasp_{a:06d}.mcap") for n in runs)
         np.testing.assert_array_equal(one.encoder_position, two.encoder_position)
