@@ -310,7 +310,7 @@ def _write_mcap(
     partial: Path, channel_topics, metadata, messages, library: str, time_origin_ns: int
 ) -> None:
     with open(partial, "wb") as f:
-        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
         writer.start(profile="", library=library)
         channels = {}
         for topic in channel_topics:

@@ -202,7 +202,7 @@ def write_salvage(salvage: Salvage, path: Path, library: str, source: str) -> No
     tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
         with open(tmp, "wb") as f:
-            w = Writer(f, compression=CompressionType.ZSTD)
+            w = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
             w.start(profile="", library=library)
             schema_ids = {
                 sid: w.register_schema(s.name, s.encoding, s.data)

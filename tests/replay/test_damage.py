@@ -131,3 +131,24 @@ def test_commands_on_a_damaged_session(victim_session, tmp_path, command, code, 
         assert len(notes) == 1 and "grasp_000001.mcap" in notes[0], out.stderr
     if code == 1:
         assert out.stderr.strip().count("\n") == 0 and out.stderr.startswith("grasplog: error:")
+
+
+def test_a_changed_byte_outside_every_chunk_is_a_checksum_mismatch(tiny_session, tmp_path):
+    """The metadata record sits outside the compressed chunks; the data section's CRC
+    (written by our writer) is what catches a digit changed in it."""
+    from mcap.records import DataEnd
+    from mcap.stream_reader import StreamReader
+
+    src = sorted((tiny_session / "grasps").glob("*.mcap"))[0]
+    with open(src, "rb") as f:
+        (end,) = [r for r in StreamReader(f).records if isinstance(r, DataEnd)]
+    assert end.data_section_crc != 0
+    data = bytearray(src.read_bytes())
+    at = data.index(b"approach")
+    digit = next(i for i in range(at, len(data)) if chr(data[i]).isdigit())
+    data[digit] = ord("7") if data[digit] != ord("7") else ord("3")
+    path = tmp_path / "grasps" / src.name
+    path.parent.mkdir()
+    path.write_bytes(bytes(data))
+    rec, problem = read_usable(path, images=False)
+    assert rec is None and "checksum mismatch" in problem
