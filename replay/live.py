@@ -26,6 +26,11 @@ followed by the second paper's decision: the action of Eq. 3 is executed (a tria
 ``OUT/trials/<task>/``) or the task is aborted below its threshold; the loop then counts
 finished tasks, an executed task adds its motion D to the attempt and an aborted one the
 abort cost R.
+
+Fresh-bin attempts are independent, so they run on a worker pool (:mod:`recorder.pool`):
+each worker writes a finished attempt to ``OUT/.staged/`` and the loop moves the files
+into place in attempt order and counts them, so a run on N workers is the run of one
+process; attempts still in flight at the target are dropped.
 """
 
 from __future__ import annotations
