@@ -117,21 +117,21 @@ class TaskStage:
         )
         return decision, (spec, result)
 
-    def write(self, trial, run_dir: Path, versions: dict) -> Path:
-        """Write an executed trial of :meth:`act` to ``run_dir/trials/<task>/``."""
+    def write(self, trial, directory: Path, versions: dict) -> Path:
+        """Write an executed trial of :meth:`act` as ``directory/trial_<attempt>.mcap``."""
         from recorder.trials import write_trial
 
         spec, result = trial
-        return write_trial(
-            spec, result, Path(run_dir) / "trials" / self.task, self.params, versions
-        )
+        return write_trial(spec, result, Path(directory), self.params, versions)
 
 
 def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
-    """The models of a ``grasplog postgrasp run`` directory for ``task``; clear errors."""
+    """The models of a ``grasplog postgrasp run`` directory for ``task``; clear errors
+    (also for a sensing model that reads another number of encoders than the hand has)."""
     import hashlib
 
     from analytics.postgrasp_eval import MODELS_FILE, load_models
+    from recorder.scene import SIGNATURE_JOINTS
     from recorder.tasks import TASKS, TaskParams
 
     if task not in TASKS:
@@ -145,18 +145,14 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
             f"{directory} has post-grasp models for {', '.join(models['requirements'])}, not "
             f"for {task}; run 'grasplog postgrasp run SESSION --tasks {task}'"
         )
+    m = models["sensing"].n_sensors
+    if m != len(SIGNATURE_JOINTS):
+        raise DataError(
+            f"{directory}: its sensing model reads {m} sensors, the hand has "
+            f"{len(SIGNATURE_JOINTS)} encoders"
+        )
     sha = hashlib.sha256((directory / MODELS_FILE).read_bytes()).hexdigest()
     return TaskStage(task, float(threshold), models, directory, sha, TaskParams())
-
-
-def check_sensors(stage: TaskStage, n_channels: int) -> None:
-    """Refuse models whose sensing model reads another number of encoders."""
-    m = stage.models["sensing"].n_sensors
-    if m != n_channels:
-        raise DataError(
-            f"{stage.directory}: its sensing model reads {m} sensors, the hand has "
-            f"{n_channels} encoders"
-        )
 
 
 def expected_task_time(tau_g, accept, success, D: float, R: float):
@@ -239,7 +235,6 @@ def predicted_task_tau(
 __all__ = [
     "TaskPrediction",
     "TaskStage",
-    "check_sensors",
     "expected_task_time",
     "load_task_stage",
     "predicted_task_tau",

@@ -349,10 +349,8 @@ def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
     run, stage = w["run"], w["stage"]
     trace, trial = _attempt(w["sim"], a, w["policy"], stage, run["seed"], run["session_id"])
     if trial is not None:
-        from recorder.trials import write_trial
-
-        # its file is trial_<id> with the id the attempt's: _staged(out, a, "trial")
-        write_trial(*trial, w["out"] / STAGED_DIR, stage.params, run["versions"])
+        # its file is trial_<id>, the id the attempt's: _staged(out, a, "trial")
+        stage.write(trial, w["out"] / STAGED_DIR, run["versions"])
     write_grasp(_staged(w["out"], a), trace, run, w["calibration"], w["K"])
     return a, _attempt_record(a, trace, stage is not None), trial is not None
 
@@ -452,7 +450,7 @@ def run_live(
                 raise _limit_error(cfg, summary, a)
             trace, trial = _attempt(sim, a, policy, stage, cfg.seed, run["session_id"], True)
             if trial is not None:  # the trial first: an attempt is done once its file exists
-                stage.write(trial, out, run["versions"])
+                stage.write(trial, out / "trials" / stage.task, run["versions"])
             write_grasp(grasp_path(out, a), trace, run, calibration, K)
             taken(_attempt_record(a, trace, task_mode))
             # go on from the poses the file recorded (at rest), so that a resumed run

@@ -255,8 +255,14 @@ def tau_bootstrap(
 ) -> np.ndarray:
     """``bootstrap`` values of Eq. (2) for fixed cut-offs, each on grasps resampled with
     replacement (the resamples behind :func:`evaluate_cutoffs`'s CI)."""
-    K, n = p.shape
-    first = abort_indices(p, cutoffs)
+    return _bootstrap_first(
+        abort_indices(p, cutoffs), success, p.shape[1], abort_cost, bootstrap, seed
+    )
+
+
+def _bootstrap_first(first, success, n: int, abort_cost: float, bootstrap: int, seed: int):
+    """:func:`tau_bootstrap` from each grasp's first abort index (``abort_indices``)."""
+    K = len(first)
     rng = np.random.default_rng([seed, 0xB0])
     idx = rng.integers(0, K, size=(bootstrap, K))
     boot_reach = _reach_from_aborts(first[idx], success[idx], n)
@@ -279,7 +285,7 @@ def evaluate_cutoffs(
     tau = float(expected_time(P, 1.0 / n, abort_cost))
     lo = hi = float("nan")
     if bootstrap and K:
-        boot = tau_bootstrap(p, success, cutoffs, abort_cost, bootstrap, seed)
+        boot = _bootstrap_first(first, success, n, abort_cost, bootstrap, seed)
         # no interpolation: resamples without a success give tau = inf, and inf stays inf
         lo = float(np.quantile(boot, 0.025, method="lower"))
         hi = float(np.quantile(boot, 0.975, method="higher"))

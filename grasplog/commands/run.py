@@ -43,19 +43,16 @@ def _backend(bin_mode: str, workers: int | None, backend: str, address: str | No
 
 def _stage(task: str, threshold: float, directory: Path | None, policy):
     """The post-grasp stage of ``--task`` (its models from ``directory`` or beside the policy)."""
-    from analytics.live_task import check_sensors, load_task_stage
-    from recorder.scene import SIGNATURE_JOINTS
+    from analytics.live_task import load_task_stage
 
     if directory is None:
         if policy is None:
             raise DataError("--task with --policy never needs --postgrasp DIR (post-grasp models)")
         directory = policy.path.parent.parent / "postgrasp"
-    stage = load_task_stage(directory, task, threshold)
-    check_sensors(stage, len(SIGNATURE_JOINTS))
-    return stage
+    return load_task_stage(directory, task, threshold)
 
 
-def _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, seed) -> None:
+def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) -> None:
     """The closing lines of a run with a post-grasp task: measured against predicted."""
     import numpy as np
 
@@ -68,7 +65,6 @@ def _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, se
     tasks = [a.task for a in attempts if a.task is not None]
     executed = [t for t in tasks if t["execute"]]
     aborted = sum(a.aborted_at is not None for a in attempts)
-    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     click.echo(
         f"{out}: {summary.successes} finished {stage.task} tasks in {len(attempts)} attempts "
         f"({aborted} grasps aborted, {len(tasks)} succeeded; {len(executed)} tasks executed, "
@@ -232,12 +228,12 @@ def command(
         )
     lock.close()
     R = ABORT_COST / T
+    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     if stage is not None:
-        _report_task(out, summary, stage, live, desc, n, policy, T, R, bootstrap, seed)
+        _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed)
         return
     tau, (lo, hi) = measured_tau(summary.attempts, T, ABORT_COST, bootstrap, seed)
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
-    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     click.echo(
         f"{out}: {summary.successes} successes in {len(summary.attempts)} attempts "
         f"({aborted} aborted; R = {ABORT_COST:.2f} s = {R:.3f} T), policy: {name}"
