@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from grasplog.errors import DataError, SessionError
-from recorder.session import load_session
 from replay.artifacts import PROBABILITIES_FILE, derived_dir
-from replay.reader import grasp_files, read_usable
+from schemas.ground.errors import DataError, SessionError
+from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.reader import read_usable
 
 FORMATS = ("parquet", "csv")
 BATCH = 100  # grasps per parquet part

@@ -9,9 +9,14 @@ import numpy as np
 
 from analytics.stats import wilson_interval
 from recorder.scene import SceneParams, session_scene_version
-from recorder.session import GRASP_DIR, load_session, pending_grasps
-from recorder.writer import PARTIAL_DIR
-from replay.reader import grasp_files, read_usable
+from schemas.recording.layout import (
+    GRASP_DIR,
+    PARTIAL_DIR,
+    grasp_files,
+    load_session,
+    pending_grasps,
+)
+from schemas.recording.reader import read_usable
 
 
 @dataclass

@@ -14,7 +14,7 @@ from sklearn.model_selection import StratifiedKFold, cross_val_predict
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
-from grasplog.errors import DataError
+from schemas.ground.errors import DataError
 
 
 def prefix_auc(

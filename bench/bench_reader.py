@@ -1,7 +1,7 @@
 """Reading a session: mcap's record walk vs the fast one, and the signature matrix (prints).
 
 1. the records of the same grasp files walked by mcap's ``StreamReader`` and by
-   :func:`replay.mcap_records.records`, file by file alternately (same CRC checks);
+   :func:`schemas.recording.records.records`, file by file alternately (same CRC checks);
 2. ``read_session`` (the signature matrix) over the whole session with each walk, per
    grasp and extrapolated to 8000 grasps (target < 15 s), and ``session_info``
    (``grasplog info``, which checks every file) with the fast one.
@@ -18,12 +18,13 @@ from pathlib import Path
 from mcap.stream_reader import StreamReader
 
 from analytics.info import session_info
-from replay import mcap_records
-from replay.reader import grasp_files, read_session
+from schemas.recording import records as mcap_records
+from schemas.recording.layout import grasp_files
+from schemas.recording.reader import read_session
 
 
 def _library_records(f):
-    """mcap's walk, as the reader used it before :mod:`replay.mcap_records`."""
+    """mcap's walk, as the reader used it before :mod:`schemas.recording.records`."""
     return StreamReader(f, validate_crcs=True).records
 
 
@@ -52,7 +53,7 @@ def main() -> None:
     )
     fast_walk = mcap_records.records
     for name, walk in (("mcap walk", _library_records), ("fast walk", fast_walk)):
-        mcap_records.records = walk  # what replay.reader reads the files with
+        mcap_records.records = walk  # what schemas.recording.reader reads the files with
         try:
             t0 = time.perf_counter()
             data = read_session(args.session)

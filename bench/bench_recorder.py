@@ -18,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from recorder.grasp import GraspSimulator, grasp_rng, mujoco  # recorder sets MUJOCO_GL first
+from recorder.grasp import GraspSimulator, grasp_rng, mujoco
+from recorder.grasp_file import write_grasp
 from recorder.scene import SceneParams, settle_bin_pool
-from recorder.session import RecordConfig, _new_session, grasp_path, record_session
-from recorder.writer import encode_jpeg, write_grasp
+from recorder.session import RecordConfig, _new_session, record_session
+from schemas.recording.layout import grasp_path
+from schemas.recording.writer import encode_jpeg
 
 
 def bare_steps(sim: GraspSimulator, grasp_id: int) -> None:

@@ -34,8 +34,8 @@ from sklearn.exceptions import ConvergenceWarning
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_thresholds import format_table, run  # noqa: E402
 
-from replay.protocol import ReplayConfig, run_protocol  # noqa: E402
-from replay.reader import read_session  # noqa: E402
+from replay.protocol import ReplayConfig, run_protocol
+from schemas.recording.reader import read_session
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]

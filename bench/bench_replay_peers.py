@@ -64,7 +64,7 @@ from sklearn.exceptions import ConvergenceWarning
 from replay.chain import improvement
 from replay.models import prefix_length
 from replay.protocol import Evaluation, ReplayConfig, evaluate_cutoffs, run_protocol
-from replay.reader import read_session
+from schemas.recording.reader import read_session
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]

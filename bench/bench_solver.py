@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from recorder.grasp import GraspSimulator, grasp_rng, mujoco  # recorder sets MUJOCO_GL first
+from recorder.grasp import GraspSimulator, grasp_rng, mujoco
 from recorder.scene import SceneParams, settle_bin_pool
 
 #: (label, solver, iteration cap): the scene's Newton, and CG at the same and a higher cap

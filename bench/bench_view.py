@@ -1,8 +1,8 @@
 """Seconds and megabytes to write the Rerun recording of a session (prints; asserts nothing).
 
 For each grasp count (the first N grasps of the session) the recording is written to a
-temporary .rrd with :func:`analytics.rerun_view.log_session`, once with the vision steps
-computed on the fly (when ``analytics.vision`` is importable) and once without, and the
+temporary .rrd with :func:`analytics.view.log.log_session`, once with the vision steps
+computed on the fly (when ``analytics.vision.pipeline`` is importable) and once without, and the
 file is read back with ``rerun.chunk.RrdReader`` to say where the bytes go.
 
     .venv/bin/python bench/bench_view.py --session sessions/s1000 --grasps 200 1000
@@ -19,9 +19,9 @@ from pathlib import Path
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from analytics.rerun_view import APP_ID, log_session
-from analytics.view_sources import load_vision_pipeline
-from replay.reader import grasp_files
+from analytics.view.log import APP_ID, log_session
+from analytics.view.sources import load_vision_pipeline
+from schemas.recording.layout import grasp_files
 
 GROUPS = {  # entity path prefix -> what it is, for the size breakdown
     "/grasps/camera/frame": "frames (recorded JPEG)",

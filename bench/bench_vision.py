@@ -3,8 +3,8 @@
     .venv/bin/python bench/bench_vision.py SESSION [--frames 100] [--repeat 3]
 
 Decodes the first --frames recorded palm images of SESSION once (decoding is timed
-apart), then times each step of :mod:`analytics.vision` and the whole
-:func:`~analytics.vision.run_pipeline` (which also draws the step images) in one
+apart), then times each step of :mod:`analytics.vision.pipeline` and the whole
+:func:`~analytics.vision.pipeline.run_pipeline` (which also draws the step images) in one
 process, best of --repeat passes.  Prints only.
 """
 
@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from analytics import vision as V
-from analytics.vision_eval import frames_of
-from replay.reader import grasp_files, read_grasp
+from analytics.vision import pipeline as V
+from analytics.vision.evaluation import frames_of
+from schemas.recording.layout import grasp_files
+from schemas.recording.reader import read_grasp
 
 
 def load(session: Path, n: int):

@@ -32,11 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from helpers import DAMAGE_KINDS, damage  # noqa: E402
 
-from analytics.info import session_info  # noqa: E402
-from analytics.view_sources import plan_view, read_views  # noqa: E402
-from grasplog.errors import GrasplogError  # noqa: E402
-from recorder.session import SESSION_FILE  # noqa: E402
-from replay.reader import grasp_files, read_grasp, read_session  # noqa: E402
+from analytics.info import session_info
+from analytics.view.sources import plan_view, read_views
+from schemas.ground.errors import GrasplogError
+from schemas.recording.layout import SESSION_FILE, grasp_files
+from schemas.recording.reader import read_grasp, read_session
 
 
 def _same(a, b) -> bool:

@@ -1,7 +1,7 @@
 """The ``grasplog`` command: record, inspect and replay simulated grasps.
 
 Thin entry points: each subcommand parses its options, builds a config and calls the
-package that does the work.  Any :class:`~grasplog.errors.GrasplogError` and any usage
+package that does the work.  Any :class:`~schemas.ground.errors.GrasplogError` and any usage
 error is printed as one line on stderr with a non-zero exit.
 """
 
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import GrasplogError
 from grasplog.options import backend_options, workers_option
+from schemas.ground.errors import GrasplogError
 
 EXIT_USAGE = 2
 EXIT_ERROR = 1
@@ -58,10 +58,11 @@ def _took_over(stale: dict) -> None:
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def record(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
-    from recorder.lock import writer_lock
     from recorder.pool import make_backend
     from recorder.scene import SceneParams
-    from recorder.session import RecordConfig, load_session, prepare_session, record_session
+    from recorder.session import RecordConfig, prepare_session, record_session
+    from schemas.recording.layout import load_session
+    from schemas.recording.lock import writer_lock
 
     if resume and (out / "session.json").exists():
         session = load_session(out)
@@ -155,7 +156,7 @@ def info(session, auc, as_json) -> None:
     click.echo(render_info(summary))
     if auc:
         from analytics.realism import auc_over_time
-        from replay.reader import read_session
+        from schemas.recording.reader import read_session
 
         data = read_session(session)
         for quadratic in (False, True):

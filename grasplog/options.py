@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from grasplog.errors import GrasplogError
+from schemas.ground.errors import GrasplogError
 
 #: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
 MAX_GRASP_IDS = 10_000_000

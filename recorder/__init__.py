@@ -1,4 +1,7 @@
-"""Simulation (MuJoCo hand, bin scene, grasp state machine) and the MCAP writer."""
+"""Layer 2, the simulator: MuJoCo hand, bin scene, grasp state machine, task trials,
+and recording sessions of them (through the MCAP writer of :mod:`schemas.recording`)."""
+
+from __future__ import annotations
 
 import os
 

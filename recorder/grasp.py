@@ -7,7 +7,7 @@ settled bin, which of the bin's eight symmetries, and small noise on the approac
 offset, yaw, depth) and on the lighting of the palm camera.
 
 :class:`GraspSimulator` runs grasps and returns :class:`GraspTrace` objects (arrays
-only); writing them to MCAP is :mod:`recorder.writer`'s job.
+only); writing them to MCAP is :mod:`recorder.grasp_file`'s job.
 """
 
 from __future__ import annotations

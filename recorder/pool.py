@@ -32,7 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
-from grasplog.errors import GrasplogError
+from schemas.ground.errors import GrasplogError
 
 BACKENDS = ("local", "ray")
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died

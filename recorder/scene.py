@@ -17,12 +17,12 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 import numpy as np
 
-from grasplog.errors import SessionError
+from schemas.ground.errors import SessionError
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 SCENE_XML = ASSETS / "scene.xml"

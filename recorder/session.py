@@ -14,7 +14,6 @@ number of workers, and ``--resume`` just records the grasps whose file is missin
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import platform
 import time
@@ -25,29 +24,20 @@ from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import SessionError
 from recorder.pool import Backend, LocalBackend, WorkerJob
 from recorder.scene import HAND_XML, SCENE_VERSION, SCENE_XML, SceneParams, settle_bin_pool
-from recorder.writer import PARTIAL_DIR
 from schemas import SCHEMA_VERSION
-
-SESSION_FILE = "session.json"
-BIN_POOL_FILE = "bin_pool.npz"
-GRASP_DIR = "grasps"
-GRASP_GLOB = "grasp_*.mcap"
-
-
-def grasp_path(session_dir: Path, grasp_id: int) -> Path:
-    return Path(session_dir) / GRASP_DIR / f"grasp_{grasp_id:06d}.mcap"
-
-
-def grasp_id_of(path: Path) -> int | None:
-    """The grasp id encoded in a grasp file name, or None if the name is not ours."""
-    stem = Path(path).name.removesuffix(".mcap")
-    if not stem.startswith("grasp_"):
-        return None
-    digits = stem[len("grasp_") :]
-    return int(digits) if digits.isdigit() else None
+from schemas.ground.errors import SessionError
+from schemas.ground.files import write_json_atomic
+from schemas.recording.layout import (
+    BIN_POOL_FILE,
+    SESSION_FILE,
+    clear_partials,
+    create_session_dir,
+    grasp_path,
+    load_session,
+    pending_grasps,
+)
 
 
 def package_versions() -> dict[str, str]:
@@ -87,38 +77,6 @@ class RecordConfig:
         return self.workers or os.cpu_count() or 1
 
 
-def load_session(session_dir: Path) -> dict:
-    """Read ``session.json``; a clear error if the directory is not a session."""
-    session_dir = Path(session_dir)
-    if not session_dir.exists():
-        raise SessionError(f"{session_dir}: no such directory")
-    if not session_dir.is_dir():
-        raise SessionError(f"{session_dir}: not a directory")
-    path = session_dir / SESSION_FILE
-    if not path.exists():
-        raise SessionError(
-            f"{session_dir}: not a grasplog session (no {SESSION_FILE}); "
-            "record one with 'grasplog record --out DIR'"
-        )
-    try:
-        session = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise SessionError(f"{path}: damaged session file ({e})") from e
-    if not isinstance(session, dict):
-        raise SessionError(f"{path}: damaged session file (not a JSON object)")
-    from replay.reader import check_version  # the reader decides what it reads
-
-    check_version(path, session.get("schema_version", 1))
-    return session
-
-
-def write_json_atomic(path: Path, obj: dict) -> None:
-    """Write ``obj`` as JSON to a temporary name and move it into place."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
 def _new_session(cfg: RecordConfig) -> dict:
     return {
         "session_id": uuid.uuid4().hex[:16],
@@ -155,21 +113,6 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
     return session
 
 
-def create_session_dir(out: Path) -> None:
-    """Make ``out/grasps``: refused if ``out`` already holds a session or is a file."""
-    out = Path(out)
-    if (out / SESSION_FILE).exists():
-        raise SessionError(
-            f"{out} already holds a session; add --resume to continue it, or choose another --out"
-        )
-    if out.exists() and not out.is_dir():
-        raise SessionError(f"{out} exists and is not a directory")
-    try:
-        (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise SessionError(f"cannot create {out}: {e.strerror}") from e
-
-
 def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     """The settled bin pool: loaded if cached and valid, else settled and cached."""
     params = SceneParams.from_dict(session["scene"])
@@ -188,28 +131,6 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     return pool
 
 
-def pending_grasps(session_dir: Path, n_grasps: int) -> list[int]:
-    """Grasp ids in ``range(n_grasps)`` with no complete file yet."""
-    done = {grasp_id_of(p) for p in (Path(session_dir) / GRASP_DIR).glob(GRASP_GLOB)}
-    return [i for i in range(n_grasps) if i not in done]
-
-
-def clear_partials(session_dir: Path) -> int:
-    """Delete leftovers of interrupted grasp writes; returns how many there were."""
-    return clear_partial_writes(Path(session_dir) / GRASP_DIR)
-
-
-def clear_partial_writes(directory: Path) -> int:
-    """Delete the leftovers in ``directory/.partial/`` (interrupted atomic writes)."""
-    partial = Path(directory) / PARTIAL_DIR
-    n = 0
-    if partial.is_dir():
-        for p in partial.iterdir():
-            p.unlink(missing_ok=True)
-            n += 1
-    return n
-
-
 # -- worker side ------------------------------------------------------------------------
 _worker: dict = {}
 
@@ -217,7 +138,7 @@ _worker: dict = {}
 def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
     """Set up a recording worker (any backend): the simulator and the calibration image."""
     from recorder.grasp import GraspSimulator
-    from recorder.writer import encode_jpeg
+    from schemas.recording.writer import encode_jpeg
 
     params = SceneParams.from_dict(session["scene"])
     sim = GraspSimulator(params, session["seed"], pool)
@@ -231,7 +152,7 @@ def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
 
 
 def _record_one(grasp_id: int) -> tuple[int, int, float]:
-    from recorder.writer import write_grasp
+    from recorder.grasp_file import write_grasp
 
     t0 = time.perf_counter()
     trace = _worker["sim"].run(grasp_id)

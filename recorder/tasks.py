@@ -4,7 +4,7 @@ The state-parameterised action ``a_p`` of the post-grasp paper (Sec. II) is simu
 here: the robot *believes* the held marker is at in-hand state ``p`` and moves the hand so
 that a marker at ``p`` would be exactly on target; the marker really is at ``x``, so it
 arrives with the pose error implied by ``x - p``.  :func:`run_trial` returns whether the
-task succeeded; fitting ``phi(x - p)`` from many trials is :mod:`analytics.postgrasp`'s job.
+task succeeded; fitting ``phi(x - p)`` from many trials is :mod:`analytics.postgrasp.model`'s job.
 
 State and action
 ----------------
@@ -56,8 +56,8 @@ from pathlib import Path
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
-from grasplog.errors import DataError
-from grasplog.inhand import action_error, wrap_axis
+from schemas.ground.errors import DataError
+from schemas.ground.inhand import action_error, wrap_axis
 
 TASKS_XML = Path(__file__).resolve().parent / "assets" / "tasks.xml"
 TASKS = ("place", "drop", "insert")
@@ -258,7 +258,7 @@ def wrap_axis_error(da: float) -> float:
 def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float, float]:
     """World-frame release errors of the true marker relative to the believed one.
 
-    The action error of :func:`grasplog.inhand.action_error` as the release sees it.
+    The action error of :func:`schemas.ground.inhand.action_error` as the release sees it.
 
     Returns
     -------
@@ -453,7 +453,7 @@ def run_trial(
     ------
     ValueError
         Unknown task.
-    grasplog.errors.DataError
+    schemas.ground.errors.DataError
         ``state`` or ``action`` not a finite (3,) vector.
     """
     if task not in TASKS:

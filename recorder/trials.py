@@ -17,99 +17,24 @@ an error (another run's trials), never silently overwritten.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import DataError
-from grasplog.inhand import action_error
-from schemas import SCHEMA_VERSION, topics
+from schemas import topics
 from schemas.grasplog_pb2 import TaskTrial
+from schemas.ground.errors import DataError
+from schemas.ground.inhand import action_error
+from schemas.recording.trials import TRIAL_KINDS, TrialSpec, trial_metadata, trial_path
 
-TRIAL_GLOB = "trial_*.mcap"
-TRIAL_KINDS = ("perturbed", "belief", "most-likely")
 SAMPLE_RATE = 100.0  # Hz, marker pose samples in a trial file
-FILE_KIND = "task_trial"
-
-
-@dataclass(frozen=True)
-class TrialSpec:
-    """Everything that determines one trial (with :class:`~recorder.tasks.TaskParams`).
-
-    Attributes
-    ----------
-    trial_id : int
-    task : {"place", "drop", "insert"}
-    kind : {"perturbed", "belief", "most-likely"}
-        A Sec. II-B trial with ``p = x + eps``, or a validation trial whose action was
-        chosen by the belief rule (Eq. 3) or by the most-likely pose.
-    state, action : tuple of 3 float
-        True ``x`` and believed ``p`` (``x_palm`` m, ``y_palm`` m, ``theta`` rad).
-    seed : int
-        Release-noise seed of :func:`~recorder.tasks.run_trial`.
-    source_session : str
-        Session id of the grasp that gave ``x`` ("" if none).
-    source_grasp : int
-        Its grasp id (-1 if none).
-    predicted, belief_probability : float
-        Success probability the deciding rule claimed, and Eq. 3's for the action (NaN
-        for perturbed trials).
-    """
-
-    trial_id: int
-    task: str
-    kind: str
-    state: tuple[float, float, float]
-    action: tuple[float, float, float]
-    seed: int
-    source_session: str = ""
-    source_grasp: int = -1
-    predicted: float = math.nan
-    belief_probability: float = math.nan
-
-    def to_json(self) -> str:
-        """Canonical JSON (floats as ``repr``: equal specs give equal strings)."""
-        d = asdict(self)
-        for k in ("predicted", "belief_probability"):
-            d[k] = repr(float(d[k]))
-        d["state"] = [repr(float(v)) for v in self.state]
-        d["action"] = [repr(float(v)) for v in self.action]
-        return json.dumps(d, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> TrialSpec:
-        d = json.loads(text)
-        d["state"] = tuple(float(v) for v in d["state"])
-        d["action"] = tuple(float(v) for v in d["action"])
-        d["predicted"] = float(d["predicted"])
-        d["belief_probability"] = float(d["belief_probability"])
-        return cls(**d)
-
-
-def trial_path(directory: Path, trial_id: int) -> Path:
-    """``<directory>/trial_<id:06d>.mcap``."""
-    return Path(directory) / f"trial_{int(trial_id):06d}.mcap"
-
-
-def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
-    """The metadata record of a trial file (all values are strings)."""
-    return {
-        "schema_version": str(SCHEMA_VERSION),
-        "file_kind": FILE_KIND,
-        "trial_id": str(spec.trial_id),
-        "task": spec.task,
-        "spec": spec.to_json(),
-        "task_params": json.dumps(asdict(params), sort_keys=True),
-        "versions": json.dumps(versions, sort_keys=True),
-    }
 
 
 def _messages(spec: TrialSpec, result) -> list:
-    from recorder.writer import frame_transform, stamp
+    from schemas.recording.writer import frame_transform, stamp
 
     out = [
         (
@@ -181,7 +106,7 @@ def execute(spec: TrialSpec, params):
 
 def write_trial(spec: TrialSpec, result, directory: Path, params, versions: dict) -> Path:
     """Write one executed trial to ``directory/trial_<id>.mcap`` atomically."""
-    from recorder.writer import write_mcap_atomic
+    from schemas.recording.writer import write_mcap_atomic
 
     return write_mcap_atomic(
         trial_path(directory, spec.trial_id),
@@ -208,8 +133,8 @@ def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
     """The spec and task parameters (JSON) of a trial file; None if it is unreadable."""
-    from grasplog.errors import RecordingError
-    from replay.trials import read_trial  # the one reader: a damaged trial is recorded again
+    from schemas.ground.errors import RecordingError
+    from schemas.recording.trials import read_trial
 
     try:
         trial = read_trial(path)
@@ -273,11 +198,12 @@ def record_trials(
     Returns
     -------
     dict trial_id -> success of the trials run now (re-used ones are read back by
-    :func:`replay.trials.read_trials`).
+    :func:`schemas.recording.trials.read_trials`).
     """
     from recorder.pool import InProcessBackend, LocalBackend, WorkerJob
-    from recorder.session import clear_partial_writes, package_versions
+    from recorder.session import package_versions
     from recorder.tasks import TASKS, TaskParams
+    from schemas.recording.layout import clear_partial_writes
 
     params = TaskParams() if params is None else params
     ids = [s.trial_id for s in specs]

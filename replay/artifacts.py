@@ -32,9 +32,10 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from grasplog.errors import DataError, SessionError
 from replay.chain import abort_indices
 from replay.protocol import ReplayResult, TableRow
+from schemas.ground.errors import DataError, SessionError
+from schemas.ground.files import _missing_columns, _of_session, _read_parquet
 
 DERIVED = Path("derived") / "replay"
 MODELS_FILE = "models.pkl"
@@ -145,7 +146,7 @@ class Layout:
 
 
 def layout_of(data) -> Layout:
-    """The :class:`Layout` of a :class:`replay.reader.SessionData`."""
+    """The :class:`Layout` of a :class:`schemas.recording.reader.SessionData`."""
     return Layout(
         scene_version=int(data.scene_version),
         grasp_duration=float(data.grasp_duration),
@@ -362,3 +363,68 @@ def _read_thresholds(path: Path):
     ):
         raise DataError(f"{path}: abort_cost must be a number >= 0")
     return out, cost, doc
+
+
+REPLAY_PROBABILITIES = Path(DERIVED, "replay", "probabilities.parquet")
+REPLAY_TABLE = Path(DERIVED, "replay", "table.json")
+
+PROBABILITY_COLUMNS = ("grasp_id", "n", "abort_point", "t", "p", "cutoff", "aborted", "success")
+TABLE_KEYS = ("n", "tau_tuned", "tau_holdout")
+
+
+def load_probabilities(
+    session_dir: Path, session_id: str, grasp_ids: list[int], abort_points: int | None
+) -> tuple[pl.DataFrame | None, int | None, str]:
+    """Replay's p(t) rows for the viewed grasps at one n (default: the largest n).
+
+    Returns ``(rows or None, n, note)``; the note says why nothing is shown.
+
+    Raises
+    ------
+    DataError
+        ``abort_points`` was asked for but the file has no rows of that n.
+    """
+    path = Path(session_dir) / REPLAY_PROBABILITIES
+    if not path.exists():
+        return None, None, f"no replay results ({REPLAY_PROBABILITIES} not found): no p(t) panel"
+    frame, why = _read_parquet(path)
+    if frame is None:
+        return None, None, f"{why}: no p(t) panel"
+    missing = _missing_columns(frame, PROBABILITY_COLUMNS)
+    if missing:
+        return None, None, f"{REPLAY_PROBABILITIES} lacks columns {missing}: no p(t) panel"
+    available = sorted(int(n) for n in frame["n"].unique())
+    n = max(available) if abort_points is None else int(abort_points)
+    if n not in available:
+        raise DataError(
+            f"{path}: no results for --abort-points {n}; it has n = "
+            + ", ".join(map(str, available))
+        )
+    rows = _of_session(frame.filter(pl.col("n") == n), session_id, grasp_ids)
+    if rows.is_empty():
+        return None, n, f"{REPLAY_PROBABILITIES} has no rows for the viewed grasps"
+    return rows.sort("grasp_id", "abort_point"), n, ""
+
+
+def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
+    """Replay's tau-vs-n table (``derived/replay/table.json``), or None with a note."""
+    path = Path(session_dir) / REPLAY_TABLE
+    if not path.exists():
+        return None, f"no replay table ({REPLAY_TABLE} not found): no tau-vs-n plot"
+    try:
+        table = json.loads(path.read_text())
+        rows = table["rows"]
+        bad = [k for k in TABLE_KEYS if any(k not in r for r in rows)]
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        return None, f"{REPLAY_TABLE} is unreadable ({type(e).__name__}: {e}): no tau plot"
+    if bad or not rows:
+        return None, f"{REPLAY_TABLE} rows lack {bad or 'rows'}: no tau-vs-n plot"
+    # JSON has no infinity: replay writes null and says why under "null_values"
+    for where, why in (table.get("null_values") or {}).items():
+        head, _, key = where.rpartition(".")
+        if str(why).startswith("infinite") and head.startswith("rows[") and head.endswith("]"):
+            i = int(head[5:-1])
+            if 0 <= i < len(rows) and isinstance(rows[i], dict) and rows[i].get(key) is None:
+                rows[i][key] = float("inf")
+    table["rows"] = sorted(rows, key=lambda r: r["n"])
+    return table, ""

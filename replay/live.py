@@ -21,7 +21,7 @@ the Markov assumption); ``sequential`` keeps the bin as the last attempt left it
 lifted out are set aside, dropped ones stay where they fell, and the bin is refilled with
 a settled one when fewer than :data:`REFILL_BELOW` of the markers remain.
 
-With a post-grasp task (``--task``, :mod:`analytics.live_task`) a grasp that succeeds is
+With a post-grasp task (``--task``, :mod:`analytics.postgrasp.task_stage`) a grasp that succeeds is
 followed by the second paper's decision: the action of Eq. 3 is executed (a trial file in
 ``OUT/trials/<task>/``) or the task is aborted below its threshold; the loop then counts
 finished tasks, an executed task adds its motion D to the attempt and an aborted one the
@@ -44,20 +44,19 @@ from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import DataError, SessionError
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.scene import SCENE_VERSION, SceneParams
-from recorder.session import (
+from recorder.session import bin_pool_for, package_versions
+from schemas import SCHEMA_VERSION
+from schemas.ground.errors import DataError, SessionError
+from schemas.ground.files import write_json_atomic
+from schemas.recording.layout import (
     SESSION_FILE,
-    bin_pool_for,
     clear_partials,
     create_session_dir,
     grasp_path,
     load_session,
-    package_versions,
-    write_json_atomic,
 )
-from schemas import SCHEMA_VERSION
 
 BIN_MODES = ("fresh", "sequential")
 REFILL_BELOW = 0.6  # share of the bin's markers below which a sequential bin is refilled
@@ -275,7 +274,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
 def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], np.ndarray | None]:
     """The attempts already on disk, in order (stopping at the first gap), and the marker
     poses at the end of the last one (for a sequential bin)."""
-    from replay.reader import read_grasp
+    from schemas.recording.reader import read_grasp
 
     attempts: list[Attempt] = []
     rec = None
@@ -330,7 +329,7 @@ def _staged(out: Path, a: int, kind: str = "grasp") -> Path:
 
 def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
     from recorder.grasp import GraspSimulator
-    from recorder.writer import encode_jpeg
+    from schemas.recording.writer import encode_jpeg
 
     sim = GraspSimulator(scene, run["seed"], pool)
     calibration = encode_jpeg(sim.render_calibration(), scene.jpeg_quality)
@@ -343,7 +342,7 @@ def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
 def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
     """A fresh-bin attempt in a worker (it depends only on the seed and ``a``), written
     complete to the run's staging folder; the loop takes it in attempt order."""
-    from recorder.writer import write_grasp
+    from recorder.grasp_file import write_grasp
 
     w = _worker
     run, stage = w["run"], w["stage"]
@@ -391,7 +390,7 @@ def run_live(
 ) -> RunSummary:
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
 
-    ``stage``: an :class:`analytics.live_task.TaskStage` (``cfg.task`` describes it); then
+    ``stage``: an :class:`analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
     tasks. ``backend`` (:mod:`recorder.pool`) runs fresh-bin attempts in parallel: they
     come back in attempt order and are written and counted here, so the run is the one a
@@ -402,9 +401,10 @@ def run_live(
     (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
     """
     from recorder.grasp import GraspSimulator
+    from recorder.grasp_file import write_grasp
     from recorder.pool import InProcessBackend, WorkerJob
-    from recorder.trials import trial_path
-    from recorder.writer import encode_jpeg, write_grasp
+    from schemas.recording.trials import trial_path
+    from schemas.recording.writer import encode_jpeg
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:

@@ -34,9 +34,9 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 
-from grasplog.errors import DataError
 from replay.features import FEATURE_SETS, abort_point_features
 from replay.rvm import RelevanceVectorClassifier
+from schemas.ground.errors import DataError
 
 #: ``rvm`` is the paper's; ``logistic`` a linear alternative; ``hgb`` (scikit-learn's
 #: HistGradientBoostingClassifier) a strong non-paper reference for the information limit.

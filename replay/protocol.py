@@ -31,7 +31,6 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from grasplog.errors import DataError
 from replay.chain import (
     _reach_from_aborts,
     _transition_from_reach,
@@ -45,6 +44,7 @@ from replay.information import information_curve
 from replay.models import AbortPointModels
 from replay.policy import choose
 from replay.thresholds import search
+from schemas.ground.errors import DataError
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs

@@ -11,7 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from helpers import QUICK_SCENE  # noqa: E402
 
-from recorder.session import RecordConfig, record_session  # noqa: E402
+from recorder.session import RecordConfig, record_session
 
 
 @pytest.fixture(scope="session")

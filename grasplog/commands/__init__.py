@@ -3,3 +3,5 @@
 ``grasplog.cli`` registers every module here automatically, so adding a command never
 means editing the CLI entry point.
 """
+
+from __future__ import annotations

@@ -2,7 +2,7 @@
 
 ``run`` fits P(x|z) (Eq. 2) and phi (Sec. II-B) from recorded grasps and recorded task
 trials, chooses actions by Eq. 3 and validates them like Fig. 4; ``decide`` applies the
-fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp_eval`.
+fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp.evaluation`.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import DataError
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import backend_options, parse_grasp_ids, progress_bar, workers_option
+from schemas.ground.errors import DataError
 
 TASK_NAMES = ("place", "drop", "insert")
 FULL = {"trials": 1000, "validation": 500, "sensing": 2000}
@@ -38,7 +38,7 @@ def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
     ``0.02,0.02,0.35`` sets every task; ``insert=0.005,0.005,0.07`` one task; tasks not
     named keep their defaults.
     """
-    from analytics.postgrasp_eval import DEFAULT_EPS
+    from analytics.postgrasp.evaluation import DEFAULT_EPS
 
     eps = {t: DEFAULT_EPS[t] for t in tasks}
     for text in values:
@@ -129,14 +129,8 @@ def run(
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
-    from analytics.postgrasp_eval import (
-        EvalConfig,
-        evaluate,
-        render_report,
-        save_evaluation,
-        save_grids,
-        save_models,
-    )
+    from analytics.postgrasp.evaluation import EvalConfig, evaluate, render_report
+    from analytics.postgrasp.files import save_evaluation, save_grids, save_models
 
     names = parse_tasks(tasks)
     half = parse_eps(eps, names)
@@ -184,7 +178,7 @@ def run(
     click.echo(render_report(result))
     paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
     if not no_plots:
-        from analytics.postgrasp_plots import write_plots
+        from analytics.postgrasp.plots import write_plots
 
         paths += write_plots(out)
     click.echo(f"wrote {len(paths)} files to {out} (trials under {out / 'trials'})")
@@ -209,9 +203,10 @@ def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
     import numpy as np
 
-    from analytics.postgrasp_eval import decide_grasp, load_models
-    from recorder.session import grasp_path
-    from replay.reader import read_usable
+    from analytics.postgrasp.evaluation import decide_grasp
+    from analytics.postgrasp.files import load_models
+    from schemas.recording.layout import grasp_path
+    from schemas.recording.reader import read_usable
 
     if not 0.0 <= threshold <= 1.0:
         raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import GrasplogError
+from schemas.ground.errors import GrasplogError
 
 
 def _line(src: Path, salvage) -> str:
@@ -36,9 +36,9 @@ def command(target, out, in_place) -> None:
     overwritten unless --in-place, which keeps it under .damaged/ beside it.  A grasp
     whose outcome was lost stays listed as damaged by 'grasplog info'.
     """
-    from recorder.session import GRASP_DIR, load_session
-    from replay.reader import grasp_files, read_usable
-    from replay.recover import recover_file
+    from schemas.recording.layout import GRASP_DIR, grasp_files, load_session
+    from schemas.recording.reader import read_usable
+    from schemas.recording.recover import recover_file
 
     if out is not None and in_place:
         raise GrasplogError("give --out or --in-place, not both")

@@ -8,9 +8,9 @@ from pathlib import Path
 import click
 import numpy as np
 
-from grasplog.errors import DataError
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import backend_options, progress_bar
+from schemas.ground.errors import DataError
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -31,7 +31,7 @@ def _floats(text: str, name: str) -> tuple[float, ...]:
 def _labels(data, sessions, labels: str) -> np.ndarray:
     if labels == "sim":
         return data.success
-    from analytics.vision_eval import load_vision_labels
+    from analytics.vision.files import load_vision_labels
 
     counts = {}
     for s in sessions:
@@ -386,7 +386,7 @@ def command(
     """
     from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
     from replay.protocol import ReplayConfig, check_abort_cost, check_bootstrap, run_protocol
-    from replay.reader import read_session
+    from schemas.recording.reader import read_session
 
     out = out or derived_dir(sessions[0])
     # check every argument before the (long) read of the sessions

@@ -1,6 +1,6 @@
 """``grasplog report``: a session and its derived results as one self-contained HTML page.
 
-A thin entry point: it parses the options and calls :func:`analytics.report.write_report`.
+A thin entry point: it parses the options and calls :func:`analytics.report.page.write_report`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import GrasplogError
+from schemas.ground.errors import GrasplogError
 
 
 @click.command(name="report")
@@ -30,7 +30,7 @@ def command(session: Path, out: Path | None, open_browser: bool, quiet: bool) ->
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-    from analytics.report import write_report
+    from analytics.report.page import write_report
 
     if out is not None and out.suffix.lower() not in (".html", ".htm"):
         raise GrasplogError(f"--out writes an HTML page: name it *.html (got {out})")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import DataError
 from grasplog.options import backend_options
+from schemas.ground.errors import DataError
 
 
 def _load(policy_arg: str, abort_points: int | None):
@@ -43,7 +43,7 @@ def _backend(bin_mode: str, workers: int | None, backend: str, address: str | No
 
 def _stage(task: str, threshold: float, directory: Path | None, policy):
     """The post-grasp stage of ``--task`` (its models from ``directory`` or beside the policy)."""
-    from analytics.live_task import load_task_stage
+    from analytics.postgrasp.task_stage import load_task_stage
 
     if directory is None:
         if policy is None:
@@ -56,7 +56,7 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     """The closing lines of a run with a post-grasp task: measured against predicted."""
     import numpy as np
 
-    from analytics.live_task import predicted_task_tau
+    from analytics.postgrasp.task_stage import predicted_task_tau
     from analytics.stats import wilson_interval
     from replay.live import ABORT_COST, holdout_probabilities, measured_tau
     from replay.protocol import tau_bootstrap
@@ -180,7 +180,6 @@ def command(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from recorder.lock import writer_lock
     from replay.live import (
         ABORT_COST,
         RunConfig,
@@ -191,6 +190,7 @@ def command(
         run_live,
     )
     from replay.protocol import check_bootstrap
+    from schemas.recording.lock import writer_lock
 
     check_bootstrap(bootstrap)
     live, desc, scene, n, policy = _load(policy_arg, abort_points)

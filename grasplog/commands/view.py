@@ -1,7 +1,7 @@
 """``grasplog view``: open a session in the Rerun viewer, save it as .rrd, or serve it on the web.
 
 A thin entry point: it parses the options, opens a Rerun sink and calls
-:func:`analytics.rerun_view.log_session`, which does the logging.
+:func:`analytics.view.log.log_session`, which does the logging.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import GrasplogError
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import parse_grasp_ids
+from schemas.ground.errors import GrasplogError
 
 
 class ViewerError(GrasplogError):
@@ -165,8 +165,8 @@ def run_view(cfg: ViewConfig) -> None:
     """Log the session to the sinks ``cfg`` asks for, and report what was shown."""
     import rerun as rr
 
-    from analytics.rerun_view import APP_ID, log_session
-    from analytics.view_sources import plan_view
+    from analytics.view.log import APP_ID, log_session
+    from analytics.view.sources import plan_view
 
     started = time.perf_counter()
     # check the session and its results before any viewer is opened
@@ -202,14 +202,14 @@ def run_view(cfg: ViewConfig) -> None:
     if url:
         click.echo(f"web viewer: {url}  (Ctrl-C to stop)")
         _serve_forever()
-    from recorder.session import grasp_path
+    from schemas.recording.layout import grasp_path
 
     left_out([(grasp_path(cfg.session, gid), why) for gid, why in summary.skipped], "the recording")
 
 
 def _write_parts(cfg: ViewConfig, plan, started: float) -> None:
     """``--parts DIR``: the session as recordings of ``--part-size`` grasps, progress shown."""
-    from analytics.rerun_view import log_parts
+    from analytics.view.log import log_parts
 
     with _progress_bar(len(plan.files)) as progress:
         summary, files = log_parts(

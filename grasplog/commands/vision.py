@@ -1,7 +1,7 @@
 """``grasplog vision``: run the vision system (Sec. VI-B) on a session and measure it.
 
-A thin entry point: it parses the options and calls :mod:`analytics.vision_eval`, which
-reads the grasps, runs :func:`analytics.vision.run_pipeline` and writes the results.
+A thin entry point: it parses the options and calls :mod:`analytics.vision.evaluation`, which
+reads the grasps, runs :func:`analytics.vision.pipeline.run_pipeline` and writes the results.
 """
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import click
 
-from grasplog.errors import GrasplogError
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import backend_options, parse_grasp_ids, workers_option
+from schemas.ground.errors import GrasplogError
 
 
 def _progress(quiet: bool):
@@ -66,7 +66,8 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
     writes SESSION/derived/vision/grasps.parquet (labels for replay and analytics).
     With --grasp, saves the intermediate images of those grasps as PNG instead.
     """
-    from analytics import vision_eval as ve
+    from analytics.vision import evaluation as ve
+    from analytics.vision import files as vision_files
 
     if workers < 0:
         raise GrasplogError(f"--workers must be 0 (one per core) or more (got {workers})")
@@ -91,7 +92,7 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
             progress=lambda done, total: bar.update(task, completed=done, total=total),
         )
     report = ve.build_report(result)
-    table = ve.save_results(result, report, out)
+    table = vision_files.save_results(result, report, out)
     click.echo(ve.render_report(report))
     click.echo(f"\nlabels: {table} ({len(result.rows)} grasps, {result.seconds:.1f} s)")
     left_out(result.damaged, "the vision results")

@@ -10,8 +10,8 @@ import polars as pl
 import pytest
 from helpers import run_cli
 
-from recorder.session import load_session
-from replay.reader import grasp_files, read_grasp
+from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.reader import read_grasp
 
 
 @pytest.fixture(scope="module")

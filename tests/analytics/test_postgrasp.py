@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import vonmises
 
-from analytics.postgrasp import (
+from analytics.postgrasp.model import (
     SensingModel,
     StateGrid,
     TaskRequirement,
@@ -18,7 +18,7 @@ from analytics.postgrasp import (
     success_probabilities,
 )
 from analytics.stats import wilson_interval
-from grasplog.errors import DataError
+from schemas.ground.errors import DataError
 
 TWO_PI = 2 * np.pi
 
@@ -153,7 +153,7 @@ def test_requirement_matrix_equals_direct_evaluation():
 
 def test_planar_requirement_matrix_equals_direct_evaluation():
     """Phi[g, h] = phi(action_error(x_g, p_h)) on the in-hand grid (x, y, theta)."""
-    from grasplog.inhand import action_error
+    from schemas.ground.inhand import action_error
 
     grid = StateGrid((-0.02, -0.03, 0.0), (0.03, 0.02, np.pi), (4, 5, 6), (False, False, True))
 
@@ -327,7 +327,7 @@ def test_posterior_rejects_readings_of_the_wrong_length(ring):
 
 def test_posterior_credible_intervals_cover_held_out_states():
     """Calibrated belief: ~90% intervals of P(x|z) contain the true x of new grasps."""
-    from analytics.postgrasp import SensingModel
+    from analytics.postgrasp.model import SensingModel
 
     rng = np.random.default_rng(4)
     grid = StateGrid((0.0,), (1.0,), (80,))

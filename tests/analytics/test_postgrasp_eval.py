@@ -9,24 +9,26 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from analytics.postgrasp_eval import (
+from analytics.postgrasp.evaluation import (
     EvalConfig,
     GraspStates,
     decide_grasp,
     evaluate_states,
     grasp_states,
-    grids_dict,
-    load_models,
     render_report,
     run_task_trials,
+)
+from analytics.postgrasp.files import (
+    grids_dict,
+    load_models,
     save_evaluation,
     save_grids,
     save_models,
 )
-from grasplog.errors import DataError
-from grasplog.inhand import action_error, wrap_axis
-from replay.reader import read_session
-from replay.trials import read_trials
+from schemas.ground.errors import DataError
+from schemas.ground.inhand import action_error, wrap_axis
+from schemas.recording.reader import read_session
+from schemas.recording.trials import read_trials
 
 
 def test_grasp_states_keeps_single_marker_grasps_with_their_pose(tiny_session):
@@ -215,7 +217,7 @@ def test_cli_decide_prints_best_action_per_task(tiny_session, tmp_path):
 
 
 def test_split_follows_grasp_ids_so_overlapping_runs_validate_on_the_same_grasps():
-    from analytics.postgrasp_eval import split_indices
+    from analytics.postgrasp.evaluation import split_indices
 
     ids = [("s", i) for i in range(60)]
     sen, val = split_indices(ids, 30, 10, seed=3)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from analytics.realism import auc_over_time, prefix_auc
-from grasplog.errors import DataError
+from schemas.ground.errors import DataError
 
 
 def test_auc_grows_when_the_outcome_shows_late():

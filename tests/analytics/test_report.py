@@ -23,10 +23,10 @@ from derived_results import write_postgrasp_results
 from helpers import run_cli
 from PIL import Image
 
-from analytics.report_figures import fmt, tau_panel
-from analytics.settled import held_count, read_held_trace
-from recorder.session import load_session
-from replay.reader import grasp_files, read_grasp
+from analytics.report.figures import fmt, tau_panel
+from analytics.report.settled import held_count, read_held_trace
+from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.reader import read_grasp
 
 SECTIONS = ("summary", "outcomes", "information", "fans", "table1", "vision", "postgrasp")
 

@@ -26,19 +26,20 @@ from derived_results import write_postgrasp_results
 from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
-from analytics.rerun_view import APP_ID, log_session
-from analytics.view_sources import (
-    load_postgrasp,
+from analytics.postgrasp.files import load_postgrasp
+from analytics.view.log import APP_ID, log_session
+from analytics.view.sources import (
     marker_segments_palm,
     marker_shape,
     palm_to_world,
     project,
     select_grasp_files,
 )
-from grasplog.errors import DataError, GrasplogError, SessionError
 from grasplog.options import parse_grasp_ids
-from recorder.session import load_session
-from replay.reader import grasp_files, quat_to_matrix, read_grasp
+from schemas.ground.errors import DataError, GrasplogError, SessionError
+from schemas.ground.geometry import quat_to_matrix
+from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.reader import read_grasp
 
 RERUN = rerun_cli()
 VISION_STEPS = ("background", "colour", "edges", "markers")
@@ -189,19 +190,19 @@ class FakeResult:
 
 
 def fake_pipeline(frame_rgb, calibration_rgb, camera_k, camera_pose, palm_pose):
-    """Stands in for analytics.vision.run_pipeline: one marker, the frame as every step."""
+    """Stands in for analytics.vision.pipeline.run_pipeline: one marker, the frame as every step."""
     marker = FakeMarker(np.array([0.0, 0.01]), 0.5, ((10.0, 20.0), (60.0, 80.0)))
     return FakeResult(1, [marker], 0.75, {k: frame_rgb for k in VISION_STEPS})
 
 
 def install_vision(monkeypatch, run_pipeline) -> None:
-    """Make ``import analytics.vision`` give ``run_pipeline`` (None: make the import fail)."""
+    """Make ``import analytics.vision.pipeline`` give ``run_pipeline`` (None: make the import fail)."""
     if run_pipeline is None:
-        monkeypatch.setitem(sys.modules, "analytics.vision", None)
+        monkeypatch.setitem(sys.modules, "analytics.vision.pipeline", None)
     else:
-        module = types.ModuleType("analytics.vision")
+        module = types.ModuleType("analytics.vision.pipeline")
         module.run_pipeline = run_pipeline
-        monkeypatch.setitem(sys.modules, "analytics.vision", module)
+        monkeypatch.setitem(sys.modules, "analytics.vision.pipeline", module)
 
 
 # --------------------------------------------------------------------------- the CLI
@@ -479,7 +480,7 @@ def test_frame_and_plots_at_the_same_index_belong_to_the_same_grasp(
     """Every panel is a latest-at query at the grasp's index: frame, signature and p(t)
     logged at the same (grasp, session_time) are those of one grasp, and no per-grasp row
     sits on grasp_time, where several grasps would share a time."""
-    from analytics import rerun_grasp_plots as gp
+    from analytics.view import grasp_plots as gp
 
     install_vision(monkeypatch, None)
     write_replay_results(session_copy, ns=(4,))

@@ -8,10 +8,11 @@ import types
 import numpy as np
 from derived_results import write_postgrasp_results
 
-from analytics.postgrasp_plots import prior_figure
-from analytics.view_sources import NO_DATA_RGB, PHI_SLICES, colormap, read_postgrasp_results
-from analytics.vision_eval import LABEL_HEIGHT, MARKER_LEGEND, step_montage
-from recorder.session import load_session
+from analytics.postgrasp.files import PHI_SLICES, read_postgrasp_results
+from analytics.postgrasp.plots import prior_figure
+from analytics.view.sources import NO_DATA_RGB, colormap
+from analytics.vision.evaluation import LABEL_HEIGHT, MARKER_LEGEND, step_montage
+from schemas.recording.layout import load_session
 
 
 def test_montage_labels_sit_above_the_tiles_and_the_colours_have_a_legend():

@@ -11,10 +11,12 @@ import polars as pl
 import pytest
 from helpers import run_cli
 
-from analytics import vision as V
-from analytics import vision_eval as VE
-from grasplog.errors import DataError, RecordingError
-from replay.reader import grasp_files, read_grasp
+from analytics.vision import evaluation as VE
+from analytics.vision import files as VF
+from analytics.vision import pipeline as V
+from schemas.ground.errors import DataError, RecordingError
+from schemas.recording.layout import grasp_files
+from schemas.recording.reader import read_grasp
 
 # -- a synthetic camera: palm plane fronto-parallel, 0.2 m in front of the camera ------------
 
@@ -230,15 +232,15 @@ def test_counts_and_poses_on_a_recorded_session(session_vision):
 
 def test_derived_table_round_trip_and_missing_table(session_vision, tiny_session, tmp_path):
     result, report = session_vision
-    table = VE.save_results(result, report, tmp_path)
+    table = VF.save_results(result, report, tmp_path)
     df = pl.read_parquet(table)
     assert df.columns == list(VE.TABLE_SCHEMA)
     assert dict(df.schema) == VE.TABLE_SCHEMA and df.height == 6
-    labels = VE.load_vision_labels(tiny_session, table)
+    labels = VF.load_vision_labels(tiny_session, table)
     assert labels.columns[:3] == ["session_id", "grasp_id", "count"]
     assert labels["count"].to_list() == df.sort("grasp_id")["count"].to_list()
     with pytest.raises(DataError, match="grasplog vision"):
-        VE.load_vision_labels(tiny_session, tmp_path / "absent.parquet")
+        VF.load_vision_labels(tiny_session, tmp_path / "absent.parquet")
 
 
 def test_corrupt_or_missing_image_in_a_recording_is_a_clear_error(tiny_session):
@@ -256,7 +258,7 @@ def test_cli_report_and_step_images(tiny_session, tmp_path):
     out = run_cli("vision", str(tiny_session), "--workers", "1", "-q", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     assert "265/266" in out.stdout and "{2, 3, 4+}" in out.stdout
-    assert (tmp_path / VE.TABLE_FILE).is_file() and (tmp_path / VE.REPORT_FILE).is_file()
+    assert (tmp_path / VF.TABLE_FILE).is_file() and (tmp_path / VF.REPORT_FILE).is_file()
     out = run_cli("vision", str(tiny_session), "--grasp", "0", "--save-dir", str(tmp_path))
     assert out.returncode == 0, out.stderr
     png = tmp_path / "grasp_000000_vision.png"

@@ -12,11 +12,13 @@ import time
 import pytest
 from helpers import run_cli, start_cli, wait_for_grasp_files
 
-from analytics.postgrasp_eval import RESULT_FILE, EvalConfig, _check_out, _config_dict
+from analytics.postgrasp.evaluation import EvalConfig, _check_out
+from analytics.postgrasp.files import RESULT_FILE, _config_dict
 from grasplog.cli import _resume_hint
-from grasplog.errors import DataError
-from recorder.writer import PARTIAL_DIR, remove_empty_partial, write_mcap_atomic
 from schemas import topics
+from schemas.ground.errors import DataError
+from schemas.recording.layout import PARTIAL_DIR
+from schemas.recording.writer import remove_empty_partial, write_mcap_atomic
 
 
 @pytest.mark.parametrize(

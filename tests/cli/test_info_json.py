@@ -6,7 +6,8 @@ import json
 
 from helpers import run_cli
 
-from replay.reader import grasp_files, read_grasp
+from schemas.recording.layout import grasp_files
+from schemas.recording.reader import read_grasp
 
 
 def test_info_json_matches_the_files(tiny_session):

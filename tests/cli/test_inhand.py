@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from grasplog.inhand import action_error, action_for_error, perpendicular_offset, wrap_axis
+from schemas.ground.inhand import action_error, action_for_error, perpendicular_offset, wrap_axis
 
 
 def test_action_error_is_the_true_marker_seen_from_the_believed_one():

@@ -8,8 +8,8 @@ import signal
 import pytest
 from helpers import run_cli, start_cli, wait_for_grasp_files
 
-from grasplog.errors import SessionError
-from recorder.lock import LOCK_FILE, writer_lock
+from schemas.ground.errors import SessionError
+from schemas.recording.lock import LOCK_FILE, writer_lock
 
 
 def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_path):

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, run_cli
 
-from grasplog.errors import GrasplogError
-from recorder.session import RecordConfig, pending_grasps, record_session
-from replay.reader import read_grasp, read_session
+from recorder.session import RecordConfig, record_session
+from schemas.ground.errors import GrasplogError
+from schemas.recording.layout import pending_grasps
+from schemas.recording.reader import read_grasp, read_session
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'grasplog[ray]')")
 
@@ -131,7 +132,7 @@ def test_backend_options_are_checked_in_one_line(tmp_path):
 
 
 def test_vision_on_ray_gives_the_local_rows(tiny_session, ray_backend):
-    from analytics.vision_eval import run_session
+    from analytics.vision.evaluation import run_session
 
     local = run_session(tiny_session, workers=1)
     remote = run_session(tiny_session, backend=ray_backend)
@@ -139,8 +140,8 @@ def test_vision_on_ray_gives_the_local_rows(tiny_session, ray_backend):
 
 
 def test_task_trials_on_ray_are_the_in_process_trials(tmp_path, ray_backend):
-    from recorder.trials import TrialSpec, record_trials
-    from replay.trials import read_trials
+    from recorder.trials import record_trials
+    from schemas.recording.trials import TrialSpec, read_trials
 
     rng = np.random.default_rng(0)
     specs = [

@@ -16,20 +16,15 @@ from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from grasplog.errors import RecordingError, SchemaVersionError, SessionError
 from recorder.grasp import GraspSimulator
+from recorder.grasp_file import write_grasp
 from recorder.scene import settle_bin_pool
-from recorder.session import (
-    RecordConfig,
-    grasp_path,
-    load_session,
-    pending_grasps,
-    prepare_session,
-    record_session,
-)
-from recorder.writer import encode_jpeg, write_grasp
-from replay.reader import SchemaMinorWarning, read_grasp, read_session
-from schemas import SCHEMA_VERSION, parse_schema_version, topics
+from recorder.session import RecordConfig, prepare_session, record_session
+from schemas import SCHEMA_VERSION, SchemaMinorWarning, parse_schema_version, topics
+from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
+from schemas.recording.layout import grasp_path, load_session, pending_grasps
+from schemas.recording.reader import read_grasp, read_session
+from schemas.recording.writer import encode_jpeg
 
 
 def test_write_read_round_trip(tmp_path):

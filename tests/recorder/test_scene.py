@@ -75,8 +75,8 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     import json
     from types import SimpleNamespace
 
+    from recorder.grasp_file import grasp_metadata
     from recorder.scene import SCENE_VERSION, SceneParams, session_scene_version
-    from recorder.writer import grasp_metadata
 
     p = SceneParams()
     assert SCENE_VERSION == 2

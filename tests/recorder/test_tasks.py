@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from grasplog.errors import DataError
 from recorder.tasks import (
     TASKS,
     TASKS_XML,
@@ -17,6 +16,7 @@ from recorder.tasks import (
     station_geoms,
     wrap_axis_error,
 )
+from schemas.ground.errors import DataError
 
 STATES = [
     np.array([0.0, 0.0, 0.0]),

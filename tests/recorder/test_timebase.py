@@ -10,11 +10,13 @@ from helpers import QUICK_SCENE, rerun_mcap_check
 from mcap.reader import make_reader
 
 from recorder.grasp import GraspSimulator
+from recorder.grasp_file import write_grasp
 from recorder.scene import settle_bin_pool
-from recorder.session import RecordConfig, grasp_path, load_session, prepare_session
-from recorder.writer import encode_jpeg, write_grasp, write_mcap_atomic
-from replay.reader import grasp_files, read_grasp
+from recorder.session import RecordConfig, prepare_session
 from schemas import topics
+from schemas.recording.layout import grasp_files, grasp_path, load_session
+from schemas.recording.reader import read_grasp
+from schemas.recording.writer import encode_jpeg, write_mcap_atomic
 from schemas.timebase import GRASP_SPACING_S, TIME_ORIGIN_KEY, shift_timestamps
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from helpers import rerun_mcap_check
 
-from grasplog.errors import DataError, RecordingError
-from grasplog.inhand import action_error
-from recorder.trials import TrialSpec, record_trials, trial_path
-from replay.trials import read_trial, read_trials, trial_arrays
+from recorder.trials import record_trials
 from schemas import topics
+from schemas.ground.errors import DataError, RecordingError
+from schemas.ground.inhand import action_error
+from schemas.recording.trials import TrialSpec, read_trial, read_trials, trial_arrays, trial_path
 
 
 def _specs(n: int = 3, task: str = "drop") -> list[TrialSpec]:

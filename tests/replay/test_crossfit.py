@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from grasplog.errors import DataError
 from replay.artifacts import Layout, load_policy, save_replay
 from replay.chain import baseline_expected_time
 from replay.policy import attempt_outcomes, choose, cross_validate, pooled_tau
 from replay.protocol import ReplayConfig, evaluate_cutoffs, run_protocol
+from schemas.ground.errors import DataError
 
 LAYOUT = Layout(
     scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")

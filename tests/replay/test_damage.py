@@ -10,9 +10,9 @@ import pytest
 from helpers import DAMAGE_KINDS, damage, run_cli
 
 from analytics.info import session_info
-from analytics.view_sources import plan_view, read_views
-from analytics.vision_eval import run_session
-from replay.reader import read_grasp, read_session, read_usable
+from analytics.view.sources import plan_view, read_views
+from analytics.vision.evaluation import run_session
+from schemas.recording.reader import read_grasp, read_session, read_usable
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_grasp_files
 
-from grasplog.errors import DataError
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from replay.live import ABORT_COST, RunConfig, measured_tau, run_live
-from replay.reader import read_grasp, read_session
+from schemas.ground.errors import DataError
+from schemas.recording.reader import read_grasp, read_session
 
 
 class FixedPolicy:

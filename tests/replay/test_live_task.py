@@ -6,26 +6,24 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, rerun_mcap_check, run_cli
 
-from analytics.live_task import (
-    expected_task_time,
-    load_task_stage,
-    predicted_task_tau,
-    task_duration,
-)
-from analytics.postgrasp_eval import (
+from analytics.postgrasp.evaluation import (
     EvalConfig,
     GraspStates,
     decide_grasp,
     evaluate_states,
     inhand_state,
-    save_evaluation,
-    save_models,
 )
-from grasplog.errors import DataError
-from recorder.trials import trial_path
+from analytics.postgrasp.files import save_evaluation, save_models
+from analytics.postgrasp.task_stage import (
+    expected_task_time,
+    load_task_stage,
+    predicted_task_tau,
+    task_duration,
+)
 from replay.live import ABORT_COST, RunConfig, _recorded_attempts, measured_tau, run_live
-from replay.reader import read_grasp
-from replay.trials import read_trials
+from schemas.ground.errors import DataError
+from schemas.recording.reader import read_grasp
+from schemas.recording.trials import read_trials, trial_path
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +87,8 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_p
 
 
 def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
-    from analytics.rerun_view import _annotation
-    from analytics.view_sources import GraspView
+    from analytics.view.log import _annotation
+    from analytics.view.sources import GraspView
 
     stage = load_task_stage(drop_models, "drop", 0.0)
     with pytest.raises(DataError):

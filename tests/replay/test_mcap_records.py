@@ -7,7 +7,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from replay.mcap_records import records
+from schemas.recording.records import records
 
 
 def _library(path):

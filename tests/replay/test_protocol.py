@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from grasplog.errors import DataError
 from replay.artifacts import Layout, load_models, load_thresholds, save_replay
 from replay.chain import abort_indices, baseline_expected_time
 from replay.models import AbortPointModels, prefix_features, prefix_length
@@ -19,6 +18,7 @@ from replay.protocol import (
     split_crossfit,
     split_grasps,
 )
+from schemas.ground.errors import DataError
 
 LAYOUT = Layout(
     scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")
@@ -225,7 +225,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
     import polars as pl
 
     from grasplog.commands.replay import _labels
-    from replay.reader import read_session
+    from schemas.recording.reader import read_session
 
     out = run_cli("replay", str(tiny_session), "--labels", "vision")
     assert out.returncode != 0 and "grasplog vision" in out.stderr

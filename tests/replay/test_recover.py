@@ -10,9 +10,9 @@ import pytest
 from helpers import damage, rerun_mcap_check, run_cli
 from mcap.reader import make_reader
 
-from grasplog.errors import RecordingError
-from replay.reader import read_grasp, read_usable
-from replay.recover import recover_file, salvage_bytes
+from schemas.ground.errors import RecordingError
+from schemas.recording.reader import read_grasp, read_usable
+from schemas.recording.recover import recover_file, salvage_bytes
 
 
 def _messages(data: bytes) -> list[tuple[str, int, int, bytes]]:

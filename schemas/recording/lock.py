@@ -18,7 +18,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from grasplog.errors import SessionError
+from schemas.ground.errors import SessionError
 
 LOCK_FILE = ".writer.lock"
 

@@ -3,7 +3,7 @@
 Gathers, without fitting anything, the numbers the report's sections draw:
 
 * the session (``session.json``) and each grasp's outcome and settled time
-  (:mod:`analytics.settled`, one pass over the grasp files);
+  (:mod:`analytics.report.settled`, one pass over the grasp files);
 * replay (``derived/replay/``): Table I (``table.json``), the information curve
   (``information.json``) and p_i, pi_i of every grasp (``probabilities.parquet``);
 * vision (``derived/vision/report.json``): the confusion matrices of Sec. VI-B;
@@ -23,22 +23,12 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from analytics.settled import HeldTrace, read_held_trace
-from analytics.view_sources import (
-    POSTGRASP_DIR,
-    PostgraspResults,
-    load_postgrasp,
-)
-from analytics.vision_eval import REPORT_FILE, vision_dir
-from grasplog.errors import GrasplogError, SessionError
-from recorder.session import load_session
-from replay.artifacts import (
-    INFORMATION_FILE,
-    PROBABILITIES_FILE,
-    TABLE_FILE,
-    derived_dir,
-)
-from replay.reader import grasp_files
+from analytics.postgrasp.files import POSTGRASP_DIR, PostgraspResults, load_postgrasp
+from analytics.report.settled import HeldTrace, read_held_trace
+from analytics.vision.files import REPORT_FILE, vision_dir
+from replay.artifacts import INFORMATION_FILE, PROBABILITIES_FILE, TABLE_FILE, derived_dir
+from schemas.ground.errors import GrasplogError, SessionError
+from schemas.recording.layout import grasp_files, load_session
 
 
 @dataclass(frozen=True)
@@ -52,7 +42,7 @@ class Missing:
 
 @dataclass
 class ReportData:
-    """Everything :mod:`analytics.report` draws, read from one session directory."""
+    """Everything :mod:`analytics.report.page` draws, read from one session directory."""
 
     session_dir: Path
     session: dict

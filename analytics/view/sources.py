@@ -3,10 +3,10 @@
 :func:`plan_view` finds a session's grasps and the derived results present
 (``derived/replay/probabilities.parquet``, ``derived/replay/table.json``,
 ``derived/vision/grasps.parquet``, the post-grasp results ``derived/postgrasp/``, and the
-vision pipeline ``analytics.vision``);
+vision pipeline ``analytics.vision.pipeline``);
 :func:`read_views` reads the grasps in batches; the rest is the geometry that turns
 recorded poses into drawable things (markers projected into the palm-camera frame, the
-fingers at their encoder angles).  :mod:`analytics.rerun_view` logs all of it.
+fingers at their encoder angles).  :mod:`analytics.view.log` logs all of it.
 """
 
 from __future__ import annotations
@@ -14,10 +14,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib
-import json
 import math
 import xml.etree.ElementTree as ET
-import zipfile
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,11 +25,15 @@ import numpy as np
 import polars as pl
 from google.protobuf.message import DecodeError
 
-from grasplog.errors import DataError, SessionError
+from analytics.postgrasp.files import PostgraspResults, load_postgrasp
+from analytics.vision.files import load_vision_table
 from recorder.scene import HAND_XML, SCENE_XML
-from recorder.session import grasp_id_of, load_session
-from replay.reader import GraspRecord, grasp_files, marker_array, quat_to_matrix, read_usable
+from replay.artifacts import load_probabilities, load_tau_table
 from schemas import topics
+from schemas.ground.errors import SessionError
+from schemas.ground.geometry import quat_to_matrix
+from schemas.recording.layout import grasp_files, grasp_id_of, load_session
+from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
 BATCH = 32  # grasps read (and logged) together
 STEP_KEYS = ("background", "colour", "edges", "markers")  # vision steps, Fig. 8 (b)-(e)
@@ -40,50 +42,6 @@ STEP_MAX_WIDTH = 640  # pixels; wider step images are downscaled
 WORLD_RATE = 10.0  # Hz, hand pose in 3D (recorded at 100 Hz)
 MARKER_RATE = 2.0  # Hz, marker poses in 3D (recorded at 10 Hz)
 SLOT_MARGIN = 0.25  # seconds, at least this gap between grasps on session_time
-
-DERIVED = "derived"
-REPLAY_PROBABILITIES = Path(DERIVED, "replay", "probabilities.parquet")
-REPLAY_TABLE = Path(DERIVED, "replay", "table.json")
-VISION_GRASPS = Path(DERIVED, "vision", "grasps.parquet")
-POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
-POSTGRASP_RESULTS = "postgrasp.json"
-POSTGRASP_GRIDS = "postgrasp_grids.npz"
-
-PROBABILITY_COLUMNS = ("grasp_id", "n", "abort_point", "t", "p", "cutoff", "aborted", "success")
-VISION_COLUMNS = ("grasp_id", "count", "confidence", "marker_x", "marker_y", "marker_axis_angle")
-TABLE_KEYS = ("n", "tau_tuned", "tau_holdout")
-POSTGRASP_RULES = ("belief", "most_likely")  # keys of the decision rules in postgrasp.json
-RULE_KEYS = ("ece", "calibration", "rejection")
-CALIBRATION_KEYS = ("count", "mean_predicted", "observed", "ci")
-REJECTION_KEYS = ("fraction", "n_accepted", "success_rate", "ci")
-GRID_KEYS = (
-    "grid_lower",
-    "grid_upper",
-    "grid_shape",
-    "prior",
-    "sensing_states",
-    "example_id",
-    "example_truth",
-    "example_posterior",
-    "error_axial",
-    "error_lateral",
-    "error_tilt",
-    "tasks",
-)
-TASK_GRID_KEYS = (  # stored as "<task>_<key>"
-    "trial_errors",
-    "trial_outcomes",
-    "phi_lateral_tilt",
-    "phi_axial_tilt",
-    "phi_axial_lateral",
-    "example_probabilities",
-    "example_best",
-)
-PHI_SLICES = {  # slice key: the two error axes it spans (the third error is 0)
-    "phi_lateral_tilt": ("lateral", "tilt"),
-    "phi_axial_tilt": ("axial", "tilt"),
-    "phi_axial_lateral": ("axial", "lateral"),
-}
 
 VisionPipeline = Callable[..., object]
 
@@ -104,7 +62,7 @@ class ViewPlan:
     tau_table: dict | None = None
     vision_table: pl.DataFrame | None = None  # derived/vision/grasps.parquet rows
     postgrasp: PostgraspResults | None = None  # derived/postgrasp/, when both files are there
-    pipeline: VisionPipeline | None = None  # analytics.vision.run_pipeline, if usable
+    pipeline: VisionPipeline | None = None  # analytics.vision.pipeline.run_pipeline, if usable
     world: bool = True  # log the 3D world
     notes: list[str] = field(default_factory=list)
 
@@ -154,363 +112,16 @@ def select_grasp_files(session_dir: Path, grasps: Iterable[int] | None) -> list[
     return [(g, by_id[g]) for g in wanted]
 
 
-def _read_parquet(path: Path) -> tuple[pl.DataFrame | None, str]:
-    """A derived-results table, or None with the reason (being written, damaged)."""
-    try:
-        return pl.read_parquet(path), ""
-    except (OSError, pl.exceptions.PolarsError) as e:
-        return None, f"{path.name} is unreadable ({type(e).__name__}: {e})"
-
-
-def _missing_columns(frame: pl.DataFrame, needed: Iterable[str]) -> list[str]:
-    return [c for c in needed if c not in frame.columns]
-
-
-def _of_session(frame: pl.DataFrame, session_id: str, grasp_ids: list[int]) -> pl.DataFrame:
-    if "session_id" in frame.columns:
-        frame = frame.filter(pl.col("session_id") == session_id)
-    return frame.filter(pl.col("grasp_id").is_in(grasp_ids))
-
-
-def load_probabilities(
-    session_dir: Path, session_id: str, grasp_ids: list[int], abort_points: int | None
-) -> tuple[pl.DataFrame | None, int | None, str]:
-    """Replay's p(t) rows for the viewed grasps at one n (default: the largest n).
-
-    Returns ``(rows or None, n, note)``; the note says why nothing is shown.
-
-    Raises
-    ------
-    DataError
-        ``abort_points`` was asked for but the file has no rows of that n.
-    """
-    path = Path(session_dir) / REPLAY_PROBABILITIES
-    if not path.exists():
-        return None, None, f"no replay results ({REPLAY_PROBABILITIES} not found): no p(t) panel"
-    frame, why = _read_parquet(path)
-    if frame is None:
-        return None, None, f"{why}: no p(t) panel"
-    missing = _missing_columns(frame, PROBABILITY_COLUMNS)
-    if missing:
-        return None, None, f"{REPLAY_PROBABILITIES} lacks columns {missing}: no p(t) panel"
-    available = sorted(int(n) for n in frame["n"].unique())
-    n = max(available) if abort_points is None else int(abort_points)
-    if n not in available:
-        raise DataError(
-            f"{path}: no results for --abort-points {n}; it has n = "
-            + ", ".join(map(str, available))
-        )
-    rows = _of_session(frame.filter(pl.col("n") == n), session_id, grasp_ids)
-    if rows.is_empty():
-        return None, n, f"{REPLAY_PROBABILITIES} has no rows for the viewed grasps"
-    return rows.sort("grasp_id", "abort_point"), n, ""
-
-
-def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
-    """Replay's tau-vs-n table (``derived/replay/table.json``), or None with a note."""
-    path = Path(session_dir) / REPLAY_TABLE
-    if not path.exists():
-        return None, f"no replay table ({REPLAY_TABLE} not found): no tau-vs-n plot"
-    try:
-        table = json.loads(path.read_text())
-        rows = table["rows"]
-        bad = [k for k in TABLE_KEYS if any(k not in r for r in rows)]
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        return None, f"{REPLAY_TABLE} is unreadable ({type(e).__name__}: {e}): no tau plot"
-    if bad or not rows:
-        return None, f"{REPLAY_TABLE} rows lack {bad or 'rows'}: no tau-vs-n plot"
-    # JSON has no infinity: replay writes null and says why under "null_values"
-    for where, why in (table.get("null_values") or {}).items():
-        head, _, key = where.rpartition(".")
-        if str(why).startswith("infinite") and head.startswith("rows[") and head.endswith("]"):
-            i = int(head[5:-1])
-            if 0 <= i < len(rows) and isinstance(rows[i], dict) and rows[i].get(key) is None:
-                rows[i][key] = float("inf")
-    table["rows"] = sorted(rows, key=lambda r: r["n"])
-    return table, ""
-
-
-def load_vision_table(
-    session_dir: Path, session_id: str, grasp_ids: list[int]
-) -> tuple[pl.DataFrame | None, str]:
-    """The vision system's per-grasp results (``derived/vision/grasps.parquet``)."""
-    path = Path(session_dir) / VISION_GRASPS
-    if not path.exists():
-        return None, f"no vision results ({VISION_GRASPS} not found)"
-    frame, why = _read_parquet(path)
-    if frame is None:
-        return None, f"{why}: vision counts not shown"
-    missing = _missing_columns(frame, VISION_COLUMNS)
-    if missing:
-        return None, f"{VISION_GRASPS} lacks columns {missing}: vision counts not shown"
-    return _of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
-
-
 def load_vision_pipeline() -> tuple[VisionPipeline | None, str]:
-    """``analytics.vision.run_pipeline`` if it can be imported, else None with the reason."""
+    """``analytics.vision.pipeline.run_pipeline`` if it can be imported, else None with the reason."""
     try:
-        module = importlib.import_module("analytics.vision")
+        module = importlib.import_module("analytics.vision.pipeline")
         return module.run_pipeline, ""
     except Exception as e:  # the pipeline is optional: any failure just hides its panels
-        return None, f"vision steps not shown: analytics.vision unusable ({type(e).__name__}: {e})"
-
-
-@dataclass
-class PostgraspResults:
-    """What ``grasplog postgrasp run`` saved (checked by :func:`read_postgrasp_results`).
-
-    ``summary`` is ``postgrasp.json`` (per task and decision rule: calibration table,
-    rejection curve, ECE); ``grids`` the arrays of ``postgrasp_grids.npz`` on the state
-    grid ``(x_palm, y_palm, theta)``: prior, an example posterior, and per task the trial
-    errors, the slices of ``phi(e)`` and the example's Eq. 3 ``P(a_p = 1 | z)``.
-    """
-
-    out_dir: Path
-    summary: dict
-    grids: dict[str, np.ndarray]
-
-    @property
-    def tasks(self) -> list[str]:
-        """The tasks of the grids file, in its order."""
-        return [str(t) for t in self.grids["tasks"]]
-
-    @property
-    def example_id(self) -> str:
-        """``session id:grasp id`` of the example grasp."""
-        return str(np.ravel(self.grids["example_id"])[0])
-
-    @property
-    def example_name(self) -> str:
-        """The example grasp by name: ``grasp 3 of s7`` (the session's directory when the
-        results sit in its ``derived/postgrasp``), not the opaque ``session id:grasp id``."""
-        sid, _, gid = self.example_id.rpartition(":")
-        session_dir = self.out_dir.parent.parent
-        try:
-            if json.loads((session_dir / "session.json").read_text())["session_id"] == sid:
-                return f"grasp {gid} of {session_dir.name}"
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
-        return f"grasp {gid} of session {sid[:8]}" if sid else f"grasp {gid}"
-
-    def task(self, task: str, key: str) -> np.ndarray:
-        """A per-task array of the grids file, e.g. ``task("place", "example_best")``."""
-        return self.grids[f"{task}_{key}"]
-
-    def spacing(self) -> np.ndarray:
-        """Cell size per state dimension (m, m, rad)."""
-        g = self.grids
-        return (g["grid_upper"] - g["grid_lower"]) / g["grid_shape"]
-
-    def centres(self) -> list[np.ndarray]:
-        """Cell centres along ``x_palm``, ``y_palm``, ``theta``: ``lower + (i + 1/2) h``."""
-        g, h = self.grids, self.spacing()
-        return [g["grid_lower"][k] + (np.arange(g["grid_shape"][k]) + 0.5) * h[k] for k in range(3)]
-
-    def phi_measured(self, task: str, key: str) -> np.ndarray:
-        """A phi slice (``key`` of :data:`PHI_SLICES`) with NaN outside the box of the
-        trials' errors: there ``phi`` is set to 0 for want of data, not measured."""
-        a, b = PHI_SLICES[key]
-        errors = np.asarray(self.task(task, "trial_errors"), dtype=float)
-        k = {"axial": 0, "lateral": 1, "tilt": 2}
-        lo, hi = errors.min(axis=0), errors.max(axis=0)
-        axes = self.error_axes()
-
-        def inside(name: str) -> np.ndarray:
-            v = np.asarray(axes[name], dtype=float)
-            return (v >= lo[k[name]] - 1e-12) & (v <= hi[k[name]] + 1e-12)
-
-        phi = np.asarray(self.task(task, key), dtype=float).copy()
-        phi[~np.outer(inside(a), inside(b))] = np.nan
-        return phi
-
-    def error_axes(self) -> dict[str, np.ndarray]:
-        """The error axes of the phi slices: ``axial``, ``lateral`` (m), ``tilt`` (rad)."""
-        return {k: self.grids[f"error_{k}"] for k in ("axial", "lateral", "tilt")}
-
-
-def _numbers(rows: list[dict], key: str) -> np.ndarray:
-    return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-
-
-def _interval(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    ci = np.array([[np.nan if c is None else c for c in r["ci"]] for r in rows], dtype=float)
-    ci = ci.reshape(len(rows), 2)
-    return ci[:, 0], ci[:, 1]
-
-
-def calibration_points(rule: dict) -> dict[str, np.ndarray]:
-    """The non-empty bins of one rule's calibration table in ``postgrasp.json`` (Fig. 4 centre).
-
-    Returns arrays ``predicted`` (bin mean), ``observed``, ``ci_low``, ``ci_high`` (Wilson
-    95%, NaN where null) and ``count``, one entry per bin with grasps.
-    """
-    rows = [
-        b
-        for b in rule["calibration"]
-        if b and b["count"] and b["mean_predicted"] is not None and b["observed"] is not None
-    ]
-    low, high = _interval(rows)
-    return {
-        "predicted": _numbers(rows, "mean_predicted"),
-        "observed": _numbers(rows, "observed"),
-        "ci_low": low,
-        "ci_high": high,
-        "count": np.array([int(b["count"]) for b in rows], dtype=int),
-    }
-
-
-def rejection_points(rule: dict) -> dict[str, np.ndarray]:
-    """One rule's rejection curve in ``postgrasp.json`` (Fig. 4 right), NaN where null.
-
-    Returns arrays ``fraction`` (rejected), ``success_rate``, ``ci_low``, ``ci_high`` and
-    ``n_accepted``, one entry per rejected fraction.
-    """
-    rows = [c for c in rule["rejection"] if c]
-    low, high = _interval(rows)
-    return {
-        "fraction": _numbers(rows, "fraction"),
-        "success_rate": _numbers(rows, "success_rate"),
-        "ci_low": low,
-        "ci_high": high,
-        "n_accepted": np.array([int(c["n_accepted"]) for c in rows], dtype=int),
-    }
-
-
-def _rerun_hint(path: Path) -> str:
-    return f"run 'grasplog postgrasp run SESSION' first (it writes {path.name} into {path.parent})"
-
-
-def _read_grids(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of ``postgrasp_grids.npz``, every key and shape checked."""
-    if not path.exists():
-        raise DataError(f"{path} not found: {_rerun_hint(path)}")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            grids = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise DataError(
-            f"{path} is unreadable ({type(e).__name__}: {e}); {_rerun_hint(path)}"
-        ) from e
-    missing = [k for k in GRID_KEYS if k not in grids]
-    tasks = [str(t) for t in np.atleast_1d(grids.get("tasks", np.array([])))]
-    missing += [f"{t}_{k}" for t in tasks for k in TASK_GRID_KEYS if f"{t}_{k}" not in grids]
-    if missing:
-        raise DataError(f"{path} lacks key(s) {', '.join(missing)}; {_rerun_hint(path)}")
-    grids["tasks"] = np.atleast_1d(grids["tasks"])
-    shape = tuple(int(n) for n in np.ravel(grids["grid_shape"]))
-    axes = {k: len(np.ravel(grids[f"error_{k}"])) for k in ("axial", "lateral", "tilt")}
-    expected = {
-        "grid_lower": (3,),
-        "grid_upper": (3,),
-        "grid_shape": (3,),
-        "prior": shape,
-        "example_truth": (3,),
-        "example_posterior": shape,
-    }
-    for t in tasks:
-        n_trials = len(grids[f"{t}_trial_errors"])
-        expected |= {
-            f"{t}_trial_errors": (n_trials, 3),
-            f"{t}_trial_outcomes": (n_trials,),
-            f"{t}_example_probabilities": shape,
-            f"{t}_example_best": (3,),
-        }
-        expected |= {f"{t}_{key}": (axes[a], axes[b]) for key, (a, b) in PHI_SLICES.items()}
-    bad = [
-        f"{k} {grids[k].shape} (expected {v})" for k, v in expected.items() if grids[k].shape != v
-    ]
-    if grids["sensing_states"].ndim != 2 or grids["sensing_states"].shape[1:] != (3,):
-        bad.append(f"sensing_states {grids['sensing_states'].shape} (expected (N, 3))")
-    if grids["example_id"].size != 1:
-        bad.append(f"example_id {grids['example_id'].shape} (expected one 'session:grasp')")
-    if bad:
-        raise DataError(f"{path}: wrong shape of {'; '.join(bad)}; {_rerun_hint(path)}")
-    for t in tasks:
-        grids[f"{t}_trial_outcomes"] = grids[f"{t}_trial_outcomes"].astype(bool)
-    return grids
-
-
-def _rule_problems(task: str, rule: str, result) -> list[str]:
-    """What one rule's entry of ``postgrasp.json`` lacks, as ``tasks.T.R.key`` names."""
-    where = f"tasks.{task}.{rule}"
-    if not isinstance(result, dict):
-        return [where]
-    problems = [f"{where}.{k}" for k in RULE_KEYS if k not in result]
-    for list_key, keys in (("calibration", CALIBRATION_KEYS), ("rejection", REJECTION_KEYS)):
-        rows = result.get(list_key, [])
-        if not isinstance(rows, list):
-            problems.append(f"{where}.{list_key}")
-            continue
-        problems += [
-            f"{where}.{list_key}[{i}].{k}"
-            for i, row in enumerate(rows)
-            if row is not None  # an empty bin may be null
-            for k in keys
-            if not isinstance(row, dict) or k not in row
-        ]
-    return problems
-
-
-def _read_summary(path: Path) -> dict:
-    """``postgrasp.json``, with the keys the views read checked."""
-    if not path.exists():
-        raise DataError(f"{path} not found: {_rerun_hint(path)}")
-    try:
-        summary = json.loads(path.read_text())
-        tasks = summary["tasks"]
-        problems = [
-            p
-            for task, result in tasks.items()
-            for rule in POSTGRASP_RULES
-            for p in _rule_problems(
-                task, rule, result.get(rule) if isinstance(result, dict) else None
-            )
-        ]
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DataError(
-            f"{path} is unreadable ({type(e).__name__}: {e}); {_rerun_hint(path)}"
-        ) from e
-    except (KeyError, TypeError, AttributeError):
-        raise DataError(f"{path} lacks key 'tasks' (a mapping); {_rerun_hint(path)}") from None
-    if not tasks:
-        raise DataError(f"{path} has no tasks; {_rerun_hint(path)}")
-    if problems:
-        shown = ", ".join(problems[:6]) + (" ..." if len(problems) > 6 else "")
-        raise DataError(f"{path} lacks key(s) {shown}; {_rerun_hint(path)}")
-    return summary
-
-
-def read_postgrasp_results(out_dir: Path) -> PostgraspResults:
-    """Read and check ``postgrasp.json`` and ``postgrasp_grids.npz`` of one evaluation.
-
-    Raises
-    ------
-    DataError
-        A file is missing, unreadable, lacks a key or has an array of the wrong shape
-        (the message names the file and the key), or the two files list different tasks.
-    """
-    out_dir = Path(out_dir)
-    summary = _read_summary(out_dir / POSTGRASP_RESULTS)
-    grids = _read_grids(out_dir / POSTGRASP_GRIDS)
-    results = PostgraspResults(out_dir, summary, grids)
-    stray = [t for t in results.tasks if t not in summary["tasks"]]
-    if stray:
-        raise DataError(
-            f"{out_dir / POSTGRASP_GRIDS} has task(s) {stray} that {POSTGRASP_RESULTS} lacks "
-            f"(files of different runs?); {_rerun_hint(out_dir / POSTGRASP_RESULTS)}"
+        return (
+            None,
+            f"vision steps not shown: analytics.vision.pipeline unusable ({type(e).__name__}: {e})",
         )
-    return results
-
-
-def load_postgrasp(session_dir: Path) -> tuple[PostgraspResults | None, str]:
-    """The session's post-grasp results (``derived/postgrasp/``), or None with a note."""
-    out_dir = Path(session_dir) / POSTGRASP_DIR
-    if not (out_dir / POSTGRASP_GRIDS).exists():
-        return None, f"no post-grasp results ({POSTGRASP_DIR / POSTGRASP_GRIDS} not found)"
-    try:
-        return read_postgrasp_results(out_dir), ""
-    except DataError as e:
-        return None, f"post-grasp results not shown: {e}"
 
 
 def plan_view(

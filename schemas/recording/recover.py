@@ -23,9 +23,9 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from grasplog.errors import RecordingError
-from replay.damage import READ_ERRORS, RECOVERED_NAME
 from schemas import topics
+from schemas.ground.errors import RecordingError
+from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
 _PIECE = 4096  # compressed bytes fed to the decompressor at a time

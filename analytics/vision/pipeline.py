@@ -46,7 +46,7 @@ lying flat on the palm face (the marker radius): singulated markers are held aga
 the palm by the fingers (recorded axis heights: median about 8 mm, 95th percentile
 about 11-28 mm depending on the scene).  A marker whose axis is ``dz`` further from the
 palm is mislocated by about ``r * dz / Z`` (``r`` its radial distance in the palm
-plane, ``Z`` about 215 mm the camera-to-plane depth); ``analytics.vision_eval``
+plane, ``Z`` about 215 mm the camera-to-plane depth); ``analytics.vision.evaluation``
 measures this error on recorded grasps.
 """
 
@@ -59,8 +59,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from grasplog.errors import DataError
-from replay.reader import quat_to_matrix
+from schemas.ground.errors import DataError
+from schemas.ground.geometry import quat_to_matrix
 
 #: Marker geometry (recorder/assets/scene.xml, class "marker": capsule r 9 mm, half 51 mm).
 MARKER_DIAMETER = 0.018  # metres

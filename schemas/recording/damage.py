@@ -19,8 +19,8 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from zstandard import ZstdError
 
-from replay import mcap_records
 from schemas import topics
+from schemas.recording import records as mcap_records
 
 #: Exceptions that mean "the bytes are damaged", never "grasplog has a bug".  lz4 raises
 #: a bare RuntimeError on a corrupt frame; numpy raises ValueError on a bad reshape.

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import DataError
+from schemas.ground.errors import DataError
 
 TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
 
@@ -50,7 +50,7 @@ class TaskStage:
 
     task: str
     threshold: float
-    models: dict  # analytics.postgrasp_eval.load_models(...)
+    models: dict  # analytics.postgrasp.files.load_models(...)
     directory: Path  # the post-grasp run (models.pkl, postgrasp.json)
     sha256: str  # of models.pkl
     params: object  # recorder.tasks.TaskParams
@@ -66,7 +66,7 @@ class TaskStage:
 
     def decide(self, z: np.ndarray):
         """Eq. 3 for the end-of-grasp encoders ``z``: a ``GraspDecision`` of this task."""
-        from analytics.postgrasp_eval import decide_grasp
+        from analytics.postgrasp.evaluation import decide_grasp
 
         return decide_grasp(self.models, z, self.threshold, tasks=(self.task,))[self.task]
 
@@ -77,9 +77,10 @@ class TaskStage:
         Returns ``(LiveTaskDecision, trial)``: ``trial`` is ``(TrialSpec, TrialResult)`` for
         :meth:`write`, or None when the task was aborted.
         """
-        from analytics.postgrasp_eval import inhand_state
+        from analytics.postgrasp.evaluation import inhand_state
         from recorder.grasp import LiveTaskDecision
-        from recorder.trials import TrialSpec, execute
+        from recorder.trials import execute
+        from schemas.recording.trials import TrialSpec
 
         d = self.decide(trace.position[-1])
         action = tuple(float(v) for v in d.p_best)
@@ -130,7 +131,7 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
     (also for a sensing model that reads another number of encoders than the hand has)."""
     import hashlib
 
-    from analytics.postgrasp_eval import MODELS_FILE, load_models
+    from analytics.postgrasp.files import MODELS_FILE, load_models
     from recorder.scene import SIGNATURE_JOINTS
     from recorder.tasks import TASKS, TaskParams
 
@@ -181,7 +182,7 @@ class TaskPrediction:
 def validation_outcomes(stage: TaskStage) -> tuple[np.ndarray, np.ndarray] | None:
     """The belief rule's predicted probabilities and outcomes on the post-grasp run's
     validation grasps (``postgrasp.json``), or None when it is missing."""
-    from analytics.postgrasp_eval import RESULT_FILE
+    from analytics.postgrasp.files import RESULT_FILE
 
     path = stage.directory / RESULT_FILE
     if not path.is_file():

@@ -51,8 +51,8 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
 from analytics.stats import wilson_interval
-from grasplog.errors import DataError
-from grasplog.inhand import action_error, wrap_axis
+from schemas.ground.errors import DataError
+from schemas.ground.inhand import action_error, wrap_axis
 
 MIN_SAMPLES = 5
 """Fewest training samples any model here accepts."""
@@ -529,7 +529,7 @@ class TaskRequirement:
         How the error of action ``p`` for state ``x`` is formed in Eq. 3: the
         coordinate difference ``x - p`` (the paper's), or, for the planar in-hand state
         ``(x_palm, y_palm, theta)``, the true marker seen from the believed one
-        (:func:`grasplog.inhand.action_error`). The trials' ``errors`` must be formed
+        (:func:`schemas.ground.inhand.action_error`). The trials' ``errors`` must be formed
         the same way.
     """
 
@@ -662,7 +662,7 @@ def planar_requirement_matrix(
 ) -> np.ndarray:
     """``Phi[g, h] = phi(action_error(x_g, p_h))`` on the planar in-hand grid (float32).
 
-    The error of :func:`grasplog.inhand.action_error` depends on the cell-index
+    The error of :func:`schemas.ground.inhand.action_error` depends on the cell-index
     differences in ``x`` and ``y``, rotated by the action's angle ``theta_h``, and on the
     (periodic) index difference in ``theta``: so ``phi`` is evaluated on
     ``n_t (2 n_x - 1)(2 n_y - 1) n_t`` points (:func:`planar_lattice`) and the matrix

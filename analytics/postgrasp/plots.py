@@ -3,7 +3,7 @@
 Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
 Post-Grasp Manipulation".  :func:`write_plots` reads what ``grasplog postgrasp run``
 saved (``postgrasp.json`` and ``postgrasp_grids.npz``, checked by
-:func:`analytics.view_sources.read_postgrasp_results`) and draws into ``<out>/plots/``:
+:func:`analytics.postgrasp.files.read_postgrasp_results`) and draws into ``<out>/plots/``:
 
 ``prior.png``               Fig. 2 left and centre: the states the sensing model was
                             fitted on in the ``(theta, r)`` plane, and the prior ``P(x)``
@@ -34,7 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from analytics.view_sources import (
+from analytics.postgrasp.files import (
     PHI_SLICES,
     POSTGRASP_RULES,
     PostgraspResults,
@@ -42,7 +42,7 @@ from analytics.view_sources import (
     read_postgrasp_results,
     rejection_points,
 )
-from grasplog.inhand import perpendicular_offset
+from schemas.ground.inhand import perpendicular_offset
 
 PLOTS_DIR = "plots"
 DPI = 100

@@ -18,8 +18,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from analytics import report_figures as rf
-from analytics.report_data import ReportData, read_report_data
+from analytics.report import figures as rf
+from analytics.report.data import ReportData, read_report_data
 from analytics.stats import wilson_interval
 
 REPORT_FILE = Path("derived") / "report.html"

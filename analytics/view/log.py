@@ -1,7 +1,7 @@
 """Log a recorded session, and what was derived from it, to Rerun.
 
 The visualisation layer: it *reads* grasp recordings and the derived results under
-``<session>/derived/`` (gathered by :mod:`analytics.view_sources`); nothing in the
+``<session>/derived/`` (gathered by :mod:`analytics.view.sources`); nothing in the
 recorder depends on it.  :func:`log_session` logs into the current (or a given)
 recording stream, one ``_log_<stream>()`` function per data source, and sends the
 default blueprint of :func:`build_blueprint`, so the first view is already laid out.
@@ -22,7 +22,7 @@ Timelines
 
 Every panel shows the same grasp at any time: the per-grasp rows (frame, overlays,
 vision steps, annotations, outcomes and the per-grasp plots of
-:mod:`analytics.rerun_grasp_plots`: signature and p(t) drawn against time within the
+:mod:`analytics.view.grasp_plots`: signature and p(t) drawn against time within the
 grasp) are logged at one index per grasp, ``grasp = g`` and the start of its slot on
 ``session_time`` (with one grasp also its ``image_time`` on ``grasp_time``), and read
 latest-at.  The time series (``grasps/signature``, ``grasps/probability``) are logged at
@@ -119,19 +119,22 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.blueprint.components import AbsoluteTimeRange
 
-from analytics import rerun_grasp_plots as gp
-from analytics.view_sources import (
+from analytics.postgrasp.files import (
     PHI_SLICES,
     POSTGRASP_RULES,
+    PostgraspResults,
+    calibration_points,
+    rejection_points,
+)
+from analytics.view import grasp_plots as gp
+from analytics.view.sources import (
     SLOT_MARGIN,
     STEP_KEYS,
     GraspView,
     HandShape,
-    PostgraspResults,
     ViewPlan,
     VisionRun,
     VisionRunner,
-    calibration_points,
     colormap,
     decode_rgb,
     finger_angles,
@@ -142,15 +145,16 @@ from analytics.view_sources import (
     marker_shape,
     plan_view,
     read_views,
-    rejection_points,
     truth_segments,
     vision_poses,
     vision_segments,
     xyzw,
 )
-from grasplog.errors import SessionError
 from recorder.scene import BIN_FLOOR_TOP, BIN_HALF_INNER, BIN_WALL_TOP
-from replay.reader import GraspRecord, grasp_files, quat_to_matrix
+from schemas.ground.errors import SessionError
+from schemas.ground.geometry import quat_to_matrix
+from schemas.recording.layout import grasp_files
+from schemas.recording.reader import GraspRecord
 
 APP_ID = "grasplog"
 
@@ -205,7 +209,7 @@ def _whole_session() -> rrb.TimeAxis:
 def _grasp_plots(plan: ViewPlan) -> rrb.Container:
     """Signature and p(t) of the grasp on screen.
 
-    Several grasps: the per-grasp 2D plots of :mod:`analytics.rerun_grasp_plots`, one row
+    Several grasps: the per-grasp 2D plots of :mod:`analytics.view.grasp_plots`, one row
     per grasp like the frame, so every panel shows the same grasp at any time.  One grasp:
     time-series plots on its own clock ``grasp_time`` (hover, zoom), the whole grasp shown.
     """
@@ -1377,7 +1381,7 @@ def log_session(
     world : log the hand and markers in 3D.
     send_blueprint : send :func:`build_blueprint` as the default layout.
     progress : called with (grasps done, grasps to do).
-    plan : an already made :func:`~analytics.view_sources.plan_view` of the same
+    plan : an already made :func:`~analytics.view.sources.plan_view` of the same
         arguments (callers that check the session before opening a viewer).
 
     Raises

@@ -1,7 +1,7 @@
 """Run the vision system (Sec. VI-B) over a recorded session and measure it.
 
-The I/O edge of :mod:`analytics.vision`: read each grasp's MCAP file, decode the palm
-frame and the calibration image, run :func:`analytics.vision.run_pipeline`, and
+The I/O edge of :mod:`analytics.vision.pipeline`: read each grasp's MCAP file, decode the palm
+frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeline`, and
 
 - write the derived table ``<session>/derived/vision/grasps.parquet`` (one row per
   grasp: vision count, marker poses in the palm frame, confidence, and the simulator's
@@ -16,7 +16,6 @@ frame and the calibration image, run :func:`analytics.vision.run_pipeline`, and
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -26,35 +25,18 @@ import cv2
 import numpy as np
 import polars as pl
 
-from analytics import vision
 from analytics.stats import wilson_interval
-from grasplog.errors import DataError, GrasplogError, RecordingError, SessionError
-from recorder.session import grasp_path, load_session
-from replay.reader import GraspRecord, grasp_files, marker_array, quat_to_matrix, read_usable
+from analytics.vision import pipeline as vision
+from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, _atomic_write, vision_dir
+from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
+from schemas.ground.geometry import quat_to_matrix
+from schemas.recording.layout import grasp_files, grasp_path, load_session
+from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
-VISION_DIR = Path("derived") / "vision"
-TABLE_FILE = "grasps.parquet"
-REPORT_FILE = "report.json"
-STEPS_DIR = "steps"
 #: The paper's figures (Sec. VI-B): correct / images.
 PAPER_012 = (265, 266)
 PAPER_234 = (126, 133)
-#: Columns of the derived table, in order, with their polars types.
-TABLE_SCHEMA = {
-    "session_id": pl.String,
-    "grasp_id": pl.Int64,
-    "count": pl.Int64,
-    "confidence": pl.Float64,
-    "truth_count": pl.Int64,
-    "marker_x": pl.List(pl.Float64),
-    "marker_y": pl.List(pl.Float64),
-    "marker_axis_angle": pl.List(pl.Float64),
-}
 END_ON_TILT = np.deg2rad(50.0)  # a marker steeper than this is "seen end-on"
-
-
-def vision_dir(session_dir: Path) -> Path:
-    return Path(session_dir) / VISION_DIR
 
 
 # -- one grasp ---------------------------------------------------------------------------
@@ -457,71 +439,6 @@ def _collect(results, rows, damaged, progress, total) -> None:
             progress(done, total)
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-def save_results(result: SessionVision, report: VisionReport, out_dir: Path | None = None) -> Path:
-    """Write ``grasps.parquet`` and ``report.json`` atomically; returns the table path."""
-    out = Path(out_dir) if out_dir is not None else vision_dir(result.session_dir)
-    table = out / TABLE_FILE
-    _atomic_write(table, lambda p: result.table().write_parquet(p))
-    _atomic_write(
-        out / REPORT_FILE, lambda p: p.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
-    )
-    return table
-
-
-POSE_COLUMNS = ("marker_x", "marker_y", "marker_axis_angle")
-
-
-def load_vision_labels(
-    session_dir: Path, table: Path | None = None, poses: bool = False
-) -> pl.DataFrame:
-    """The vision system's count per grasp, to use as labels instead of the simulator's.
-
-    Returns
-    -------
-    polars.DataFrame with columns session_id, grasp_id, count, confidence, and with
-    ``poses`` also :data:`POSE_COLUMNS` (one list per grasp: each found marker's palm-frame
-    x, y and axis angle).
-
-    Raises
-    ------
-    DataError
-        The table is missing, unreadable, or from another recording of the session.
-    """
-    session_dir = Path(session_dir)
-    path = Path(table) if table is not None else vision_dir(session_dir) / TABLE_FILE
-    hint = f"run 'grasplog vision {session_dir}'"
-    if not path.is_file():
-        raise DataError(f"{session_dir}: no vision labels ({path} not found); {hint} first")
-    try:
-        frame = pl.read_parquet(path)
-    except Exception as e:  # any unreadable parquet is a data problem, not a bug
-        raise DataError(f"{path}: unreadable vision table ({e}); {hint} again") from e
-    wanted = ("session_id", "grasp_id", "count") + (POSE_COLUMNS if poses else ())
-    missing = [c for c in wanted if c not in frame.columns]
-    if missing:
-        raise DataError(f"{path}: not a vision table (no {', '.join(missing)}); {hint} again")
-    session = load_session(session_dir)
-    ids = set(frame["session_id"].unique().to_list())
-    if ids != {session["session_id"]}:
-        raise DataError(
-            f"{path}: vision labels are for session {sorted(ids)} but {session_dir} is "
-            f"session {session['session_id']} (re-recorded?); {hint} again"
-        )
-    columns = ["session_id", "grasp_id", "count", "confidence", *(POSE_COLUMNS if poses else ())]
-    return frame.select(columns).sort("grasp_id")
-
-
 # -- the report ---------------------------------------------------------------------------------
 
 
@@ -707,7 +624,7 @@ def render_report(report: VisionReport) -> str:
 
 
 LABEL_HEIGHT = 18  # pixels of the label strip above each montage tile
-MARKER_LEGEND = (  # the step-4 drawing of analytics.vision (RGB)
+MARKER_LEGEND = (  # the step-4 drawing of analytics.vision.pipeline (RGB)
     ((255, 0, 255), "outline: marker from an edge"),
     ((255, 80, 0), "outline: end-on cluster"),
     ((255, 0, 0), "axis"),

@@ -7,16 +7,17 @@ and :func:`trial_arrays` stacks states, actions, errors and outcomes for fitting
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+import math
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import RecordingError, SchemaVersionError
-from recorder.trials import FILE_KIND, TRIAL_GLOB, TrialSpec
-from replay.damage import READ_ERRORS, describe
-from replay.reader import stream_records
-from schemas import topics
+from schemas import SCHEMA_VERSION, topics
+from schemas.ground.errors import RecordingError, SchemaVersionError
+from schemas.recording.damage import READ_ERRORS, describe
+from schemas.recording.reader import stream_records
 
 
 @dataclass
@@ -116,4 +117,81 @@ def trial_arrays(records: list[TrialRecord]) -> dict[str, np.ndarray]:
         "trial_ids": np.array([r.spec.trial_id for r in records], dtype=np.int64),
         "predicted": np.array([r.spec.predicted for r in records], dtype=float),
         "belief_probability": np.array([r.spec.belief_probability for r in records], dtype=float),
+    }
+
+
+TRIAL_GLOB = "trial_*.mcap"
+TRIAL_KINDS = ("perturbed", "belief", "most-likely")
+FILE_KIND = "task_trial"
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything that determines one trial (with :class:`~recorder.tasks.TaskParams`).
+
+    Attributes
+    ----------
+    trial_id : int
+    task : {"place", "drop", "insert"}
+    kind : {"perturbed", "belief", "most-likely"}
+        A Sec. II-B trial with ``p = x + eps``, or a validation trial whose action was
+        chosen by the belief rule (Eq. 3) or by the most-likely pose.
+    state, action : tuple of 3 float
+        True ``x`` and believed ``p`` (``x_palm`` m, ``y_palm`` m, ``theta`` rad).
+    seed : int
+        Release-noise seed of :func:`~recorder.tasks.run_trial`.
+    source_session : str
+        Session id of the grasp that gave ``x`` ("" if none).
+    source_grasp : int
+        Its grasp id (-1 if none).
+    predicted, belief_probability : float
+        Success probability the deciding rule claimed, and Eq. 3's for the action (NaN
+        for perturbed trials).
+    """
+
+    trial_id: int
+    task: str
+    kind: str
+    state: tuple[float, float, float]
+    action: tuple[float, float, float]
+    seed: int
+    source_session: str = ""
+    source_grasp: int = -1
+    predicted: float = math.nan
+    belief_probability: float = math.nan
+
+    def to_json(self) -> str:
+        """Canonical JSON (floats as ``repr``: equal specs give equal strings)."""
+        d = asdict(self)
+        for k in ("predicted", "belief_probability"):
+            d[k] = repr(float(d[k]))
+        d["state"] = [repr(float(v)) for v in self.state]
+        d["action"] = [repr(float(v)) for v in self.action]
+        return json.dumps(d, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrialSpec:
+        d = json.loads(text)
+        d["state"] = tuple(float(v) for v in d["state"])
+        d["action"] = tuple(float(v) for v in d["action"])
+        d["predicted"] = float(d["predicted"])
+        d["belief_probability"] = float(d["belief_probability"])
+        return cls(**d)
+
+
+def trial_path(directory: Path, trial_id: int) -> Path:
+    """``<directory>/trial_<id:06d>.mcap``."""
+    return Path(directory) / f"trial_{int(trial_id):06d}.mcap"
+
+
+def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
+    """The metadata record of a trial file (all values are strings)."""
+    return {
+        "schema_version": str(SCHEMA_VERSION),
+        "file_kind": FILE_KIND,
+        "trial_id": str(spec.trial_id),
+        "task": spec.task,
+        "spec": spec.to_json(),
+        "task_params": json.dumps(asdict(params), sort_keys=True),
+        "versions": json.dumps(versions, sort_keys=True),
     }

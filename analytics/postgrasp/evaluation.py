@@ -2,16 +2,16 @@
 
 Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
 Post-Grasp Manipulation". This module wires the pure models of
-:mod:`analytics.postgrasp` to recorded sessions (:mod:`replay.reader`) and to task
+:mod:`analytics.postgrasp.model` to recorded sessions (:mod:`schemas.recording.reader`) and to task
 trials simulated in MuJoCo and recorded as MCAP (:mod:`recorder.trials`):
 
 1. **States and sensors** (:func:`grasp_states`): for every grasp that holds exactly one
-   marker, the state ``x = (x_palm, y_palm, theta)`` (:mod:`grasplog.inhand`) is the
+   marker, the state ``x = (x_palm, y_palm, theta)`` (:mod:`schemas.ground.inhand`) is the
    pose of that marker in the palm frame and ``z`` is the five hand encoders at the end
    of the grasp. The *label* of ``x`` the models learn from is the simulator's ground
    truth, or the vision system's estimate (``labels="vision"``, as the paper did); the
    task physics always acts on the true marker.
-2. **Sensing model** (Sec. II-A, Eq. 2): a :class:`~analytics.postgrasp.SensingModel`
+2. **Sensing model** (Sec. II-A, Eq. 2): a :class:`~analytics.postgrasp.model.SensingModel`
    fitted on a seeded *sensing* subset of those grasps.
 3. **Task requirements** (Sec. II-B): per task, perturbed trials
    (:func:`run_task_trials`) execute ``a_p`` with ``p = x + eps`` on states drawn from the
@@ -19,8 +19,8 @@ trials simulated in MuJoCo and recorded as MCAP (:mod:`recorder.trials`):
    fitted on the recorded errors and outcomes.
 4. **Validation** (Sec. II-C, Eq. 3; Sec. III, Fig. 4): for every held-out *validation*
    grasp, the posterior from its ``z`` gives the action chosen from the full belief
-   (:func:`~analytics.postgrasp.decide`) and the action of the most-likely-pose baseline
-   (:func:`~analytics.postgrasp.most_likely_decision`); each is executed (and recorded)
+   (:func:`~analytics.postgrasp.model.decide`) and the action of the most-likely-pose baseline
+   (:func:`~analytics.postgrasp.model.most_likely_decision`); each is executed (and recorded)
    on the grasp's *true* state with the same trial seed. Each rule is scored with its
    own predicted probabilities: calibration table, ECE and success under rejection.
 
@@ -48,7 +48,7 @@ Choices (documented)
   over the state space; a box around the true state is the same up to its extent.
   Outside the box ``phi`` has no data and reverts to "fails" (zero-mean GP).
 * ``phi`` is a function of the error of the true marker seen from the believed one
-  (:func:`grasplog.inhand.action_error`): that is what the physics responds to.
+  (:func:`schemas.ground.inhand.action_error`): that is what the physics responds to.
 * The validation subset gets at most half of the single-marker grasps
   (``min(n_validation, N // 2)``); the sensing subset gets up to ``n_sensing`` of the rest.
 * The state grid spans the 1st-99th percentile of the sensing states' palm positions
@@ -64,18 +64,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import pickle
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from analytics.postgrasp import (
+from analytics.postgrasp.files import RESULT_FILE, _config_dict
+from analytics.postgrasp.model import (
     MIN_SAMPLES,
     CalibrationTable,
     RejectionCurve,
@@ -88,8 +87,8 @@ from analytics.postgrasp import (
     rejection_curve,
     success_probabilities,
 )
-from grasplog.errors import DataError
-from grasplog.inhand import action_error, action_for_error, wrap_axis
+from schemas.ground.errors import DataError
+from schemas.ground.inhand import action_error, action_for_error, wrap_axis
 
 DEFAULT_EPS = {
     "place": (0.02, 0.02, 0.35),
@@ -110,10 +109,6 @@ def task_eps(eps_half_width, task: str) -> tuple[float, float, float]:
 
 DEFAULT_GRID_SHAPE = (16, 16, 24)
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
-RESULT_FILE = "postgrasp.json"
-MODELS_FILE = "models.pkl"
-GRIDS_FILE = "postgrasp_grids.npz"
-MODELS_FORMAT = 2
 MIN_SINGLE_GRASPS = 2 * MIN_SAMPLES
 RULES = ("belief", "most-likely")
 LABELS = ("truth", "vision")
@@ -179,13 +174,13 @@ class GraspStates:
 def inhand_state(held) -> np.ndarray:
     """The state ``x = (x_palm, y_palm, theta)`` of one held marker (a recorded
     ``HeldPose`` or the simulator's ``HeldMarker``): its centre in the palm plane and the
-    direction of its axis there (:mod:`grasplog.inhand`)."""
+    direction of its axis there (:mod:`schemas.ground.inhand`)."""
     return np.array([held.position[0], held.position[1], held.axis_angle], dtype=float)
 
 
 def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
     """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
-    from analytics.vision_eval import load_vision_labels
+    from analytics.vision.files import load_vision_labels
 
     out = {}
     for d in session_dirs:
@@ -206,7 +201,7 @@ def grasp_states(
 
     Parameters
     ----------
-    session_data : replay.reader.SessionData
+    session_data : schemas.recording.reader.SessionData
     labels : {"truth", "vision"}
         Label ``x`` with the simulator's pose, or with the vision system's estimate
         (``derived/vision/grasps.parquet`` of each session, from ``grasplog vision``).
@@ -340,7 +335,7 @@ def _record(
 ) -> list:
     """Record the trials (re-using identical ones already there) and read them back."""
     from recorder.trials import record_trials
-    from replay.trials import read_trials
+    from schemas.recording.trials import read_trials
 
     record_trials(
         directory,
@@ -350,7 +345,7 @@ def _record(
         None if progress is None else (lambda d, n: progress(stage, d, n)),
         backend=backend,
     )
-    from recorder.writer import remove_empty_partial
+    from schemas.recording.writer import remove_empty_partial
 
     remove_empty_partial(directory)
     by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
@@ -404,7 +399,7 @@ def run_task_trials(
         Read back from the recorded files.
     """
     from recorder.tasks import TASKS, TaskParams
-    from recorder.trials import TrialSpec
+    from schemas.recording.trials import TrialSpec
 
     if task not in TASKS:
         raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")
@@ -559,7 +554,7 @@ def validate_task(
     belief, most_likely : RuleResult
     """
     from recorder.tasks import TASKS, TaskParams
-    from recorder.trials import TrialSpec
+    from schemas.recording.trials import TrialSpec
 
     params = TaskParams() if params is None else params
     n = len(validation)
@@ -838,7 +833,7 @@ def evaluate(
     Reads the sessions, keeps the single-marker grasps (:func:`grasp_states`) and runs
     :func:`evaluate_states`; see there and the module notes for the procedure.
     """
-    from replay.reader import read_session
+    from schemas.recording.reader import read_session
 
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
@@ -854,47 +849,6 @@ def evaluate(
     result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
     return result
-
-
-# ------------------------------------------------------------------ models and decisions
-
-
-def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
-    """Pickle the grid, sensing model and requirements to ``out/models.pkl`` (atomic)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    payload = {
-        "format": MODELS_FORMAT,
-        "config": _config_dict(ev.config),
-        "sessions": ev.sessions,
-        "grid": ev.grid,
-        "sensing": ev.sensing,
-        "requirements": {t: te.requirement for t, te in ev.tasks.items()},
-    }
-    path = out / MODELS_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
-    return path
-
-
-def load_models(out: Path) -> dict:
-    """Read ``models.pkl`` written by :func:`save_models`; clear errors otherwise."""
-    path = Path(out) / MODELS_FILE
-    if not path.is_file():
-        raise DataError(
-            f"no post-grasp models in {Path(out)} ({MODELS_FILE} not found); run "
-            "'grasplog postgrasp run SESSION' first"
-        )
-    try:
-        with open(path, "rb") as f:
-            payload = pickle.load(f)
-    except Exception as e:  # any unreadable pickle is a data problem here
-        raise DataError(f"{path}: unreadable ({type(e).__name__}); run the fit again") from e
-    if not isinstance(payload, dict) or payload.get("format") != MODELS_FORMAT:
-        raise DataError(f"{path}: not a post-grasp models file of format {MODELS_FORMAT}")
-    return payload
 
 
 @dataclass
@@ -928,157 +882,6 @@ def decide_grasp(
             task, d.p_best, d.probability, d.abort, m.p_best, m.belief_probability
         )
     return out
-
-
-# ----------------------------------------------------------------- grids for plots/Rerun
-
-
-def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> dict:
-    """Arrays for the plots and the Rerun view (saved as ``postgrasp_grids.npz``).
-
-    ``example`` picks the validation grasp whose posterior and Eq. 3 map are shown.
-    """
-    grid, shape = ev.grid, ev.grid.shape
-    eps = np.max([task_eps(ev.config.eps_half_width, t) for t in ev.tasks], axis=0)
-    reach = 1.5 * max(float(np.hypot(eps[0], eps[1])), 1e-3)
-    ax = np.linspace(-reach, reach, n_axis)
-    tilt_reach = min(1.5 * max(float(eps[2]), 0.05), np.pi / 2)
-    tilt = np.linspace(-tilt_reach, tilt_reach, n_axis)
-    out = {
-        "grid_lower": np.array(grid.lower),
-        "grid_upper": np.array(grid.upper),
-        "grid_shape": np.array(shape),
-        "prior": ev.sensing.prior.reshape(shape),
-        "sensing_states": np.asarray(ev.sensing_states, dtype=float).reshape(-1, 3),
-        "error_axial": ax,
-        "error_lateral": ax,
-        "error_tilt": tilt,
-        "tasks": np.array(list(ev.tasks)),
-    }
-    i = int(np.clip(example, 0, len(ev.validation) - 1))
-    sid, gid = ev.validation.ids[i]
-    out["example_id"] = np.array(f"{sid}:{gid}")
-    out["example_truth"] = ev.validation.x[i]
-    out["example_posterior"] = ev.posteriors[i].reshape(shape)
-    for task, te in ev.tasks.items():
-        req = te.requirement
-        out[f"{task}_trial_errors"] = te.trials.errors
-        out[f"{task}_trial_outcomes"] = te.trials.outcomes
-
-        out[f"{task}_phi_lateral_tilt"] = _phi_slice(req, ax, tilt, 1, 2)
-        out[f"{task}_phi_axial_tilt"] = _phi_slice(req, ax, tilt, 0, 2)
-        out[f"{task}_phi_axial_lateral"] = _phi_slice(req, ax, ax, 0, 1)
-        d = decide(ev.posteriors[i], req, grid, ev.config.threshold)
-        out[f"{task}_example_probabilities"] = d.probabilities.reshape(shape)
-        out[f"{task}_example_best"] = d.p_best
-    return out
-
-
-def _phi_slice(req: TaskRequirement, a: np.ndarray, b: np.ndarray, ia: int, ib: int):
-    """``phi`` on the plane of error components ``ia`` x ``ib`` (the third one zero)."""
-    e = np.zeros((len(a), len(b), 3))
-    e[..., ia], e[..., ib] = a[:, None], b[None, :]
-    return req.phi(e.reshape(-1, 3)).reshape(len(a), len(b))
-
-
-def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
-    """Write :func:`grids_dict` to ``out/postgrasp_grids.npz`` (atomic)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / GRIDS_FILE
-    tmp = path.with_name("tmp_" + path.name)
-    np.savez_compressed(tmp, **grids_dict(ev, example))
-    os.replace(tmp, path)
-    return path
-
-
-def _config_dict(cfg: EvalConfig) -> dict:
-    d = asdict(cfg)
-    d["tasks"] = list(cfg.tasks)
-    d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
-    d["grid_shape"] = [int(v) for v in cfg.grid_shape]
-    return d
-
-
-# ---------------------------------------------------------------------- report and JSON
-
-
-def _num(v):
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def _rule_dict(r: RuleResult) -> dict:
-    c, rc = r.calibration, r.rejection
-    return {
-        "success_rate": _num(r.success_rate),
-        "accepted_success_rate": _num(r.accepted_success_rate),
-        "n_aborted": int(r.aborted.sum()),
-        "ece": _num(c.ece),
-        "calibration": [
-            {
-                "bin": [_num(c.edges[b]), _num(c.edges[b + 1])],
-                "count": int(c.count[b]),
-                "mean_predicted": _num(c.mean_predicted[b]),
-                "observed": _num(c.observed_rate[b]),
-                "ci": [_num(c.ci_low[b]), _num(c.ci_high[b])],
-            }
-            for b in range(len(c.count))
-        ],
-        "rejection": [
-            {
-                "fraction": _num(rc.fractions[i]),
-                "n_accepted": int(rc.n_accepted[i]),
-                "success_rate": _num(rc.success_rate[i]),
-                "ci": [_num(rc.ci_low[i]), _num(rc.ci_high[i])],
-                "threshold": _num(rc.threshold[i]),
-            }
-            for i in range(len(rc.fractions))
-        ],
-        "predicted": [float(v) for v in r.predicted],
-        "belief_probability": [float(v) for v in r.belief_probability],
-        "outcomes": [bool(v) for v in r.outcomes],
-        "actions": r.actions.tolist(),
-    }
-
-
-def to_dict(ev: PostgraspEvaluation) -> dict:
-    """JSON-ready summary (NaN as null) of an evaluation."""
-    cfg = ev.config
-    return {
-        "format_version": 1,
-        "sessions": ev.sessions,
-        "seconds": ev.seconds,
-        "config": _config_dict(cfg),
-        "timings_s": ev.timings,
-        "n_outside_grid": ev.n_outside_grid,
-        "notes": ev.notes,
-        "grid": {"lower": list(ev.grid.lower), "upper": list(ev.grid.upper)},
-        "n_single": ev.n_single,
-        "sensing_ids": [list(i) if isinstance(i, tuple) else i for i in ev.sensing_ids],
-        "validation_ids": [list(i) if isinstance(i, tuple) else i for i in ev.validation_ids],
-        "tasks": {
-            t: {
-                "trial_success_rate": te.trials.success_rate,
-                "n_trials": len(te.trials.outcomes),
-                "phi0": te.phi0,
-                "belief": _rule_dict(te.belief),
-                "most_likely": _rule_dict(te.most_likely),
-            }
-            for t, te in ev.tasks.items()
-        },
-    }
-
-
-def save_evaluation(ev: PostgraspEvaluation, out: Path) -> Path:
-    """Write :func:`to_dict` atomically to ``out/postgrasp.json``; returns the path."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / RESULT_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(to_dict(ev), indent=1))
-    os.replace(tmp, path)
-    return path
 
 
 def _f(v: float, spec: str = ".3f") -> str:

@@ -22,8 +22,8 @@ from mcap.reader import make_reader
 
 from recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
 from recorder.scene import BIN_WALL_TOP
-from replay.reader import compose, quat_to_matrix
 from schemas import topics
+from schemas.ground.geometry import compose, quat_to_matrix
 from schemas.timebase import reader_origin_ns
 
 

@@ -7,24 +7,29 @@ a session's grasps into a :class:`SessionData` with a (K, S, C) signature array.
 Damaged files never crash a read: a truncated file yields whatever it holds completely
 (``complete=False`` with the reason), and :func:`read_session` lists such files apart
 from the usable grasps.  Files of an unknown schema version are refused with
-:class:`~grasplog.errors.SchemaVersionError`.
+:class:`~schemas.ground.errors.SchemaVersionError`.
 """
 
 from __future__ import annotations
 
 import json
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from grasplog.errors import RecordingError, SchemaVersionError, SessionError
-from recorder.session import GRASP_DIR, GRASP_GLOB, SESSION_FILE, grasp_id_of, load_session
-from replay.damage import READ_ERRORS, describe
-from replay.damage import stream_records as _stream
-from schemas import READ_MAJORS, SCHEMA_VERSION, parse_schema_version, topics
+from schemas import check_schema_version, topics
 from schemas.grasplog_pb2 import GraspOutcome
+from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
+from schemas.ground.geometry import compose
+from schemas.recording.damage import READ_ERRORS, describe
+from schemas.recording.damage import stream_records as _stream
+from schemas.recording.layout import (
+    SESSION_FILE,
+    grasp_files,
+    grasp_id_of,
+    load_session,
+)
 from schemas.timebase import origin_of
 
 _ENCODER_POSITION = "position"
@@ -103,26 +108,6 @@ def _pose7(transform) -> np.ndarray:
     return np.array([tr.x, tr.y, tr.z, q.w, q.x, q.y, q.z])
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pose a * b for poses (x, y, z, qw, qx, qy, qz): b expressed in a's frame."""
-    wa, va = a[3], a[4:]
-    wb, vb = b[3], b[4:]
-    q = np.concatenate([[wa * wb - va @ vb], wa * vb + wb * va + np.cross(va, vb)])
-    return np.concatenate([a[:3] + quat_to_matrix(a[3:]) @ b[:3], q])
-
-
 def signature_grid(grasp_duration: float, encoder_rate: float) -> np.ndarray:
     """The common time grid of signatures: one sample per encoder period over (0, T]."""
     n = int(round(grasp_duration * encoder_rate))
@@ -138,48 +123,8 @@ def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(grid, t, values[:, c]) for c in range(values.shape[1])], axis=1)
 
 
-def check_schema_version(path: Path, meta: dict) -> None:
-    """Refuse a file without grasplog metadata or of a major schema version we do not read;
-    a newer minor version is read, with a warning (its additions are ignored)."""
-    version = meta.get("schema_version")
-    if version is None:
-        raise RecordingError(f"{path}: not a grasplog recording (no grasplog metadata)")
-    check_version(path, version)
-
-
-def check_version(where, version) -> tuple[int, int]:
-    """``(major, minor)`` of a file's or session's schema version, checked (see above)."""
-    try:
-        major, minor = parse_schema_version(version)
-    except ValueError as e:
-        raise SchemaVersionError(f"{where}: unreadable schema version {version!r}") from e
-    current = parse_schema_version(SCHEMA_VERSION)
-    if major not in READ_MAJORS:
-        raise SchemaVersionError(
-            f"{where}: written with schema version {version}, but this grasplog reads "
-            f"major version(s) {sorted(READ_MAJORS)}; "
-            + (
-                "upgrade grasplog to read it"
-                if major > current[0]
-                else "re-record it, or use the grasplog release that wrote it"
-            )
-        )
-    if (major, minor) > current:
-        warnings.warn(
-            f"recordings of schema version {major}.{minor} are newer than this grasplog "
-            f"({SCHEMA_VERSION}): read, but what version {major}.{minor} added is ignored",
-            SchemaMinorWarning,
-            stacklevel=2,
-        )
-    return major, minor
-
-
-class SchemaMinorWarning(UserWarning):
-    """A file of a newer minor schema version than this grasplog's was read."""
-
-
 def stream_records(f, path: Path):
-    """:func:`replay.damage.stream_records` with the schema version checked."""
+    """:func:`schemas.recording.damage.stream_records` with the schema version checked."""
     yield from _stream(f, path, check_schema_version)
 
 
@@ -189,7 +134,7 @@ def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> G
     A file damaged part-way (truncated, a corrupt chunk, a checksum mismatch) yields what
     precedes the damage with ``complete=False`` and ``problem`` saying what is wrong;
     a file that yields nothing usable raises :class:`RecordingError`.  No exception of
-    the MCAP library or its codecs escapes (:data:`replay.damage.READ_ERRORS`).
+    the MCAP library or its codecs escapes (:data:`schemas.recording.damage.READ_ERRORS`).
 
     Parameters
     ----------
@@ -489,11 +434,6 @@ class SessionData:
 
     def __len__(self) -> int:
         return len(self.grasp_ids)
-
-
-def grasp_files(session_dir: Path) -> list[Path]:
-    """The complete grasp files of a session directory, in grasp-id order."""
-    return sorted((Path(session_dir) / GRASP_DIR).glob(GRASP_GLOB))
 
 
 def read_session(

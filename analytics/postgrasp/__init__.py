@@ -1,0 +1,1 @@
+"""The post-grasp framework (Paolini et al.): belief, task requirements, decisions."""

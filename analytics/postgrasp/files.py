@@ -1,0 +1,522 @@
+"""``derived/postgrasp/``: postgrasp.json, models.pkl and postgrasp_grids.npz, written and read."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from schemas.recording.layout import DERIVED
+
+if TYPE_CHECKING:
+    from analytics.postgrasp.evaluation import EvalConfig, PostgraspEvaluation, RuleResult
+
+import json
+import math
+import os
+import pickle
+import zipfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analytics.postgrasp.model import (
+    TaskRequirement,
+    decide,
+)
+from schemas.ground.errors import DataError
+
+RESULT_FILE = "postgrasp.json"
+MODELS_FILE = "models.pkl"
+GRIDS_FILE = "postgrasp_grids.npz"
+MODELS_FORMAT = 2
+
+
+# ------------------------------------------------------------------ models and decisions
+
+
+def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
+    """Pickle the grid, sensing model and requirements to ``out/models.pkl`` (atomic)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": MODELS_FORMAT,
+        "config": _config_dict(ev.config),
+        "sessions": ev.sessions,
+        "grid": ev.grid,
+        "sensing": ev.sensing,
+        "requirements": {t: te.requirement for t, te in ev.tasks.items()},
+    }
+    path = out / MODELS_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+    return path
+
+
+def load_models(out: Path) -> dict:
+    """Read ``models.pkl`` written by :func:`save_models`; clear errors otherwise."""
+    path = Path(out) / MODELS_FILE
+    if not path.is_file():
+        raise DataError(
+            f"no post-grasp models in {Path(out)} ({MODELS_FILE} not found); run "
+            "'grasplog postgrasp run SESSION' first"
+        )
+    try:
+        with open(path, "rb") as f:
+            payload = pickle.load(f)
+    except Exception as e:  # any unreadable pickle is a data problem here
+        raise DataError(f"{path}: unreadable ({type(e).__name__}); run the fit again") from e
+    if not isinstance(payload, dict) or payload.get("format") != MODELS_FORMAT:
+        raise DataError(f"{path}: not a post-grasp models file of format {MODELS_FORMAT}")
+    return payload
+
+
+# ----------------------------------------------------------------- grids for plots/Rerun
+
+
+def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> dict:
+    """Arrays for the plots and the Rerun view (saved as ``postgrasp_grids.npz``).
+
+    ``example`` picks the validation grasp whose posterior and Eq. 3 map are shown.
+    """
+    grid, shape = ev.grid, ev.grid.shape
+    from analytics.postgrasp.evaluation import task_eps
+
+    eps = np.max([task_eps(ev.config.eps_half_width, t) for t in ev.tasks], axis=0)
+    reach = 1.5 * max(float(np.hypot(eps[0], eps[1])), 1e-3)
+    ax = np.linspace(-reach, reach, n_axis)
+    tilt_reach = min(1.5 * max(float(eps[2]), 0.05), np.pi / 2)
+    tilt = np.linspace(-tilt_reach, tilt_reach, n_axis)
+    out = {
+        "grid_lower": np.array(grid.lower),
+        "grid_upper": np.array(grid.upper),
+        "grid_shape": np.array(shape),
+        "prior": ev.sensing.prior.reshape(shape),
+        "sensing_states": np.asarray(ev.sensing_states, dtype=float).reshape(-1, 3),
+        "error_axial": ax,
+        "error_lateral": ax,
+        "error_tilt": tilt,
+        "tasks": np.array(list(ev.tasks)),
+    }
+    i = int(np.clip(example, 0, len(ev.validation) - 1))
+    sid, gid = ev.validation.ids[i]
+    out["example_id"] = np.array(f"{sid}:{gid}")
+    out["example_truth"] = ev.validation.x[i]
+    out["example_posterior"] = ev.posteriors[i].reshape(shape)
+    for task, te in ev.tasks.items():
+        req = te.requirement
+        out[f"{task}_trial_errors"] = te.trials.errors
+        out[f"{task}_trial_outcomes"] = te.trials.outcomes
+
+        out[f"{task}_phi_lateral_tilt"] = _phi_slice(req, ax, tilt, 1, 2)
+        out[f"{task}_phi_axial_tilt"] = _phi_slice(req, ax, tilt, 0, 2)
+        out[f"{task}_phi_axial_lateral"] = _phi_slice(req, ax, ax, 0, 1)
+        d = decide(ev.posteriors[i], req, grid, ev.config.threshold)
+        out[f"{task}_example_probabilities"] = d.probabilities.reshape(shape)
+        out[f"{task}_example_best"] = d.p_best
+    return out
+
+
+def _phi_slice(req: TaskRequirement, a: np.ndarray, b: np.ndarray, ia: int, ib: int):
+    """``phi`` on the plane of error components ``ia`` x ``ib`` (the third one zero)."""
+    e = np.zeros((len(a), len(b), 3))
+    e[..., ia], e[..., ib] = a[:, None], b[None, :]
+    return req.phi(e.reshape(-1, 3)).reshape(len(a), len(b))
+
+
+def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
+    """Write :func:`grids_dict` to ``out/postgrasp_grids.npz`` (atomic)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / GRIDS_FILE
+    tmp = path.with_name("tmp_" + path.name)
+    np.savez_compressed(tmp, **grids_dict(ev, example))
+    os.replace(tmp, path)
+    return path
+
+
+def _config_dict(cfg: EvalConfig) -> dict:
+    d = asdict(cfg)
+    d["tasks"] = list(cfg.tasks)
+    from analytics.postgrasp.evaluation import task_eps
+
+    d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
+    d["grid_shape"] = [int(v) for v in cfg.grid_shape]
+    return d
+
+
+# ---------------------------------------------------------------------- report and JSON
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _rule_dict(r: RuleResult) -> dict:
+    c, rc = r.calibration, r.rejection
+    return {
+        "success_rate": _num(r.success_rate),
+        "accepted_success_rate": _num(r.accepted_success_rate),
+        "n_aborted": int(r.aborted.sum()),
+        "ece": _num(c.ece),
+        "calibration": [
+            {
+                "bin": [_num(c.edges[b]), _num(c.edges[b + 1])],
+                "count": int(c.count[b]),
+                "mean_predicted": _num(c.mean_predicted[b]),
+                "observed": _num(c.observed_rate[b]),
+                "ci": [_num(c.ci_low[b]), _num(c.ci_high[b])],
+            }
+            for b in range(len(c.count))
+        ],
+        "rejection": [
+            {
+                "fraction": _num(rc.fractions[i]),
+                "n_accepted": int(rc.n_accepted[i]),
+                "success_rate": _num(rc.success_rate[i]),
+                "ci": [_num(rc.ci_low[i]), _num(rc.ci_high[i])],
+                "threshold": _num(rc.threshold[i]),
+            }
+            for i in range(len(rc.fractions))
+        ],
+        "predicted": [float(v) for v in r.predicted],
+        "belief_probability": [float(v) for v in r.belief_probability],
+        "outcomes": [bool(v) for v in r.outcomes],
+        "actions": r.actions.tolist(),
+    }
+
+
+def to_dict(ev: PostgraspEvaluation) -> dict:
+    """JSON-ready summary (NaN as null) of an evaluation."""
+    cfg = ev.config
+    return {
+        "format_version": 1,
+        "sessions": ev.sessions,
+        "seconds": ev.seconds,
+        "config": _config_dict(cfg),
+        "timings_s": ev.timings,
+        "n_outside_grid": ev.n_outside_grid,
+        "notes": ev.notes,
+        "grid": {"lower": list(ev.grid.lower), "upper": list(ev.grid.upper)},
+        "n_single": ev.n_single,
+        "sensing_ids": [list(i) if isinstance(i, tuple) else i for i in ev.sensing_ids],
+        "validation_ids": [list(i) if isinstance(i, tuple) else i for i in ev.validation_ids],
+        "tasks": {
+            t: {
+                "trial_success_rate": te.trials.success_rate,
+                "n_trials": len(te.trials.outcomes),
+                "phi0": te.phi0,
+                "belief": _rule_dict(te.belief),
+                "most_likely": _rule_dict(te.most_likely),
+            }
+            for t, te in ev.tasks.items()
+        },
+    }
+
+
+def save_evaluation(ev: PostgraspEvaluation, out: Path) -> Path:
+    """Write :func:`to_dict` atomically to ``out/postgrasp.json``; returns the path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RESULT_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(to_dict(ev), indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
+POSTGRASP_RESULTS = "postgrasp.json"
+POSTGRASP_GRIDS = "postgrasp_grids.npz"
+POSTGRASP_RULES = ("belief", "most_likely")  # keys of the decision rules in postgrasp.json
+RULE_KEYS = ("ece", "calibration", "rejection")
+CALIBRATION_KEYS = ("count", "mean_predicted", "observed", "ci")
+REJECTION_KEYS = ("fraction", "n_accepted", "success_rate", "ci")
+GRID_KEYS = (
+    "grid_lower",
+    "grid_upper",
+    "grid_shape",
+    "prior",
+    "sensing_states",
+    "example_id",
+    "example_truth",
+    "example_posterior",
+    "error_axial",
+    "error_lateral",
+    "error_tilt",
+    "tasks",
+)
+TASK_GRID_KEYS = (  # stored as "<task>_<key>"
+    "trial_errors",
+    "trial_outcomes",
+    "phi_lateral_tilt",
+    "phi_axial_tilt",
+    "phi_axial_lateral",
+    "example_probabilities",
+    "example_best",
+)
+PHI_SLICES = {  # slice key: the two error axes it spans (the third error is 0)
+    "phi_lateral_tilt": ("lateral", "tilt"),
+    "phi_axial_tilt": ("axial", "tilt"),
+    "phi_axial_lateral": ("axial", "lateral"),
+}
+
+
+@dataclass
+class PostgraspResults:
+    """What ``grasplog postgrasp run`` saved (checked by :func:`read_postgrasp_results`).
+
+    ``summary`` is ``postgrasp.json`` (per task and decision rule: calibration table,
+    rejection curve, ECE); ``grids`` the arrays of ``postgrasp_grids.npz`` on the state
+    grid ``(x_palm, y_palm, theta)``: prior, an example posterior, and per task the trial
+    errors, the slices of ``phi(e)`` and the example's Eq. 3 ``P(a_p = 1 | z)``.
+    """
+
+    out_dir: Path
+    summary: dict
+    grids: dict[str, np.ndarray]
+
+    @property
+    def tasks(self) -> list[str]:
+        """The tasks of the grids file, in its order."""
+        return [str(t) for t in self.grids["tasks"]]
+
+    @property
+    def example_id(self) -> str:
+        """``session id:grasp id`` of the example grasp."""
+        return str(np.ravel(self.grids["example_id"])[0])
+
+    @property
+    def example_name(self) -> str:
+        """The example grasp by name: ``grasp 3 of s7`` (the session's directory when the
+        results sit in its ``derived/postgrasp``), not the opaque ``session id:grasp id``."""
+        sid, _, gid = self.example_id.rpartition(":")
+        session_dir = self.out_dir.parent.parent
+        try:
+            if json.loads((session_dir / "session.json").read_text())["session_id"] == sid:
+                return f"grasp {gid} of {session_dir.name}"
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        return f"grasp {gid} of session {sid[:8]}" if sid else f"grasp {gid}"
+
+    def task(self, task: str, key: str) -> np.ndarray:
+        """A per-task array of the grids file, e.g. ``task("place", "example_best")``."""
+        return self.grids[f"{task}_{key}"]
+
+    def spacing(self) -> np.ndarray:
+        """Cell size per state dimension (m, m, rad)."""
+        g = self.grids
+        return (g["grid_upper"] - g["grid_lower"]) / g["grid_shape"]
+
+    def centres(self) -> list[np.ndarray]:
+        """Cell centres along ``x_palm``, ``y_palm``, ``theta``: ``lower + (i + 1/2) h``."""
+        g, h = self.grids, self.spacing()
+        return [g["grid_lower"][k] + (np.arange(g["grid_shape"][k]) + 0.5) * h[k] for k in range(3)]
+
+    def phi_measured(self, task: str, key: str) -> np.ndarray:
+        """A phi slice (``key`` of :data:`PHI_SLICES`) with NaN outside the box of the
+        trials' errors: there ``phi`` is set to 0 for want of data, not measured."""
+        a, b = PHI_SLICES[key]
+        errors = np.asarray(self.task(task, "trial_errors"), dtype=float)
+        k = {"axial": 0, "lateral": 1, "tilt": 2}
+        lo, hi = errors.min(axis=0), errors.max(axis=0)
+        axes = self.error_axes()
+
+        def inside(name: str) -> np.ndarray:
+            v = np.asarray(axes[name], dtype=float)
+            return (v >= lo[k[name]] - 1e-12) & (v <= hi[k[name]] + 1e-12)
+
+        phi = np.asarray(self.task(task, key), dtype=float).copy()
+        phi[~np.outer(inside(a), inside(b))] = np.nan
+        return phi
+
+    def error_axes(self) -> dict[str, np.ndarray]:
+        """The error axes of the phi slices: ``axial``, ``lateral`` (m), ``tilt`` (rad)."""
+        return {k: self.grids[f"error_{k}"] for k in ("axial", "lateral", "tilt")}
+
+
+def _numbers(rows: list[dict], key: str) -> np.ndarray:
+    return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+
+
+def _interval(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    ci = np.array([[np.nan if c is None else c for c in r["ci"]] for r in rows], dtype=float)
+    ci = ci.reshape(len(rows), 2)
+    return ci[:, 0], ci[:, 1]
+
+
+def calibration_points(rule: dict) -> dict[str, np.ndarray]:
+    """The non-empty bins of one rule's calibration table in ``postgrasp.json`` (Fig. 4 centre).
+
+    Returns arrays ``predicted`` (bin mean), ``observed``, ``ci_low``, ``ci_high`` (Wilson
+    95%, NaN where null) and ``count``, one entry per bin with grasps.
+    """
+    rows = [
+        b
+        for b in rule["calibration"]
+        if b and b["count"] and b["mean_predicted"] is not None and b["observed"] is not None
+    ]
+    low, high = _interval(rows)
+    return {
+        "predicted": _numbers(rows, "mean_predicted"),
+        "observed": _numbers(rows, "observed"),
+        "ci_low": low,
+        "ci_high": high,
+        "count": np.array([int(b["count"]) for b in rows], dtype=int),
+    }
+
+
+def rejection_points(rule: dict) -> dict[str, np.ndarray]:
+    """One rule's rejection curve in ``postgrasp.json`` (Fig. 4 right), NaN where null.
+
+    Returns arrays ``fraction`` (rejected), ``success_rate``, ``ci_low``, ``ci_high`` and
+    ``n_accepted``, one entry per rejected fraction.
+    """
+    rows = [c for c in rule["rejection"] if c]
+    low, high = _interval(rows)
+    return {
+        "fraction": _numbers(rows, "fraction"),
+        "success_rate": _numbers(rows, "success_rate"),
+        "ci_low": low,
+        "ci_high": high,
+        "n_accepted": np.array([int(c["n_accepted"]) for c in rows], dtype=int),
+    }
+
+
+def _rerun_hint(path: Path) -> str:
+    return f"run 'grasplog postgrasp run SESSION' first (it writes {path.name} into {path.parent})"
+
+
+def _read_grids(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of ``postgrasp_grids.npz``, every key and shape checked."""
+    if not path.exists():
+        raise DataError(f"{path} not found: {_rerun_hint(path)}")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            grids = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise DataError(
+            f"{path} is unreadable ({type(e).__name__}: {e}); {_rerun_hint(path)}"
+        ) from e
+    missing = [k for k in GRID_KEYS if k not in grids]
+    tasks = [str(t) for t in np.atleast_1d(grids.get("tasks", np.array([])))]
+    missing += [f"{t}_{k}" for t in tasks for k in TASK_GRID_KEYS if f"{t}_{k}" not in grids]
+    if missing:
+        raise DataError(f"{path} lacks key(s) {', '.join(missing)}; {_rerun_hint(path)}")
+    grids["tasks"] = np.atleast_1d(grids["tasks"])
+    shape = tuple(int(n) for n in np.ravel(grids["grid_shape"]))
+    axes = {k: len(np.ravel(grids[f"error_{k}"])) for k in ("axial", "lateral", "tilt")}
+    expected = {
+        "grid_lower": (3,),
+        "grid_upper": (3,),
+        "grid_shape": (3,),
+        "prior": shape,
+        "example_truth": (3,),
+        "example_posterior": shape,
+    }
+    for t in tasks:
+        n_trials = len(grids[f"{t}_trial_errors"])
+        expected |= {
+            f"{t}_trial_errors": (n_trials, 3),
+            f"{t}_trial_outcomes": (n_trials,),
+            f"{t}_example_probabilities": shape,
+            f"{t}_example_best": (3,),
+        }
+        expected |= {f"{t}_{key}": (axes[a], axes[b]) for key, (a, b) in PHI_SLICES.items()}
+    bad = [
+        f"{k} {grids[k].shape} (expected {v})" for k, v in expected.items() if grids[k].shape != v
+    ]
+    if grids["sensing_states"].ndim != 2 or grids["sensing_states"].shape[1:] != (3,):
+        bad.append(f"sensing_states {grids['sensing_states'].shape} (expected (N, 3))")
+    if grids["example_id"].size != 1:
+        bad.append(f"example_id {grids['example_id'].shape} (expected one 'session:grasp')")
+    if bad:
+        raise DataError(f"{path}: wrong shape of {'; '.join(bad)}; {_rerun_hint(path)}")
+    for t in tasks:
+        grids[f"{t}_trial_outcomes"] = grids[f"{t}_trial_outcomes"].astype(bool)
+    return grids
+
+
+def _rule_problems(task: str, rule: str, result) -> list[str]:
+    """What one rule's entry of ``postgrasp.json`` lacks, as ``tasks.T.R.key`` names."""
+    where = f"tasks.{task}.{rule}"
+    if not isinstance(result, dict):
+        return [where]
+    problems = [f"{where}.{k}" for k in RULE_KEYS if k not in result]
+    for list_key, keys in (("calibration", CALIBRATION_KEYS), ("rejection", REJECTION_KEYS)):
+        rows = result.get(list_key, [])
+        if not isinstance(rows, list):
+            problems.append(f"{where}.{list_key}")
+            continue
+        problems += [
+            f"{where}.{list_key}[{i}].{k}"
+            for i, row in enumerate(rows)
+            if row is not None  # an empty bin may be null
+            for k in keys
+            if not isinstance(row, dict) or k not in row
+        ]
+    return problems
+
+
+def _read_summary(path: Path) -> dict:
+    """``postgrasp.json``, with the keys the views read checked."""
+    if not path.exists():
+        raise DataError(f"{path} not found: {_rerun_hint(path)}")
+    try:
+        summary = json.loads(path.read_text())
+        tasks = summary["tasks"]
+        problems = [
+            p
+            for task, result in tasks.items()
+            for rule in POSTGRASP_RULES
+            for p in _rule_problems(
+                task, rule, result.get(rule) if isinstance(result, dict) else None
+            )
+        ]
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DataError(
+            f"{path} is unreadable ({type(e).__name__}: {e}); {_rerun_hint(path)}"
+        ) from e
+    except (KeyError, TypeError, AttributeError):
+        raise DataError(f"{path} lacks key 'tasks' (a mapping); {_rerun_hint(path)}") from None
+    if not tasks:
+        raise DataError(f"{path} has no tasks; {_rerun_hint(path)}")
+    if problems:
+        shown = ", ".join(problems[:6]) + (" ..." if len(problems) > 6 else "")
+        raise DataError(f"{path} lacks key(s) {shown}; {_rerun_hint(path)}")
+    return summary
+
+
+def read_postgrasp_results(out_dir: Path) -> PostgraspResults:
+    """Read and check ``postgrasp.json`` and ``postgrasp_grids.npz`` of one evaluation.
+
+    Raises
+    ------
+    DataError
+        A file is missing, unreadable, lacks a key or has an array of the wrong shape
+        (the message names the file and the key), or the two files list different tasks.
+    """
+    out_dir = Path(out_dir)
+    summary = _read_summary(out_dir / POSTGRASP_RESULTS)
+    grids = _read_grids(out_dir / POSTGRASP_GRIDS)
+    results = PostgraspResults(out_dir, summary, grids)
+    stray = [t for t in results.tasks if t not in summary["tasks"]]
+    if stray:
+        raise DataError(
+            f"{out_dir / POSTGRASP_GRIDS} has task(s) {stray} that {POSTGRASP_RESULTS} lacks "
+            f"(files of different runs?); {_rerun_hint(out_dir / POSTGRASP_RESULTS)}"
+        )
+    return results
+
+
+def load_postgrasp(session_dir: Path) -> tuple[PostgraspResults | None, str]:
+    """The session's post-grasp results (``derived/postgrasp/``), or None with a note."""
+    out_dir = Path(session_dir) / POSTGRASP_DIR
+    if not (out_dir / POSTGRASP_GRIDS).exists():
+        return None, f"no post-grasp results ({POSTGRASP_DIR / POSTGRASP_GRIDS} not found)"
+    try:
+        return read_postgrasp_results(out_dir), ""
+    except DataError as e:
+        return None, f"post-grasp results not shown: {e}"

@@ -1,0 +1,1 @@
+"""The Rerun view of sessions: signatures, vision steps, probability traces, 3D world."""

@@ -1,0 +1,125 @@
+"""``derived/vision/``: the per-grasp table (grasps.parquet), report.json, step images."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from schemas.recording.layout import DERIVED
+
+if TYPE_CHECKING:
+    from analytics.vision.evaluation import SessionVision, VisionReport
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import polars as pl
+
+from schemas.ground.errors import DataError
+from schemas.ground.files import _missing_columns, _of_session, _read_parquet
+from schemas.recording.layout import load_session
+
+VISION_GRASPS = Path(DERIVED, "vision", "grasps.parquet")
+VISION_COLUMNS = ("grasp_id", "count", "confidence", "marker_x", "marker_y", "marker_axis_angle")
+
+
+def load_vision_table(
+    session_dir: Path, session_id: str, grasp_ids: list[int]
+) -> tuple[pl.DataFrame | None, str]:
+    """The vision system's per-grasp results (``derived/vision/grasps.parquet``)."""
+    path = Path(session_dir) / VISION_GRASPS
+    if not path.exists():
+        return None, f"no vision results ({VISION_GRASPS} not found)"
+    frame, why = _read_parquet(path)
+    if frame is None:
+        return None, f"{why}: vision counts not shown"
+    missing = _missing_columns(frame, VISION_COLUMNS)
+    if missing:
+        return None, f"{VISION_GRASPS} lacks columns {missing}: vision counts not shown"
+    return _of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
+
+
+VISION_DIR = Path("derived") / "vision"
+TABLE_FILE = "grasps.parquet"
+REPORT_FILE = "report.json"
+STEPS_DIR = "steps"
+#: Columns of the derived table, in order, with their polars types.
+TABLE_SCHEMA = {
+    "session_id": pl.String,
+    "grasp_id": pl.Int64,
+    "count": pl.Int64,
+    "confidence": pl.Float64,
+    "truth_count": pl.Int64,
+    "marker_x": pl.List(pl.Float64),
+    "marker_y": pl.List(pl.Float64),
+    "marker_axis_angle": pl.List(pl.Float64),
+}
+
+
+def vision_dir(session_dir: Path) -> Path:
+    return Path(session_dir) / VISION_DIR
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def save_results(result: SessionVision, report: VisionReport, out_dir: Path | None = None) -> Path:
+    """Write ``grasps.parquet`` and ``report.json`` atomically; returns the table path."""
+    out = Path(out_dir) if out_dir is not None else vision_dir(result.session_dir)
+    table = out / TABLE_FILE
+    _atomic_write(table, lambda p: result.table().write_parquet(p))
+    _atomic_write(
+        out / REPORT_FILE, lambda p: p.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    )
+    return table
+
+
+POSE_COLUMNS = ("marker_x", "marker_y", "marker_axis_angle")
+
+
+def load_vision_labels(
+    session_dir: Path, table: Path | None = None, poses: bool = False
+) -> pl.DataFrame:
+    """The vision system's count per grasp, to use as labels instead of the simulator's.
+
+    Returns
+    -------
+    polars.DataFrame with columns session_id, grasp_id, count, confidence, and with
+    ``poses`` also :data:`POSE_COLUMNS` (one list per grasp: each found marker's palm-frame
+    x, y and axis angle).
+
+    Raises
+    ------
+    DataError
+        The table is missing, unreadable, or from another recording of the session.
+    """
+    session_dir = Path(session_dir)
+    path = Path(table) if table is not None else vision_dir(session_dir) / TABLE_FILE
+    hint = f"run 'grasplog vision {session_dir}'"
+    if not path.is_file():
+        raise DataError(f"{session_dir}: no vision labels ({path} not found); {hint} first")
+    try:
+        frame = pl.read_parquet(path)
+    except Exception as e:  # any unreadable parquet is a data problem, not a bug
+        raise DataError(f"{path}: unreadable vision table ({e}); {hint} again") from e
+    wanted = ("session_id", "grasp_id", "count") + (POSE_COLUMNS if poses else ())
+    missing = [c for c in wanted if c not in frame.columns]
+    if missing:
+        raise DataError(f"{path}: not a vision table (no {', '.join(missing)}); {hint} again")
+    session = load_session(session_dir)
+    ids = set(frame["session_id"].unique().to_list())
+    if ids != {session["session_id"]}:
+        raise DataError(
+            f"{path}: vision labels are for session {sorted(ids)} but {session_dir} is "
+            f"session {session['session_id']} (re-recorded?); {hint} again"
+        )
+    columns = ["session_id", "grasp_id", "count", "confidence", *(POSE_COLUMNS if poses else ())]
+    return frame.select(columns).sort("grasp_id")

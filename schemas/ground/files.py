@@ -1,0 +1,123 @@
+"""Atomic file writes, versioned pickles and checked reads of derived tables.
+
+Every file grasplog writes goes through :func:`atomic_write`: the content is written to
+a temporary name beside the target and moved into place only once complete
+(``os.replace``), so a crash or a full disk never leaves a half-written file where a
+complete one is expected, and a failed write leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from schemas.ground.errors import DataError
+
+if TYPE_CHECKING:
+    import polars as pl
+
+
+def temporary_name(path: Path) -> Path:
+    """The hidden name beside ``path`` that :func:`atomic_write` writes first."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp)`` and move ``tmp`` onto ``path`` once it returns; returns ``path``.
+
+    The parent directory is created.  If ``write`` raises, the temporary file is removed
+    and the exception goes on; ``path`` is untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def atomic_bytes(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def atomic_text(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def atomic_json(path: Path, obj, *, indent: int = 2, sort_keys: bool = True) -> Path:
+    """Write ``obj`` as JSON (and a final newline) to ``path`` atomically."""
+    return atomic_text(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
+
+
+def write_json_atomic(path: Path, obj: dict) -> None:
+    """Write ``obj`` as JSON to a temporary name and move it into place."""
+    atomic_json(path, obj)
+
+
+def save_versioned_pickle(path: Path, payload: dict, version: int) -> Path:
+    """Pickle ``payload`` with ``"format": version`` to ``path`` atomically."""
+    data = pickle.dumps({**payload, "format": version}, protocol=pickle.HIGHEST_PROTOCOL)
+    return atomic_bytes(path, data)
+
+
+def load_versioned_pickle(path: Path, version: int, what: str, remedy: str) -> dict:
+    """The dict pickled at ``path`` by :func:`save_versioned_pickle` with ``version``.
+
+    ``what`` names the file for the messages ("fitted replay models") and ``remedy`` says
+    how to make a new one ("run 'grasplog replay SESSION'").
+
+    Raises
+    ------
+    DataError
+        The file is missing, unreadable, or of another format version.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"no {what} at {path}; {remedy}")
+    try:
+        payload = pickle.loads(path.read_bytes())
+    except Exception as e:  # a damaged or foreign pickle is a data problem
+        raise DataError(f"{path}: unreadable {what} ({type(e).__name__}); {remedy}") from e
+    if not isinstance(payload, dict) or payload.get("format") != version:
+        raise DataError(f"{path}: {what} of another format than {version}; {remedy}")
+    return payload
+
+
+def read_parquet(path: Path) -> tuple[pl.DataFrame | None, str]:
+    """A derived-results table, or None with the reason (being written, damaged)."""
+    import polars as pl
+
+    try:
+        return pl.read_parquet(path), ""
+    except (OSError, pl.exceptions.PolarsError) as e:
+        return None, f"{Path(path).name} is unreadable ({type(e).__name__}: {e})"
+
+
+def missing_columns(frame: pl.DataFrame, needed: Iterable[str]) -> list[str]:
+    """The names in ``needed`` that are not columns of ``frame``."""
+    return [c for c in needed if c not in frame.columns]
+
+
+def of_session(frame: pl.DataFrame, session_id: str, grasp_ids: list[int]) -> pl.DataFrame:
+    """The rows of ``grasp_ids`` (and of ``session_id`` where the table names sessions)."""
+    import polars as pl
+
+    if "session_id" in frame.columns:
+        frame = frame.filter(pl.col("session_id") == session_id)
+    return frame.filter(pl.col("grasp_id").is_in(grasp_ids))
+
+
+# names used before the move; the callers switch to the public ones
+_read_parquet = read_parquet
+_missing_columns = missing_columns
+_of_session = of_session

@@ -1,0 +1,107 @@
+"""Where things live in a session directory, and reading its ``session.json``.
+
+A session directory holds::
+
+    session.json        what was asked for: seed, grasp count, scene, versions, session id
+    bin_pool.npz        the settled bins every grasp starts from (derived from the seed)
+    grasps/             one complete MCAP file per grasp, grasp_000000.mcap ...
+    grasps/.partial/    files being written; moved into grasps/ only when complete
+    derived/            what the analysis commands computed from the grasps
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from schemas.ground.errors import SessionError
+
+DERIVED = "derived"
+
+SESSION_FILE = "session.json"
+BIN_POOL_FILE = "bin_pool.npz"
+GRASP_DIR = "grasps"
+GRASP_GLOB = "grasp_*.mcap"
+
+
+def grasp_path(session_dir: Path, grasp_id: int) -> Path:
+    return Path(session_dir) / GRASP_DIR / f"grasp_{grasp_id:06d}.mcap"
+
+
+def grasp_id_of(path: Path) -> int | None:
+    """The grasp id encoded in a grasp file name, or None if the name is not ours."""
+    stem = Path(path).name.removesuffix(".mcap")
+    if not stem.startswith("grasp_"):
+        return None
+    digits = stem[len("grasp_") :]
+    return int(digits) if digits.isdigit() else None
+
+
+def load_session(session_dir: Path) -> dict:
+    """Read ``session.json``; a clear error if the directory is not a session."""
+    session_dir = Path(session_dir)
+    if not session_dir.exists():
+        raise SessionError(f"{session_dir}: no such directory")
+    if not session_dir.is_dir():
+        raise SessionError(f"{session_dir}: not a directory")
+    path = session_dir / SESSION_FILE
+    if not path.exists():
+        raise SessionError(
+            f"{session_dir}: not a grasplog session (no {SESSION_FILE}); "
+            "record one with 'grasplog record --out DIR'"
+        )
+    try:
+        session = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise SessionError(f"{path}: damaged session file ({e})") from e
+    if not isinstance(session, dict):
+        raise SessionError(f"{path}: damaged session file (not a JSON object)")
+    from schemas import check_version
+
+    check_version(path, session.get("schema_version", 1))
+    return session
+
+
+def create_session_dir(out: Path) -> None:
+    """Make ``out/grasps``: refused if ``out`` already holds a session or is a file."""
+    out = Path(out)
+    if (out / SESSION_FILE).exists():
+        raise SessionError(
+            f"{out} already holds a session; add --resume to continue it, or choose another --out"
+        )
+    if out.exists() and not out.is_dir():
+        raise SessionError(f"{out} exists and is not a directory")
+    try:
+        (out / GRASP_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SessionError(f"cannot create {out}: {e.strerror}") from e
+
+
+def pending_grasps(session_dir: Path, n_grasps: int) -> list[int]:
+    """Grasp ids in ``range(n_grasps)`` with no complete file yet."""
+    done = {grasp_id_of(p) for p in (Path(session_dir) / GRASP_DIR).glob(GRASP_GLOB)}
+    return [i for i in range(n_grasps) if i not in done]
+
+
+def clear_partials(session_dir: Path) -> int:
+    """Delete leftovers of interrupted grasp writes; returns how many there were."""
+    return clear_partial_writes(Path(session_dir) / GRASP_DIR)
+
+
+def clear_partial_writes(directory: Path) -> int:
+    """Delete the leftovers in ``directory/.partial/`` (interrupted atomic writes)."""
+    partial = Path(directory) / PARTIAL_DIR
+    n = 0
+    if partial.is_dir():
+        for p in partial.iterdir():
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+PARTIAL_DIR = ".partial"
+
+
+def grasp_files(session_dir: Path) -> list[Path]:
+    """The complete grasp files of a session directory, in grasp-id order."""
+    return sorted((Path(session_dir) / GRASP_DIR).glob(GRASP_GLOB))

@@ -1,0 +1,117 @@
+"""The layers of grasplog import only downward (docs/architecture.md).
+
+Every ``import`` in the packages, at module level or inside a function, is checked
+against the layer table below: a module may import its own layer or one beneath it,
+never one above.  A new module joins the layer of the package it is put in.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: bottom to top; a module belongs to the layer of the longest prefix that names it
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    ("ground", ("schemas.ground",)),
+    ("format", ("schemas",)),
+    ("simulator", ("recorder",)),
+    ("paper A", ("replay",)),
+    ("statistics", ("analytics", "analytics.stats", "analytics.realism")),
+    ("vision", ("analytics.vision",)),
+    ("post-grasp", ("analytics.postgrasp",)),
+    ("view", ("analytics.view",)),
+    ("session tools", ("analytics.report", "analytics.info", "analytics.export")),
+    ("cli", ("grasplog",)),
+]
+PACKAGES = ("schemas", "recorder", "replay", "analytics", "grasplog")
+
+
+def layer_of(module: str) -> int | None:
+    best, level = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > best:
+                best, level = len(p), i
+    return level
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported_modules(path: Path):
+    """``(line, module)`` of every grasplog import in a file (``from a import b`` gives
+    ``a.b`` when that is a module, else ``a``)."""
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists() or (
+                    ROOT / Path(*sub.split(".")) / "__init__.py"
+                ).exists()
+                yield node.lineno, sub if is_module else node.module
+
+
+def source_files() -> list[Path]:
+    return sorted(
+        p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py") if not p.name.endswith("_pb2.py")
+    )
+
+
+def upward_imports() -> list[str]:
+    found = []
+    for path in source_files():
+        mine = layer_of(module_name(path))
+        assert mine is not None, f"{path} belongs to no layer: add its package to LAYERS"
+        for line, target in imported_modules(path):
+            theirs = layer_of(target)
+            if theirs is not None and theirs > mine:
+                found.append(
+                    f"{path.relative_to(ROOT)}:{line} ({LAYERS[mine][0]}) imports "
+                    f"{target} ({LAYERS[theirs][0]})"
+                )
+    return found
+
+
+def test_every_import_runs_down_a_layer():
+    assert upward_imports() == []
+
+
+def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
+    """The walk is not vacuous: a ground module importing the CLI is reported."""
+    fake = ROOT / "schemas" / "ground" / "_layer_probe.py"
+    fake.write_text("from grasplog import cli\n")
+    try:
+        assert any("_layer_probe" in f for f in upward_imports())
+    finally:
+        fake.unlink()
+
+
+@pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun"])
+def test_help_imports_no_heavy_library(heavy):
+    """``grasplog --help`` (and every command's --help) stays light."""
+    code = (
+        "import sys\n"
+        "from grasplog.cli import main\n"
+        "for argv in (['--help'], ['record', '--help'], ['replay', '--help'], ['view', '--help']):\n"
+        "    try:\n"
+        "        main(argv, standalone_mode=False)\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        f"print({heavy!r} in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
