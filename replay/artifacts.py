@@ -365,8 +365,8 @@ def _read_thresholds(path: Path):
     return out, cost, doc
 
 
-REPLAY_PROBABILITIES = Path(DERIVED, "replay", "probabilities.parquet")
-REPLAY_TABLE = Path(DERIVED, "replay", "table.json")
+REPLAY_PROBABILITIES = DERIVED / PROBABILITIES_FILE
+REPLAY_TABLE = DERIVED / TABLE_FILE
 
 PROBABILITY_COLUMNS = ("grasp_id", "n", "abort_point", "t", "p", "cutoff", "aborted", "success")
 TABLE_KEYS = ("n", "tau_tuned", "tau_holdout")
