@@ -1,78 +1,100 @@
-"""``derived/postgrasp/``: postgrasp.json, models.pkl and postgrasp_grids.npz, written and read."""
+"""``derived/postgrasp/``: postgrasp.json, models.pkl and postgrasp_grids.npz, written and read.
+
+The one home of the post-grasp run's files (post-grasp paper, Sec. II-III): their names,
+their keys, the writers :func:`save_evaluation`, :func:`save_models`, :func:`save_grids`
+and the checked readers :func:`read_postgrasp_results`, :func:`load_models`.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from schemas.recording.layout import DERIVED
-
-if TYPE_CHECKING:
-    from analytics.postgrasp.evaluation import EvalConfig, PostgraspEvaluation, RuleResult
-
 import json
 import math
-import os
-import pickle
 import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from analytics.postgrasp.model import (
-    TaskRequirement,
-    decide,
-)
+from analytics.postgrasp.config import task_eps
+from analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES, decide
+from analytics.postgrasp.requirement import TaskRequirement
 from schemas.ground.errors import DataError
+from schemas.ground.files import (
+    atomic_text,
+    atomic_write,
+    load_versioned_pickle,
+    save_versioned_pickle,
+)
+from schemas.ground.inhand import ERROR_NAMES
+from schemas.recording.layout import DERIVED
 
+if TYPE_CHECKING:
+    from analytics.postgrasp.config import EvalConfig
+    from analytics.postgrasp.evaluation import PostgraspEvaluation
+    from analytics.postgrasp.validation import RuleResult
+
+POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
 RESULT_FILE = "postgrasp.json"
 MODELS_FILE = "models.pkl"
 GRIDS_FILE = "postgrasp_grids.npz"
 MODELS_FORMAT = 2
-
-
-# ------------------------------------------------------------------ models and decisions
+RULE_KEY = {BELIEF: "belief", MOST_LIKELY: "most_likely"}
+"""The key in postgrasp.json of each rule of :data:`analytics.postgrasp.decision.RULES`."""
+POSTGRASP_RULES = tuple(RULE_KEY[rule] for rule in RULES)  # the rules' keys, in RULES order
+RULE_ENTRY_KEYS = ("ece", "calibration", "rejection")
+CALIBRATION_KEYS = ("count", "mean_predicted", "observed", "ci")
+REJECTION_KEYS = ("fraction", "n_accepted", "success_rate", "ci")
+GRID_KEYS = (
+    "grid_lower",
+    "grid_upper",
+    "grid_shape",
+    "prior",
+    "sensing_states",
+    "example_id",
+    "example_truth",
+    "example_posterior",
+    "error_axial",
+    "error_lateral",
+    "error_tilt",
+    "tasks",
+)
+TASK_GRID_KEYS = (  # stored as "<task>_<key>"
+    "trial_errors",
+    "trial_outcomes",
+    "phi_lateral_tilt",
+    "phi_axial_tilt",
+    "phi_axial_lateral",
+    "example_probabilities",
+    "example_best",
+)
+PHI_SLICES = {  # slice key: the two error axes it spans (the third error is 0)
+    "phi_lateral_tilt": ("lateral", "tilt"),
+    "phi_axial_tilt": ("axial", "tilt"),
+    "phi_axial_lateral": ("axial", "lateral"),
+}
+ERROR_INDEX = {name: k for k, name in enumerate(ERROR_NAMES)}  # axial, lateral, tilt: 0, 1, 2
+RERUN_HINT = "run 'grasplog postgrasp run SESSION' first"
 
 
 def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
     """Pickle the grid, sensing model and requirements to ``out/models.pkl`` (atomic)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
-        "format": MODELS_FORMAT,
-        "config": _config_dict(ev.config),
+        "format": MODELS_FORMAT,  # first, as before: the same bytes for the same models
+        "config": config_dict(ev.config),
         "sessions": ev.sessions,
         "grid": ev.grid,
         "sensing": ev.sensing,
         "requirements": {t: te.requirement for t, te in ev.tasks.items()},
     }
-    path = out / MODELS_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
-    return path
+    return save_versioned_pickle(Path(out) / MODELS_FILE, payload, MODELS_FORMAT)
 
 
 def load_models(out: Path) -> dict:
     """Read ``models.pkl`` written by :func:`save_models`; clear errors otherwise."""
-    path = Path(out) / MODELS_FILE
-    if not path.is_file():
-        raise DataError(
-            f"no post-grasp models in {Path(out)} ({MODELS_FILE} not found); run "
-            "'grasplog postgrasp run SESSION' first"
-        )
-    try:
-        with open(path, "rb") as f:
-            payload = pickle.load(f)
-    except Exception as e:  # any unreadable pickle is a data problem here
-        raise DataError(f"{path}: unreadable ({type(e).__name__}); run the fit again") from e
-    if not isinstance(payload, dict) or payload.get("format") != MODELS_FORMAT:
-        raise DataError(f"{path}: not a post-grasp models file of format {MODELS_FORMAT}")
-    return payload
-
-
-# ----------------------------------------------------------------- grids for plots/Rerun
+    return load_versioned_pickle(
+        Path(out) / MODELS_FILE, MODELS_FORMAT, "post-grasp models", RERUN_HINT
+    )
 
 
 def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> dict:
@@ -81,22 +103,19 @@ def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> d
     ``example`` picks the validation grasp whose posterior and Eq. 3 map are shown.
     """
     grid, shape = ev.grid, ev.grid.shape
-    from analytics.postgrasp.evaluation import task_eps
-
     eps = np.max([task_eps(ev.config.eps_half_width, t) for t in ev.tasks], axis=0)
     reach = 1.5 * max(float(np.hypot(eps[0], eps[1])), 1e-3)
     ax = np.linspace(-reach, reach, n_axis)
     tilt_reach = min(1.5 * max(float(eps[2]), 0.05), np.pi / 2)
     tilt = np.linspace(-tilt_reach, tilt_reach, n_axis)
+    axes = {"axial": ax, "lateral": ax, "tilt": tilt}
     out = {
         "grid_lower": np.array(grid.lower),
         "grid_upper": np.array(grid.upper),
         "grid_shape": np.array(shape),
         "prior": ev.sensing.prior.reshape(shape),
         "sensing_states": np.asarray(ev.sensing_states, dtype=float).reshape(-1, 3),
-        "error_axial": ax,
-        "error_lateral": ax,
-        "error_tilt": tilt,
+        **{f"error_{name}": axes[name] for name in ERROR_NAMES},
         "tasks": np.array(list(ev.tasks)),
     }
     i = int(np.clip(example, 0, len(ev.validation) - 1))
@@ -108,10 +127,10 @@ def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> d
         req = te.requirement
         out[f"{task}_trial_errors"] = te.trials.errors
         out[f"{task}_trial_outcomes"] = te.trials.outcomes
-
-        out[f"{task}_phi_lateral_tilt"] = _phi_slice(req, ax, tilt, 1, 2)
-        out[f"{task}_phi_axial_tilt"] = _phi_slice(req, ax, tilt, 0, 2)
-        out[f"{task}_phi_axial_lateral"] = _phi_slice(req, ax, ax, 0, 1)
+        for key, (ea, eb) in PHI_SLICES.items():
+            out[f"{task}_{key}"] = _phi_slice(
+                req, axes[ea], axes[eb], ERROR_INDEX[ea], ERROR_INDEX[eb]
+            )
         d = decide(ev.posteriors[i], req, grid, ev.config.threshold)
         out[f"{task}_example_probabilities"] = d.probabilities.reshape(shape)
         out[f"{task}_example_best"] = d.p_best
@@ -127,26 +146,52 @@ def _phi_slice(req: TaskRequirement, a: np.ndarray, b: np.ndarray, ia: int, ib: 
 
 def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
     """Write :func:`grids_dict` to ``out/postgrasp_grids.npz`` (atomic)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / GRIDS_FILE
-    tmp = path.with_name("tmp_" + path.name)
-    np.savez_compressed(tmp, **grids_dict(ev, example))
-    os.replace(tmp, path)
-    return path
+    arrays = grids_dict(ev, example)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: numpy adds no ".npz" to its name
+            np.savez_compressed(f, **arrays)
+
+    return atomic_write(Path(out) / GRIDS_FILE, write)
 
 
-def _config_dict(cfg: EvalConfig) -> dict:
+def config_dict(cfg: EvalConfig) -> dict:
+    """The ``config`` of postgrasp.json and models.pkl: JSON types, eps per task."""
     d = asdict(cfg)
     d["tasks"] = list(cfg.tasks)
-    from analytics.postgrasp.evaluation import task_eps
-
     d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
     d["grid_shape"] = [int(v) for v in cfg.grid_shape]
     return d
 
 
-# ---------------------------------------------------------------------- report and JSON
+_config_dict = config_dict  # the name tests/cli/test_edges.py imports; it switches to config_dict
+
+
+def saved_config(out: Path) -> dict:
+    """The ``config`` of an earlier run's ``out/postgrasp.json``; ``{}`` if none is readable."""
+    path = Path(out) / RESULT_FILE
+    if not path.is_file():
+        return {}
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return summary.get("config", {}) if isinstance(summary, dict) else {}
+
+
+def read_validation(out: Path, task: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The belief rule's predicted probabilities and outcomes on the validation grasps of
+    ``task`` in ``out/postgrasp.json``, or None when that file is missing."""
+    path = Path(out) / RESULT_FILE
+    if not path.is_file():
+        return None
+    try:
+        belief = json.loads(path.read_text())["tasks"][task][RULE_KEY[BELIEF]]
+        predicted = np.array(belief["predicted"], dtype=float)
+        outcomes = np.array(belief["outcomes"], dtype=bool)
+    except (KeyError, TypeError, ValueError) as e:
+        raise DataError(f"{path}: not a post-grasp result with the task {task}") from e
+    return predicted, outcomes
 
 
 def _num(v):
@@ -195,7 +240,7 @@ def to_dict(ev: PostgraspEvaluation) -> dict:
         "format_version": 1,
         "sessions": ev.sessions,
         "seconds": ev.seconds,
-        "config": _config_dict(cfg),
+        "config": config_dict(cfg),
         "timings_s": ev.timings,
         "n_outside_grid": ev.n_outside_grid,
         "notes": ev.notes,
@@ -208,8 +253,7 @@ def to_dict(ev: PostgraspEvaluation) -> dict:
                 "trial_success_rate": te.trials.success_rate,
                 "n_trials": len(te.trials.outcomes),
                 "phi0": te.phi0,
-                "belief": _rule_dict(te.belief),
-                "most_likely": _rule_dict(te.most_likely),
+                **{RULE_KEY[r.rule]: _rule_dict(r) for r in (te.belief, te.most_likely)},
             }
             for t, te in ev.tasks.items()
         },
@@ -218,50 +262,7 @@ def to_dict(ev: PostgraspEvaluation) -> dict:
 
 def save_evaluation(ev: PostgraspEvaluation, out: Path) -> Path:
     """Write :func:`to_dict` atomically to ``out/postgrasp.json``; returns the path."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / RESULT_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(to_dict(ev), indent=1))
-    os.replace(tmp, path)
-    return path
-
-
-POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
-POSTGRASP_RESULTS = "postgrasp.json"
-POSTGRASP_GRIDS = "postgrasp_grids.npz"
-POSTGRASP_RULES = ("belief", "most_likely")  # keys of the decision rules in postgrasp.json
-RULE_KEYS = ("ece", "calibration", "rejection")
-CALIBRATION_KEYS = ("count", "mean_predicted", "observed", "ci")
-REJECTION_KEYS = ("fraction", "n_accepted", "success_rate", "ci")
-GRID_KEYS = (
-    "grid_lower",
-    "grid_upper",
-    "grid_shape",
-    "prior",
-    "sensing_states",
-    "example_id",
-    "example_truth",
-    "example_posterior",
-    "error_axial",
-    "error_lateral",
-    "error_tilt",
-    "tasks",
-)
-TASK_GRID_KEYS = (  # stored as "<task>_<key>"
-    "trial_errors",
-    "trial_outcomes",
-    "phi_lateral_tilt",
-    "phi_axial_tilt",
-    "phi_axial_lateral",
-    "example_probabilities",
-    "example_best",
-)
-PHI_SLICES = {  # slice key: the two error axes it spans (the third error is 0)
-    "phi_lateral_tilt": ("lateral", "tilt"),
-    "phi_axial_tilt": ("axial", "tilt"),
-    "phi_axial_lateral": ("axial", "lateral"),
-}
+    return atomic_text(Path(out) / RESULT_FILE, json.dumps(to_dict(ev), indent=1))
 
 
 @dataclass
@@ -320,7 +321,7 @@ class PostgraspResults:
         trials' errors: there ``phi`` is set to 0 for want of data, not measured."""
         a, b = PHI_SLICES[key]
         errors = np.asarray(self.task(task, "trial_errors"), dtype=float)
-        k = {"axial": 0, "lateral": 1, "tilt": 2}
+        k = ERROR_INDEX
         lo, hi = errors.min(axis=0), errors.max(axis=0)
         axes = self.error_axes()
 
@@ -334,7 +335,7 @@ class PostgraspResults:
 
     def error_axes(self) -> dict[str, np.ndarray]:
         """The error axes of the phi slices: ``axial``, ``lateral`` (m), ``tilt`` (rad)."""
-        return {k: self.grids[f"error_{k}"] for k in ("axial", "lateral", "tilt")}
+        return {k: self.grids[f"error_{k}"] for k in ERROR_NAMES}
 
 
 def _numbers(rows: list[dict], key: str) -> np.ndarray:
@@ -386,7 +387,7 @@ def rejection_points(rule: dict) -> dict[str, np.ndarray]:
 
 
 def _rerun_hint(path: Path) -> str:
-    return f"run 'grasplog postgrasp run SESSION' first (it writes {path.name} into {path.parent})"
+    return f"{RERUN_HINT} (it writes {path.name} into {path.parent})"
 
 
 def _read_grids(path: Path) -> dict[str, np.ndarray]:
@@ -407,7 +408,7 @@ def _read_grids(path: Path) -> dict[str, np.ndarray]:
         raise DataError(f"{path} lacks key(s) {', '.join(missing)}; {_rerun_hint(path)}")
     grids["tasks"] = np.atleast_1d(grids["tasks"])
     shape = tuple(int(n) for n in np.ravel(grids["grid_shape"]))
-    axes = {k: len(np.ravel(grids[f"error_{k}"])) for k in ("axial", "lateral", "tilt")}
+    axes = {k: len(np.ravel(grids[f"error_{k}"])) for k in ERROR_NAMES}
     expected = {
         "grid_lower": (3,),
         "grid_upper": (3,),
@@ -444,7 +445,7 @@ def _rule_problems(task: str, rule: str, result) -> list[str]:
     where = f"tasks.{task}.{rule}"
     if not isinstance(result, dict):
         return [where]
-    problems = [f"{where}.{k}" for k in RULE_KEYS if k not in result]
+    problems = [f"{where}.{k}" for k in RULE_ENTRY_KEYS if k not in result]
     for list_key, keys in (("calibration", CALIBRATION_KEYS), ("rejection", REJECTION_KEYS)):
         rows = result.get(list_key, [])
         if not isinstance(rows, list):
@@ -499,14 +500,14 @@ def read_postgrasp_results(out_dir: Path) -> PostgraspResults:
         (the message names the file and the key), or the two files list different tasks.
     """
     out_dir = Path(out_dir)
-    summary = _read_summary(out_dir / POSTGRASP_RESULTS)
-    grids = _read_grids(out_dir / POSTGRASP_GRIDS)
+    summary = _read_summary(out_dir / RESULT_FILE)
+    grids = _read_grids(out_dir / GRIDS_FILE)
     results = PostgraspResults(out_dir, summary, grids)
     stray = [t for t in results.tasks if t not in summary["tasks"]]
     if stray:
         raise DataError(
-            f"{out_dir / POSTGRASP_GRIDS} has task(s) {stray} that {POSTGRASP_RESULTS} lacks "
-            f"(files of different runs?); {_rerun_hint(out_dir / POSTGRASP_RESULTS)}"
+            f"{out_dir / GRIDS_FILE} has task(s) {stray} that {RESULT_FILE} lacks "
+            f"(files of different runs?); {_rerun_hint(out_dir / RESULT_FILE)}"
         )
     return results
 
@@ -514,8 +515,8 @@ def read_postgrasp_results(out_dir: Path) -> PostgraspResults:
 def load_postgrasp(session_dir: Path) -> tuple[PostgraspResults | None, str]:
     """The session's post-grasp results (``derived/postgrasp/``), or None with a note."""
     out_dir = Path(session_dir) / POSTGRASP_DIR
-    if not (out_dir / POSTGRASP_GRIDS).exists():
-        return None, f"no post-grasp results ({POSTGRASP_DIR / POSTGRASP_GRIDS} not found)"
+    if not (out_dir / GRIDS_FILE).exists():
+        return None, f"no post-grasp results ({POSTGRASP_DIR / GRIDS_FILE} not found)"
     try:
         return read_postgrasp_results(out_dir), ""
     except DataError as e:

@@ -1,31 +1,17 @@
-"""Figures of the post-grasp evaluation (Figs. 2-4 of the post-grasp paper) as PNG files.
+"""Figures of the post-grasp evaluation (post-grasp paper, Figs. 2-4) as PNG files.
 
-Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
-Post-Grasp Manipulation".  :func:`write_plots` reads what ``grasplog postgrasp run``
-saved (``postgrasp.json`` and ``postgrasp_grids.npz``, checked by
-:func:`analytics.postgrasp.files.read_postgrasp_results`) and draws into ``<out>/plots/``:
-
-``prior.png``               Fig. 2 left and centre: the states the sensing model was
-                            fitted on in the ``(theta, r)`` plane, and the prior ``P(x)``
-                            over ``(x_palm, y_palm)`` (summed over ``theta``) and over
-                            ``theta`` (summed over the palm plane).
-``posterior_example.png``   Fig. 2 right: ``P(x|z)`` of the example grasp, same
-                            marginals, its true state and most likely cell marked.
-``requirement_<task>.png``  Fig. 3: the perturbed trials (successes dark, failures
-                            light) next to slices of ``phi(e)`` through ``e = 0``, and
-                            the example's Eq. 3 ``P(a_p = 1 | z)`` for every action ``p``
-                            with the chosen ``p`` marked.
-``calibration.png``         Fig. 4 centre and right, one row per task: observed vs
-                            predicted success per bin (Wilson 95% intervals) and success
-                            vs fraction rejected, for the belief and most-likely rules.
-
-Pure plotting: nothing is fitted here.  Matplotlib draws on its Agg canvas (no display,
-no pyplot state).  Lengths are shown in mm and angles in degrees.
+:func:`write_plots` reads what ``grasplog postgrasp run`` saved (checked by
+:func:`analytics.postgrasp.files.read_postgrasp_results`) and draws ``prior.png``,
+``posterior_example.png`` (Fig. 2), ``requirement_<task>.png`` (Fig. 3) and
+``calibration.png`` (Fig. 4) into ``<out>/plots/`` (docs/postgrasp.md lists what each
+shows). Pure plotting on Matplotlib's Agg canvas; lengths in mm, angles in degrees;
+``theta`` is the in-hand axis angle of :mod:`schemas.ground.inhand` and ``r`` the paper's
+axis offset (:func:`~schemas.ground.inhand.perpendicular_offset`), not the polar
+coordinates ``HeldMarker.r`` / ``HeldMarker.theta`` of the recording.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -34,21 +20,25 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from analytics.postgrasp.decision import BELIEF, MOST_LIKELY
 from analytics.postgrasp.files import (
+    ERROR_INDEX,
     PHI_SLICES,
     POSTGRASP_RULES,
+    RULE_KEY,
     PostgraspResults,
     calibration_points,
     read_postgrasp_results,
     rejection_points,
 )
+from schemas.ground.files import atomic_write
 from schemas.ground.inhand import perpendicular_offset
 
 PLOTS_DIR = "plots"
 DPI = 100
 MM = 1e3  # metres to millimetres
-RULE_LABELS = {"belief": "belief (Eq. 3)", "most_likely": "most-likely pose"}
-RULE_COLOURS = {"belief": "#1f77b4", "most_likely": "#e6550d"}
+RULE_LABELS = {RULE_KEY[BELIEF]: "belief (Eq. 3)", RULE_KEY[MOST_LIKELY]: "most-likely pose"}
+RULE_COLOURS = {RULE_KEY[BELIEF]: "#1f77b4", RULE_KEY[MOST_LIKELY]: "#e6550d"}
 SUCCESS_COLOUR = "#08306b"  # dark: successes (Fig. 3 left)
 FAILURE_COLOUR = "#9ecae1"  # light: failures
 TRUTH_COLOUR = "#d62728"  # the example's true state
@@ -80,10 +70,7 @@ def _new_figure(width: float, height: float, constrained: bool = True) -> Figure
 
 def _save(fig: Figure, path: Path) -> Path:
     """Write the figure as PNG atomically (a reader never sees half a file)."""
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png", dpi=DPI)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=DPI))
 
 
 def _cell_mass(density: np.ndarray, axis) -> np.ndarray:
@@ -148,7 +135,8 @@ def _mark_state(axes, state, label: str, marker: str, colour: str) -> None:
 
 
 def prior_figure(res: PostgraspResults) -> Figure:
-    """Fig. 2 left and centre: sensing states in the (theta, r) plane and the prior ``P(x)``."""
+    """Fig. 2 left and centre: sensing states in the paper's (theta, r) plane (axis angle,
+    axis offset) and the prior ``P(x)``."""
     fig = _new_figure(16, 4.8)
     axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.1, 1.1, 1.0]})
     states = np.asarray(res.grids["sensing_states"], dtype=float)
@@ -187,7 +175,7 @@ def posterior_figure(res: PostgraspResults) -> Figure:
 
 def _trial_scatter(ax: Axes, errors: np.ndarray, outcomes: np.ndarray, a: str, b: str) -> None:
     """Perturbed trials projected on two error axes: failures light, successes dark on top."""
-    k = {"axial": 0, "lateral": 1, "tilt": 2}
+    k = ERROR_INDEX
     x, y = _display(a, errors[:, k[a]]), _display(b, errors[:, k[b]])
     for keep, colour, word in (
         (~outcomes, FAILURE_COLOUR, "failure"),

@@ -1,33 +1,14 @@
 """The post-grasp stage of a live attempt (``grasplog run --task``) and its expected time.
 
-Paolini, Rodriguez, Srinivasa and Mason, "A Data-Driven Statistical Framework for
-Post-Grasp Manipulation", Sec. II-C: after a grasp that passed every abort point of
-rule (1) and holds one marker, the belief P(x|z) over the marker's in-hand state from the
-end-of-grasp encoders z (Eq. 2) gives every state-parameterised action a_p a success
-probability (Eq. 3). The best action is executed on the marker's true state (a MuJoCo
-task trial, :func:`recorder.tasks.run_trial`, recorded as a trial file), or the task is
-aborted when even its probability is below the threshold, and the robot retries.
-
-Time to a finished task
------------------------
-With independent attempts (fresh bins), every successful grasp starts one task *cycle*:
-the grasps up to it take Proposition 1's expected time ``tau_g`` (first paper, Eq. 2),
-then the task is executed with probability ``a`` (its motion takes ``D``) or aborted
-(the hand puts the marker back: the abort motion, ``R``). An executed task succeeds with
-probability ``s``. Cycles are independent and a cycle finishes the task with probability
-``a s``, so the expected time to a finished task is (renewal argument)::
-
-    tau_task = (tau_g + a D + (1 - a) R) / (a s)        (all in units of T)
-
-The transport between bin and task station is not simulated and charged nothing, in the
-prediction and in the measurement alike. :func:`predicted_task_tau` takes ``a`` and ``s``
-from the post-grasp run's validation grasps (held out from its fits) at the same
-threshold, and ``tau_g`` from the replay's held-out grasps.
+Post-grasp paper, Sec. II-C: after a grasp that passed every abort point and holds one
+marker, Eq. 3 gives every action ``a_p`` a success probability from the belief ``P(x|z)``
+(Eq. 2); the best action is executed on the marker's true state, or the task is aborted.
+The expected time to a finished task, ``tau_task = (tau_g + a D + (1 - a) R) / (a s)``
+with ``tau_g`` from the abort paper (Prop. 1), is derived in docs/postgrasp.md.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,7 +47,7 @@ class TaskStage:
 
     def decide(self, z: np.ndarray):
         """Eq. 3 for the end-of-grasp encoders ``z``: a ``GraspDecision`` of this task."""
-        from analytics.postgrasp.evaluation import decide_grasp
+        from analytics.postgrasp.decision import decide_grasp
 
         return decide_grasp(self.models, z, self.threshold, tasks=(self.task,))[self.task]
 
@@ -77,7 +58,8 @@ class TaskStage:
         Returns ``(LiveTaskDecision, trial)``: ``trial`` is ``(TrialSpec, TrialResult)`` for
         :meth:`write`, or None when the task was aborted.
         """
-        from analytics.postgrasp.evaluation import inhand_state
+        from analytics.postgrasp.decision import BELIEF
+        from analytics.postgrasp.states import inhand_state
         from recorder.grasp import LiveTaskDecision
         from recorder.trials import execute
         from schemas.recording.trials import TrialSpec
@@ -95,7 +77,7 @@ class TaskStage:
         spec = TrialSpec(
             trial_id=attempt,
             task=self.task,
-            kind="belief",
+            kind=BELIEF,
             state=tuple(float(v) for v in inhand_state(trace.held[0])),
             action=action,
             seed=trial_seed,
@@ -157,7 +139,7 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
 
 
 def expected_task_time(tau_g, accept, success, D: float, R: float):
-    """``tau_task = (tau_g + a D + (1 - a) R) / (a s)`` (module notes); units of T.
+    """``tau_task = (tau_g + a D + (1 - a) R) / (a s)`` (docs/postgrasp.md); units of T.
 
     Vectorised; ``inf`` where ``a s = 0``.
     """
@@ -182,18 +164,9 @@ class TaskPrediction:
 def validation_outcomes(stage: TaskStage) -> tuple[np.ndarray, np.ndarray] | None:
     """The belief rule's predicted probabilities and outcomes on the post-grasp run's
     validation grasps (``postgrasp.json``), or None when it is missing."""
-    from analytics.postgrasp.files import RESULT_FILE
+    from analytics.postgrasp.files import read_validation
 
-    path = stage.directory / RESULT_FILE
-    if not path.is_file():
-        return None
-    try:
-        belief = json.loads(path.read_text())["tasks"][stage.task]["belief"]
-        predicted = np.array(belief["predicted"], dtype=float)
-        outcomes = np.array(belief["outcomes"], dtype=bool)
-    except (KeyError, TypeError, ValueError) as e:
-        raise DataError(f"{path}: not a post-grasp result with the task {stage.task}") from e
-    return predicted, outcomes
+    return read_validation(stage.directory, stage.task)
 
 
 def predicted_task_tau(

@@ -2,7 +2,7 @@
 
 ``run`` fits P(x|z) (Eq. 2) and phi (Sec. II-B) from recorded grasps and recorded task
 trials, chooses actions by Eq. 3 and validates them like Fig. 4; ``decide`` applies the
-fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp.evaluation`.
+fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp`.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
     ``0.02,0.02,0.35`` sets every task; ``insert=0.005,0.005,0.07`` one task; tasks not
     named keep their defaults.
     """
-    from analytics.postgrasp.evaluation import DEFAULT_EPS
+    from analytics.postgrasp.config import DEFAULT_EPS
 
     eps = {t: DEFAULT_EPS[t] for t in tasks}
     for text in values:
@@ -129,8 +129,10 @@ def run(
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
-    from analytics.postgrasp.evaluation import EvalConfig, evaluate, render_report
+    from analytics.postgrasp.config import EvalConfig
+    from analytics.postgrasp.evaluation import evaluate
     from analytics.postgrasp.files import save_evaluation, save_grids, save_models
+    from analytics.postgrasp.report import render_report
 
     names = parse_tasks(tasks)
     half = parse_eps(eps, names)
@@ -167,7 +169,7 @@ def run(
     with progress_bar(label_width=24) as bar:
         ids: dict[str, int] = {}
 
-        def progress(stage: str, done: int, total: int) -> None:
+        def progress(done: int, total: int, stage: str = "") -> None:
             if quiet:
                 return
             if stage not in ids:
@@ -203,7 +205,7 @@ def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
     import numpy as np
 
-    from analytics.postgrasp.evaluation import decide_grasp
+    from analytics.postgrasp.decision import decide_grasp
     from analytics.postgrasp.files import load_models
     from schemas.recording.layout import grasp_path
     from schemas.recording.reader import read_usable

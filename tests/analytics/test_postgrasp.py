@@ -4,19 +4,15 @@ import numpy as np
 import pytest
 from scipy.stats import vonmises
 
-from analytics.postgrasp.model import (
-    SensingModel,
-    StateGrid,
+from analytics.postgrasp.calibration import calibration_table, rejection_curve
+from analytics.postgrasp.decision import decide, most_likely_decision, success_probabilities
+from analytics.postgrasp.grid import StateGrid
+from analytics.postgrasp.requirement import (
     TaskRequirement,
-    calibration_table,
-    decide,
-    kde_prior,
-    most_likely_decision,
     planar_requirement_matrix,
-    rejection_curve,
     requirement_matrix,
-    success_probabilities,
 )
+from analytics.postgrasp.sensing import SensingModel, kde_prior
 from analytics.stats import wilson_interval
 from schemas.ground.errors import DataError
 
@@ -327,7 +323,7 @@ def test_posterior_rejects_readings_of_the_wrong_length(ring):
 
 def test_posterior_credible_intervals_cover_held_out_states():
     """Calibrated belief: ~90% intervals of P(x|z) contain the true x of new grasps."""
-    from analytics.postgrasp.model import SensingModel
+    from analytics.postgrasp.sensing import SensingModel
 
     rng = np.random.default_rng(4)
     grid = StateGrid((0.0,), (1.0,), (80,))

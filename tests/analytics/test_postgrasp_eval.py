@@ -9,15 +9,9 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from analytics.postgrasp.evaluation import (
-    EvalConfig,
-    GraspStates,
-    decide_grasp,
-    evaluate_states,
-    grasp_states,
-    render_report,
-    run_task_trials,
-)
+from analytics.postgrasp.config import EvalConfig
+from analytics.postgrasp.decision import decide_grasp
+from analytics.postgrasp.evaluation import evaluate_states
 from analytics.postgrasp.files import (
     grids_dict,
     load_models,
@@ -25,6 +19,9 @@ from analytics.postgrasp.files import (
     save_grids,
     save_models,
 )
+from analytics.postgrasp.report import render_report
+from analytics.postgrasp.states import GraspStates, grasp_states
+from analytics.postgrasp.trials import run_task_trials
 from schemas.ground.errors import DataError
 from schemas.ground.inhand import action_error, wrap_axis
 from schemas.recording.reader import read_session
@@ -217,7 +214,7 @@ def test_cli_decide_prints_best_action_per_task(tiny_session, tmp_path):
 
 
 def test_split_follows_grasp_ids_so_overlapping_runs_validate_on_the_same_grasps():
-    from analytics.postgrasp.evaluation import split_indices
+    from analytics.postgrasp.states import split_indices
 
     ids = [("s", i) for i in range(60)]
     sen, val = split_indices(ids, 30, 10, seed=3)

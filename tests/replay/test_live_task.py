@@ -6,14 +6,11 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, rerun_mcap_check, run_cli
 
-from analytics.postgrasp.evaluation import (
-    EvalConfig,
-    GraspStates,
-    decide_grasp,
-    evaluate_states,
-    inhand_state,
-)
+from analytics.postgrasp.config import EvalConfig
+from analytics.postgrasp.decision import decide_grasp
+from analytics.postgrasp.evaluation import evaluate_states
 from analytics.postgrasp.files import save_evaluation, save_models
+from analytics.postgrasp.states import GraspStates, inhand_state
 from analytics.postgrasp.task_stage import (
     expected_task_time,
     load_task_stage,

@@ -1,0 +1,174 @@
+"""Validation of the decision rules on held-out grasps (post-grasp paper, Sec. III, Fig. 4).
+
+Every validation grasp is decided by both rules of :data:`~analytics.postgrasp.decision.RULES`
+(Eq. 3 of the post-grasp paper, and the most-likely-pose baseline), executed on its true
+state, recorded, and each rule is scored with its own predicted probabilities.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analytics.postgrasp.calibration import (
+    CalibrationTable,
+    RejectionCurve,
+    calibration_table,
+    rejection_curve,
+)
+from analytics.postgrasp.config import EvalConfig
+from analytics.postgrasp.decision import DECIDE, RULES, success_probabilities
+from analytics.postgrasp.grid import StateGrid
+from analytics.postgrasp.requirement import TaskRequirement
+from analytics.postgrasp.states import GraspStates
+from analytics.postgrasp.trials import TaskTrials, record_and_read, trial_directory
+from schemas.ground.progress import Progress
+
+REJECT_FRACTIONS = (0.0, 0.25, 0.5)
+"""Fractions of the lowest-predicted validation grasps rejected (Fig. 4 right)."""
+
+
+@dataclass
+class RuleResult:
+    """Validation of one decision rule on one task (post-grasp paper, Sec. III, Fig. 4).
+
+    Attributes
+    ----------
+    rule : str
+        One of :data:`~analytics.postgrasp.decision.RULES`.
+    predicted : array, shape (n,)
+        The success probability the rule claims for its action (Eq. 3 for ``belief``,
+        ``phi(0)`` for ``most-likely``).
+    belief_probability : array, shape (n,)
+        Eq. 3 probability of the chosen action under the full belief.
+    actions : array, shape (n, 3)
+    outcomes, aborted : array of bool, shape (n,)
+    calibration : CalibrationTable
+    rejection : RejectionCurve
+    """
+
+    rule: str
+    predicted: np.ndarray
+    belief_probability: np.ndarray
+    actions: np.ndarray
+    outcomes: np.ndarray
+    aborted: np.ndarray
+    calibration: CalibrationTable
+    rejection: RejectionCurve
+
+    @property
+    def success_rate(self) -> float:
+        """Success rate executing every validation grasp (no rejection)."""
+        return float(np.mean(self.outcomes))
+
+    @property
+    def accepted_success_rate(self) -> float:
+        """Success rate of the grasps the rule does not abort at the threshold (NaN: none)."""
+        keep = ~self.aborted
+        return float(np.mean(self.outcomes[keep])) if keep.any() else math.nan
+
+
+@dataclass
+class TaskEvaluation:
+    """Trials, requirement and validation of one task."""
+
+    task: str
+    trials: TaskTrials
+    phi0: float
+    belief: RuleResult
+    most_likely: RuleResult
+    requirement: TaskRequirement | None = None
+
+
+def score_rule(rule, predicted, belief_p, actions, outcomes, threshold, bins) -> RuleResult:
+    return RuleResult(
+        rule=rule,
+        predicted=predicted,
+        belief_probability=belief_p,
+        actions=actions,
+        outcomes=outcomes,
+        aborted=predicted < threshold,
+        calibration=calibration_table(predicted, outcomes, bins),
+        rejection=rejection_curve(predicted, outcomes, REJECT_FRACTIONS),
+    )
+
+
+def validate_task(
+    task: str,
+    posteriors: np.ndarray,
+    requirement: TaskRequirement,
+    grid: StateGrid,
+    validation: GraspStates,
+    seed: int,
+    threshold: float = EvalConfig.threshold,
+    bins: int = EvalConfig.bins,
+    params=None,
+    progress: Progress | None = None,
+    directory: Path | None = None,
+    workers: int = 0,
+    backend=None,
+) -> tuple[RuleResult, RuleResult]:
+    """Choose, execute and record actions for validation grasps (Eq. 3; Sec. III, Fig. 4).
+
+    For grasp ``i`` the belief rule executes ``decide(posteriors[i])`` and the baseline
+    ``most_likely_decision(posteriors[i])``, both on the true state and with the same
+    trial seed; trials go to ``directory/<rule>/trial_<i>.mcap``.
+
+    Returns
+    -------
+    belief, most_likely : RuleResult
+    """
+    from recorder.tasks import TASKS, TaskParams
+    from schemas.recording.trials import TrialSpec
+
+    params = TaskParams() if params is None else params
+    n = len(validation)
+    seeds = np.random.default_rng([int(seed), TASKS.index(task), 2]).integers(0, 2**31 - 1, n)
+    # Eq. 3 once per grasp, shared by both rules (the baseline reports its action's value)
+    by_rule: dict[str, list] = {rule: [] for rule in RULES}
+    for i in range(n):
+        probs = success_probabilities(posteriors[i], requirement, grid)
+        for rule in RULES:
+            by_rule[rule].append(DECIDE[rule](posteriors[i], requirement, grid, threshold, probs))
+    out = []
+    with trial_directory(directory, "grasplog-validation-") as where:
+        for rule_name, decisions in by_rule.items():
+            specs = [
+                TrialSpec(
+                    trial_id=i,
+                    task=task,
+                    kind=rule_name,
+                    state=tuple(float(v) for v in validation.x[i]),
+                    action=tuple(float(v) for v in d.p_best),
+                    seed=int(seeds[i]),
+                    source_session=str(validation.ids[i][0]),
+                    source_grasp=int(validation.ids[i][1]),
+                    predicted=float(d.probability),
+                    belief_probability=float(d.belief_probability),
+                )
+                for i, d in enumerate(decisions)
+            ]
+            records = record_and_read(
+                where / rule_name,
+                specs,
+                params,
+                workers,
+                progress,
+                f"{task} val {rule_name}",
+                backend,
+            )
+            out.append(
+                score_rule(
+                    rule_name,
+                    np.array([d.probability for d in decisions]),
+                    np.array([d.belief_probability for d in decisions]),
+                    np.array([d.p_best for d in decisions]).reshape(-1, grid.d),
+                    np.array([r.success for r in records], dtype=bool),
+                    threshold,
+                    bins,
+                )
+            )
+    return out[0], out[1]
