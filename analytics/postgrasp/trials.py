@@ -63,6 +63,25 @@ class TaskTrials:
         return float(np.mean(self.outcomes))
 
 
+def trial_spec(trial_id, task: str, kind: str, state, action, seed, grasp_id, **probabilities):
+    """The :class:`~schemas.recording.trials.TrialSpec` of one trial: ``action`` executed on
+    the true ``state`` of grasp ``grasp_id = (session id, grasp id)``; ``probabilities``:
+    ``predicted`` and ``belief_probability`` of a validation trial."""
+    from schemas.recording.trials import TrialSpec
+
+    return TrialSpec(
+        trial_id=int(trial_id),
+        task=task,
+        kind=kind,
+        state=tuple(float(v) for v in state),
+        action=tuple(float(v) for v in action),
+        seed=int(seed),
+        source_session=str(grasp_id[0]),
+        source_grasp=int(grasp_id[1]),
+        **{k: float(v) for k, v in probabilities.items()},
+    )
+
+
 @contextmanager
 def trial_directory(directory: Path | None, prefix: str):
     """``directory`` itself, or a temporary one removed afterwards when it is None."""
@@ -143,7 +162,6 @@ def run_task_trials(
         Read back from the recorded files.
     """
     from recorder.tasks import TASKS, TaskParams
-    from schemas.recording.trials import TrialSpec
 
     if task not in TASKS:
         raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")
@@ -163,16 +181,7 @@ def run_task_trials(
     seeds = rng.integers(0, 2**31 - 1, n_trials)
     params = TaskParams() if params is None else params
     specs = [
-        TrialSpec(
-            trial_id=i,
-            task=task,
-            kind=PERTURBED,
-            state=tuple(float(v) for v in states.x[k]),
-            action=tuple(float(v) for v in actions[i]),
-            seed=int(seeds[i]),
-            source_session=str(states.ids[k][0]),
-            source_grasp=int(states.ids[k][1]),
-        )
+        trial_spec(i, task, PERTURBED, states.x[k], actions[i], seeds[i], states.ids[k])
         for i, k in enumerate(pick)
     ]
     with trial_directory(directory, "grasplog-trials-") as where:

@@ -24,7 +24,7 @@ from analytics.postgrasp.decision import DECIDE, RULES, success_probabilities
 from analytics.postgrasp.grid import StateGrid
 from analytics.postgrasp.requirement import TaskRequirement
 from analytics.postgrasp.states import GraspStates
-from analytics.postgrasp.trials import TaskTrials, record_and_read, trial_directory
+from analytics.postgrasp.trials import TaskTrials, record_and_read, trial_directory, trial_spec
 from schemas.ground.progress import Progress
 
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
@@ -122,7 +122,6 @@ def validate_task(
     belief, most_likely : RuleResult
     """
     from recorder.tasks import TASKS, TaskParams
-    from schemas.recording.trials import TrialSpec
 
     params = TaskParams() if params is None else params
     n = len(validation)
@@ -137,17 +136,16 @@ def validate_task(
     with trial_directory(directory, "grasplog-validation-") as where:
         for rule_name, decisions in by_rule.items():
             specs = [
-                TrialSpec(
-                    trial_id=i,
-                    task=task,
-                    kind=rule_name,
-                    state=tuple(float(v) for v in validation.x[i]),
-                    action=tuple(float(v) for v in d.p_best),
-                    seed=int(seeds[i]),
-                    source_session=str(validation.ids[i][0]),
-                    source_grasp=int(validation.ids[i][1]),
-                    predicted=float(d.probability),
-                    belief_probability=float(d.belief_probability),
+                trial_spec(
+                    i,
+                    task,
+                    rule_name,
+                    validation.x[i],
+                    d.p_best,
+                    seeds[i],
+                    validation.ids[i],
+                    predicted=d.probability,
+                    belief_probability=d.belief_probability,
                 )
                 for i, d in enumerate(decisions)
             ]
