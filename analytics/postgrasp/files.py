@@ -19,7 +19,7 @@ import numpy as np
 from analytics.postgrasp.config import task_eps
 from analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES, decide
 from analytics.postgrasp.requirement import TaskRequirement
-from schemas.ground.errors import DataError
+from schemas.ground.errors import DataError, GrasplogError
 from schemas.ground.files import (
     atomic_text,
     atomic_write,
@@ -27,7 +27,7 @@ from schemas.ground.files import (
     save_versioned_pickle,
 )
 from schemas.ground.inhand import ERROR_NAMES
-from schemas.recording.layout import DERIVED
+from schemas.recording.layout import DERIVED, load_session
 
 if TYPE_CHECKING:
     from analytics.postgrasp.config import EvalConfig
@@ -42,6 +42,8 @@ MODELS_FORMAT = 2
 RULE_KEY = {BELIEF: "belief", MOST_LIKELY: "most_likely"}
 """The key in postgrasp.json of each rule of :data:`analytics.postgrasp.decision.RULES`."""
 POSTGRASP_RULES = tuple(RULE_KEY[rule] for rule in RULES)  # the rules' keys, in RULES order
+RULE_LABELS = {RULE_KEY[BELIEF]: "belief (Eq. 3)", RULE_KEY[MOST_LIKELY]: "most-likely pose"}
+"""How figures and tables name each rule key of :data:`POSTGRASP_RULES`."""
 RULE_ENTRY_KEYS = ("ece", "calibration", "rejection")
 CALIBRATION_KEYS = ("count", "mean_predicted", "observed", "ci")
 REJECTION_KEYS = ("fraction", "n_accepted", "success_rate", "ci")
@@ -296,9 +298,9 @@ class PostgraspResults:
         sid, _, gid = self.example_id.rpartition(":")
         session_dir = self.out_dir.parent.parent
         try:
-            if json.loads((session_dir / "session.json").read_text())["session_id"] == sid:
+            if load_session(session_dir).get("session_id") == sid:
                 return f"grasp {gid} of {session_dir.name}"
-        except (OSError, ValueError, KeyError, TypeError):
+        except (GrasplogError, OSError):
             pass
         return f"grasp {gid} of session {sid[:8]}" if sid else f"grasp {gid}"
 

@@ -26,6 +26,7 @@ from analytics.postgrasp.files import (
     PHI_SLICES,
     POSTGRASP_RULES,
     RULE_KEY,
+    RULE_LABELS,
     PostgraspResults,
     calibration_points,
     read_postgrasp_results,
@@ -37,7 +38,6 @@ from schemas.ground.inhand import perpendicular_offset
 PLOTS_DIR = "plots"
 DPI = 100
 MM = 1e3  # metres to millimetres
-RULE_LABELS = {RULE_KEY[BELIEF]: "belief (Eq. 3)", RULE_KEY[MOST_LIKELY]: "most-likely pose"}
 RULE_COLOURS = {RULE_KEY[BELIEF]: "#1f77b4", RULE_KEY[MOST_LIKELY]: "#e6550d"}
 SUCCESS_COLOUR = "#08306b"  # dark: successes (Fig. 3 left)
 FAILURE_COLOUR = "#9ecae1"  # light: failures

@@ -1,4 +1,4 @@
-"""The sensing model ``P(x|z)``: prior KDE and GP likelihood (post-grasp paper, Sec. II-A, Eq. 2).
+"""The sensing model ``P(x|z)``: prior KDE and GP likelihood (post-grasp paper, Eq. 2).
 
 The belief over the in-hand state ``x`` given the end-of-grasp encoders ``z``; the
 modelling choices (diagonal likelihood, ``sigma(x)`` from log squared residuals, KDE
