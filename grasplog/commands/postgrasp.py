@@ -2,7 +2,7 @@
 
 ``run`` fits P(x|z) (Eq. 2) and phi (Sec. II-B) from recorded grasps and recorded task
 trials, chooses actions by Eq. 3 and validates them like Fig. 4; ``decide`` applies the
-fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp`.
+fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp.evaluation`.
 """
 
 from __future__ import annotations
