@@ -1,7 +1,7 @@
 """Seconds and megabytes to write the Rerun recording of a session (prints; asserts nothing).
 
 For each grasp count (the first N grasps of the session) the recording is written to a
-temporary .rrd with :func:`analytics.view.log.log_session`, once with the vision steps
+temporary .rrd with :func:`analytics.view.session.log_session`, once with the vision steps
 computed on the fly (when ``analytics.vision.pipeline`` is importable) and once without, and the
 file is read back with ``rerun.chunk.RrdReader`` to say where the bytes go.
 
@@ -19,8 +19,8 @@ from pathlib import Path
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from analytics.view.log import APP_ID, log_session
-from analytics.view.sources import load_vision_pipeline
+from analytics.view.session import APP_ID, log_session
+from analytics.view.vision_steps import load_vision_pipeline
 from schemas.recording.layout import grasp_files
 
 GROUPS = {  # entity path prefix -> what it is, for the size breakdown

@@ -1,16 +1,7 @@
 """What ``grasplog report`` shows: a session's outcomes and every derived result it has.
 
-Gathers, without fitting anything, the numbers the report's sections draw:
-
-* the session (``session.json``) and each grasp's outcome and settled time
-  (:mod:`analytics.report.settled`, one pass over the grasp files);
-* replay (``derived/replay/``): Table I (``table.json``), the information curve
-  (``information.json``) and p_i, pi_i of every grasp (``probabilities.parquet``);
-* vision (``derived/vision/report.json``): the confusion matrices of Sec. VI-B;
-* post-grasp (``derived/postgrasp/``): calibration and rejection per task and rule.
-
-A derived result that is absent or unreadable becomes a :class:`Missing` entry naming
-the command that makes it; the report shows the sections it can.
+Reads, without fitting anything; a derived result that is absent or unreadable becomes a
+:class:`Missing` entry naming the command that makes it.  What is read: docs/report.md.
 """
 
 from __future__ import annotations
@@ -28,6 +19,7 @@ from analytics.report.settled import HeldTrace, read_held_trace
 from analytics.vision.files import REPORT_FILE, vision_dir
 from replay.artifacts import INFORMATION_FILE, PROBABILITIES_FILE, TABLE_FILE, derived_dir
 from schemas.ground.errors import GrasplogError, SessionError
+from schemas.ground.progress import Progress
 from schemas.recording.layout import grasp_files, load_session
 
 
@@ -71,7 +63,7 @@ def _read_json(path: Path) -> dict:
         raise SessionError(f"{path}: unreadable ({type(e).__name__})") from e
 
 
-def _outcomes(session_dir: Path, progress: Callable[[int, int], None] | None):
+def _outcomes(session_dir: Path, progress: Progress | None):
     files = grasp_files(session_dir)
     if not files:
         raise SessionError(
@@ -103,10 +95,10 @@ def _load(data: ReportData, section: str, command: str, read: Callable[[], None]
         data.missing.append(Missing(section, f"unreadable ({e})", command))
 
 
-def read_report_data(
-    session_dir: Path, progress: Callable[[int, int], None] | None = None
-) -> ReportData:
+def read_report_data(session_dir: Path, progress: Progress | None = None) -> ReportData:
     """Read a session and its derived results for the report.
+
+    ``progress(grasps read, grasp files)`` is called after each grasp file.
 
     Raises
     ------

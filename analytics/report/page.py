@@ -1,12 +1,7 @@
 """``grasplog report``: one self-contained HTML page of a session and its derived results.
 
-Read top to bottom: the session summary and outcome histogram, when the outcome is
-settled next to the information curve, p(t) of successes and failures with the cut-offs
-(Fig. 4 of *Abort and Retry in Grasping*), Table I as a plot, the vision confusion
-matrices (Sec. VI-B), and the post-grasp calibration and rejection curves (Fig. 4 of the
-post-grasp paper).  Each figure is an inlined PNG with the table of its numbers beside
-it; the page loads nothing from anywhere (no scripts, no fonts, no network).  A section
-whose derived results do not exist says which command makes them.
+Each figure is an inlined PNG with the table of its numbers beside it; the page loads
+nothing from anywhere.  The sections, in order: docs/report.md.
 """
 
 from __future__ import annotations
@@ -14,13 +9,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
-from collections.abc import Callable
 from pathlib import Path
 
 from analytics.report import figures as rf
 from analytics.report.data import ReportData, read_report_data
 from analytics.stats import wilson_interval
+from schemas.ground.files import atomic_text
+from schemas.ground.progress import Progress
 
 REPORT_FILE = Path("derived") / "report.html"
 
@@ -148,22 +143,15 @@ def render_html(data: ReportData) -> str:
 def write_report(
     session_dir: Path,
     out: Path | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
 ) -> tuple[Path, ReportData]:
     """Read ``session_dir``, write its report to ``out`` atomically; returns (path, data).
 
-    ``out`` defaults to ``SESSION/derived/report.html``.
+    ``out`` defaults to ``SESSION/derived/report.html``; ``progress(grasps read, grasp
+    files)`` is called while the grasps are read.
     """
     session_dir = Path(session_dir)
     data = read_report_data(session_dir, progress)
     page = render_html(data)
     out = Path(out) if out is not None else session_dir / REPORT_FILE
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(page, encoding="utf-8")
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return out, data
+    return atomic_text(out, page), data

@@ -1,15 +1,8 @@
 """When is a grasp's outcome settled?  Markers held over time, from the recorded poses.
 
-The signature of *Abort and Retry in Grasping* is "the entire grasp motion"; a model at
-abort point t_i can only know an outcome that is already settled at t_i.  This module
-replays the simulator's own held-marker test (:meth:`recorder.grasp.GraspSimulator.held_markers`:
-lifted above the bin wall, within ``HOLD_RADIUS`` of the palm axis, between ``HOLD_BACK``
-and ``HOLD_DEPTH`` along it) on every recorded ``/bin/markers`` sample (10 Hz), with the
-palm pose from ``/tf/wrist`` and the static wrist -> palm transform.
-
-The *settled time* of a grasp is the first marker sample from which the count of held
-markers equals the recorded outcome ever after (0 when it never differs).  Pure reading:
-nothing is simulated.
+The simulator's held-marker test replayed on every recorded ``/bin/markers`` sample; a
+grasp's *settled time* is the first sample from which the count equals the recorded
+outcome ever after.  Pure reading; the reasoning is in docs/report.md.
 """
 
 from __future__ import annotations
@@ -21,9 +14,8 @@ import numpy as np
 from mcap.reader import make_reader
 
 from recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
-from recorder.scene import BIN_WALL_TOP
 from schemas import topics
-from schemas.ground.geometry import compose, quat_to_matrix
+from schemas.ground.geometry import bin_geometry, compose, quat_to_matrix
 from schemas.timebase import reader_origin_ns
 
 
@@ -58,12 +50,13 @@ def held_count(marker_xyz: np.ndarray, palm_pose: np.ndarray) -> int:
     """Markers (M, 3 world positions) the simulator's test counts as held by the palm."""
     rot = quat_to_matrix(palm_pose[3:])
     p = (np.asarray(marker_xyz) - palm_pose[:3]) @ rot  # palm frame
-    lifted = np.asarray(marker_xyz)[:, 2] >= BIN_WALL_TOP
+    lifted = np.asarray(marker_xyz)[:, 2] >= bin_geometry().wall_top
     near = np.hypot(p[:, 0], p[:, 1]) <= HOLD_RADIUS
     along = (p[:, 2] > HOLD_BACK) & (p[:, 2] < HOLD_DEPTH)
     return int(np.count_nonzero(lifted & near & along))
 
 
+# reader decoders: wired at merge
 def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
     """The held-marker count at every marker sample of one grasp file; None if unusable."""
     wanted = [

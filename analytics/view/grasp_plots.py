@@ -5,8 +5,8 @@ end it shows whatever falls in its window, often the end of one grasp and the st
 the next, while images show the latest frame.  These plots are instead one row per grasp,
 logged at the same index as the grasp's frame and annotations: every panel is a
 latest-at query, so at any time on any timeline they all show the same grasp.  The x axis
-is time within the grasp, 0..T, with the abort points t_i = i T / n marked (Fig. 4 of
-*Abort and Retry in Grasping*); axes, ticks and titles are drawn once (static).
+is time within the grasp, 0..T, with the abort points t_i = i T / n marked (abort paper,
+Fig. 4); axes, ticks and titles are drawn once (static).
 
 Coordinates: ``PX_PER_S`` pixels per second to the right, ``HEIGHT`` pixels up for the
 value range (image y points down, so values are flipped).
@@ -20,13 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
+from analytics.view.paths import PROBABILITY_PLOT, SIGNATURE_PLOT
+
 PX_PER_S = 100.0  # pixels per second of grasp time
 HEIGHT = 200.0  # pixels of the value range
 STRIP_RATE = 50.0  # Hz: the signature drawn at 50 of its 100 samples per second
 AXIS_COLOUR = (140, 140, 140)
 GRID_COLOUR = (90, 90, 90)
-SIGNATURE = "grasps/plot/signature"
-PROBABILITY = "grasps/plot/probability"
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,7 @@ def signature_strips(frame: PlotFrame, t: np.ndarray, positions: np.ndarray) -> 
 def log_signature(frame: PlotFrame, t, positions, colours, rec) -> None:
     """The grasp's signature as coloured strips (at the current time of ``rec``)."""
     rr.log(
-        SIGNATURE,
+        SIGNATURE_PLOT,
         rr.LineStrips2D(
             signature_strips(frame, t, positions), colors=colours, radii=1.0, draw_order=10.0
         ),
@@ -174,23 +174,23 @@ def log_probability(
     else:
         p_strip, cut_strip, points = [], [], np.zeros((0, 2), np.float32)
     rr.log(
-        f"{PROBABILITY}/p",
+        f"{PROBABILITY_PLOT}/p",
         rr.LineStrips2D(p_strip, colors=colours["p"], radii=1.2, draw_order=10.0),
         recording=rec,
     )
     rr.log(
-        f"{PROBABILITY}/p_points",
+        f"{PROBABILITY_PLOT}/p_points",
         rr.Points2D(points, colors=colours["p"], radii=2.5, draw_order=11.0),
         recording=rec,
     )
     rr.log(
-        f"{PROBABILITY}/cutoff",
+        f"{PROBABILITY_PLOT}/cutoff",
         rr.LineStrips2D(cut_strip, colors=colours["cutoff"], radii=1.2, draw_order=9.0),
         recording=rec,
     )
     abort = [] if abort_at is None else [frame.xy([abort_at[0]], [abort_at[1]])[0]]
     rr.log(
-        f"{PROBABILITY}/abort",
+        f"{PROBABILITY_PLOT}/abort",
         rr.Points2D(
             abort,
             colors=colours["abort"],

@@ -1,7 +1,7 @@
 """``grasplog view``: open a session in the Rerun viewer, save it as .rrd, or serve it on the web.
 
 A thin entry point: it parses the options, opens a Rerun sink and calls
-:func:`analytics.view.log.log_session`, which does the logging.
+:func:`analytics.view.session.log_session`, which does the logging.
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ def run_view(cfg: ViewConfig) -> None:
     """Log the session to the sinks ``cfg`` asks for, and report what was shown."""
     import rerun as rr
 
-    from analytics.view.log import APP_ID, log_session
+    from analytics.view.session import APP_ID, log_session
     from analytics.view.sources import plan_view
 
     started = time.perf_counter()
@@ -209,7 +209,7 @@ def run_view(cfg: ViewConfig) -> None:
 
 def _write_parts(cfg: ViewConfig, plan, started: float) -> None:
     """``--parts DIR``: the session as recordings of ``--part-size`` grasps, progress shown."""
-    from analytics.view.log import log_parts
+    from analytics.view.session import log_parts
 
     with _progress_bar(len(plan.files)) as progress:
         summary, files = log_parts(

@@ -27,16 +27,12 @@ from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
 from analytics.postgrasp.files import load_postgrasp
-from analytics.view.log import APP_ID, log_session
-from analytics.view.sources import (
-    marker_segments_palm,
-    marker_shape,
-    palm_to_world,
-    project,
-    select_grasp_files,
-)
+from analytics.view.session import APP_ID, log_session
+from analytics.view.shapes import marker_segments_palm, palm_to_world, project
+from analytics.view.sources import select_grasp_files
 from grasplog.options import parse_grasp_ids
 from schemas.ground.errors import DataError, GrasplogError, SessionError
+from schemas.ground.geometry import marker_geometry as marker_shape
 from schemas.ground.geometry import quat_to_matrix
 from schemas.recording.layout import grasp_files, load_session
 from schemas.recording.reader import read_grasp

@@ -10,7 +10,7 @@ from derived_results import write_postgrasp_results
 
 from analytics.postgrasp.files import PHI_SLICES, read_postgrasp_results
 from analytics.postgrasp.plots import prior_figure
-from analytics.view.sources import NO_DATA_RGB, colormap
+from analytics.view.images import NO_DATA_RGB, colormap
 from analytics.vision.evaluation import LABEL_HEIGHT, MARKER_LEGEND, step_montage
 from schemas.recording.layout import load_session
 
