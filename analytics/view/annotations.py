@@ -36,7 +36,7 @@ def _vision_source(vision_row: dict | None, run: VisionRun | None):
 
 
 def _abort_line(prob: pl.DataFrame | None, n: int | None) -> str:
-    """The rule (1) decision of one grasp at the shown n (Fig. 4)."""
+    """The rule (1) decision of one grasp at the shown n (abort paper, Fig. 4)."""
     if prob is None or not prob.height:
         return ""
     split = prob["split"][0] if "split" in prob.columns else "?"

@@ -100,7 +100,7 @@ def log_series_styles(plan: ViewPlan, channels: list[str], rec) -> None:
 
 
 def log_signature(views: list[GraspView], rec) -> None:
-    """Motor and finger encoders over the whole grasp, one series per channel (Fig. 3)."""
+    """Motor and finger encoders over the whole grasp, one series per channel (abort paper, Fig. 3)."""
     _series(
         paths.SIGNATURE_SERIES,
         [(v, v.record.encoder_t, v.record.encoder_position) for v in views],
@@ -128,7 +128,7 @@ def _live_rows(view: GraspView) -> pl.DataFrame:
 
 
 def log_probability(views: list[GraspView], plan: ViewPlan, rec) -> dict[int, pl.DataFrame]:
-    """p(t) at the abort points, the cut-off pi(t), and the abort decision (Fig. 4).
+    """p(t) at the abort points, the cut-off pi(t), and the abort decision (abort paper, Fig. 4).
 
     A live attempt shows the p_i it saw and where it was aborted (its own decisions);
     a recorded grasp shows replay's offline p_i.  Returns the rows per grasp id."""

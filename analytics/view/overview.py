@@ -19,13 +19,15 @@ from schemas.recording.layout import grasp_files
 def log_outcome_styles(rec) -> None:
     """Names and markers of the per-grasp outcome series (static, once)."""
     outcome_styles = {
-        "held": rr.SeriesPoints(colors=TRUTH_COLOUR, names="markers held (truth)", marker_sizes=3),
-        "vision_count": rr.SeriesPoints(
+        paths.HELD: rr.SeriesPoints(
+            colors=TRUTH_COLOUR, names="markers held (truth)", marker_sizes=3
+        ),
+        paths.VISION_COUNT: rr.SeriesPoints(
             colors=VISION_COLOUR, names="vision count", markers="Cross", marker_sizes=3
         ),
     }
-    for name, style in outcome_styles.items():
-        rr.log(paths.outcome(name), style, static=True, recording=rec)
+    for entity, style in outcome_styles.items():
+        rr.log(entity, style, static=True, recording=rec)
 
 
 def log_outcomes(views: list[GraspView], vision: dict[int, int], counts: list[int], rec) -> None:
@@ -35,7 +37,7 @@ def log_outcomes(views: list[GraspView], vision: dict[int, int], counts: list[in
     held = np.array([v.record.n_markers for v in views], dtype=float)
     counts.extend(int(h) for h in held)
     rr.send_columns(
-        paths.outcome("held"),
+        paths.HELD,
         indexes=indexes(ids, None, st),
         columns=rr.Scalars.columns(scalars=held),
         recording=rec,
@@ -43,7 +45,7 @@ def log_outcomes(views: list[GraspView], vision: dict[int, int], counts: list[in
     seen = [i for i, v in enumerate(views) if v.grasp_id in vision]
     if seen:
         rr.send_columns(
-            paths.outcome("vision_count"),
+            paths.VISION_COUNT,
             indexes=indexes(ids[seen], None, st[seen]),
             columns=rr.Scalars.columns(scalars=[float(vision[views[i].grasp_id]) for i in seen]),
             recording=rec,

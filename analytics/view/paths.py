@@ -24,7 +24,7 @@ ANNOTATIONS = "grasps/annotations"  # markdown: outcome, counts, poses, abort de
 
 
 def vision_step(key: str) -> str:
-    """A vision step image (Fig. 8 (b)-(e)): ``background``, ``colour``, ``edges``, ``markers``."""
+    """A vision step image (abort paper, Fig. 8 (b)-(e)): ``background``, ... ``markers``."""
     return f"{CAMERA}/vision/{key}"
 
 
@@ -36,15 +36,13 @@ FINGERS = f"{HAND}/fingers"
 MARKERS = f"{WORLD}/markers"
 
 # -- the session overview
-OUTCOMES = "session/outcomes"  # per grasp: ``held`` (truth), ``vision_count``
+OUTCOMES = "session/outcomes"  # one point per grasp in each series
+HELD = f"{OUTCOMES}/held"  # markers held (ground truth)
+VISION_COUNT = f"{OUTCOMES}/vision_count"  # markers counted by vision
 OUTCOME_HISTOGRAM = "session/outcome_histogram"
 TAU = "session/tau"  # tau vs n bars: ``tuned``, ``holdout``, ``<set>_infinite``
 TAU_TABLE = f"{TAU}/table"
 SUMMARY = "session/summary"
-
-
-def outcome(series: str) -> str:
-    return f"{OUTCOMES}/{series}"
 
 
 def tau_bars(name: str) -> str:

@@ -57,7 +57,7 @@ def _calibration_xy(predicted: np.ndarray, observed: np.ndarray) -> np.ndarray:
 
 
 def _log_calibration(task: str, info: dict, rec) -> None:
-    """Observed vs predicted success per bin, both rules, with Wilson intervals (Fig. 4)."""
+    """Observed vs predicted success per bin, both rules, with Wilson intervals (post-grasp paper, Fig. 4)."""
     base = paths.calibration_plot(task)
     s = CALIBRATION_SCALE
     rr.log(

@@ -17,7 +17,7 @@ import numpy as np
 from analytics.view.images import decode_rgb
 from schemas.recording.reader import GraspRecord
 
-STEP_KEYS = ("background", "colour", "edges", "markers")  # vision steps, Fig. 8 (b)-(e)
+STEP_KEYS = ("background", "colour", "edges", "markers")  # abort paper, Fig. 8 (b)-(e)
 STEP_JPEG_QUALITY = 70  # JPEG quality of the vision step images
 STEP_MAX_WIDTH = 640  # pixels; wider step images are downscaled
 
