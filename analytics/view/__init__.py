@@ -1,1 +1,1 @@
-"""The Rerun view of sessions: signatures, vision steps, probability traces, 3D world."""
+"""The Rerun view of sessions (``grasplog view``); its modules and entity paths: docs/view.md."""
