@@ -19,7 +19,6 @@ exported.  Each output is written under a temporary name and moved into place.
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from collections.abc import Callable, Sequence
@@ -31,6 +30,7 @@ import polars as pl
 
 from replay.artifacts import PROBABILITIES_FILE, derived_dir
 from schemas.ground.errors import DataError, SessionError
+from schemas.ground.files import atomic_write
 from schemas.recording.layout import grasp_files, load_session
 from schemas.recording.reader import read_usable
 
@@ -152,15 +152,7 @@ def _write_parts(sessions, parts: Path, progress) -> tuple[int, list[tuple[str, 
 
 
 def _sink(frame: pl.LazyFrame, path: Path, fmt: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        if fmt == "parquet":
-            frame.sink_parquet(tmp)
-        else:
-            frame.sink_csv(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write(path, frame.sink_parquet if fmt == "parquet" else frame.sink_csv)
 
 
 def export_sessions(

@@ -15,26 +15,27 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 import numpy as np
 
 from schemas.ground.errors import SessionError
+from schemas.ground.geometry import (  # HAND_XML: the view still imports it from here
+    HAND_XML,  # noqa: F401
+    SCENE_XML,
+    bin_geometry,
+)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-
-ASSETS = Path(__file__).resolve().parent / "assets"
-SCENE_XML = ASSETS / "scene.xml"
-HAND_XML = ASSETS / "p2_hand.xml"
 
 #: Encoder channels of the grasp signature, in order (motor first, as in Sec. III-A).
 SIGNATURE_JOINTS = ("motor", "finger_0", "finger_1", "finger_2", "finger_3")
 ARM_ACTUATORS = ("arm_x", "arm_y", "arm_z", "arm_yaw")
 
-BIN_HALF_INNER = 0.10  # metres, half the inner side of the square bin
-BIN_FLOOR_TOP = 0.01  # metres
-BIN_WALL_TOP = 0.13  # metres
+#: the bin of scene.xml (metres): half the inner side, floor top and wall top
+BIN_HALF_INNER = bin_geometry().half_inner
+BIN_FLOOR_TOP = bin_geometry().floor_top
+BIN_WALL_TOP = bin_geometry().wall_top
 _MAX_DROPS = 20  # re-drops allowed when a marker spills out of the bin
 HAND_HOME = np.array([0.0, 0.0, 0.30])  # metres, wrist position at zero arm joints
 

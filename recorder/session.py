@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from recorder.pool import Backend, LocalBackend, WorkerJob
-from recorder.scene import HAND_XML, SCENE_VERSION, SCENE_XML, SceneParams, settle_bin_pool
+from recorder.scene import SCENE_VERSION, SceneParams, settle_bin_pool
 from schemas import SCHEMA_VERSION
 from schemas.ground.errors import SessionError
-from schemas.ground.files import write_json_atomic
+from schemas.ground.files import atomic_json, atomic_write
+from schemas.ground.geometry import HAND_XML, SCENE_XML
 from schemas.recording.layout import (
     BIN_POOL_FILE,
     SESSION_FILE,
@@ -105,11 +106,11 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
             )
         if cfg.grasps > session["grasps"]:
             session["grasps"] = cfg.grasps  # resuming may extend a session
-            write_json_atomic(existing, session)
+            atomic_json(existing, session)
         return session
     create_session_dir(out)
     session = _new_session(cfg)
-    write_json_atomic(existing, session)
+    atomic_json(existing, session)
     return session
 
 
@@ -125,10 +126,14 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
         except (OSError, ValueError, KeyError):
             pass  # damaged cache: settle again
     pool = settle_bin_pool(params, session["seed"])
-    tmp = path.with_name("bin_pool.tmp.npz")
-    np.savez(tmp, pool=pool, seed=session["seed"])
-    os.replace(tmp, path)
+    # np.savez adds ".npz" to a name without it: write through an open file
+    atomic_write(path, lambda tmp: _save_npz(tmp, pool=pool, seed=session["seed"]))
     return pool
+
+
+def _save_npz(tmp: Path, **arrays) -> None:
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
 
 
 # -- worker side ------------------------------------------------------------------------

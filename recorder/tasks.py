@@ -51,19 +51,19 @@ Success
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from schemas.ground.errors import DataError
+from schemas.ground.geometry import TASKS_XML, task_marker_geometry
 from schemas.ground.inhand import action_error, wrap_axis
 
-TASKS_XML = Path(__file__).resolve().parent / "assets" / "tasks.xml"
 TASKS = ("place", "drop", "insert")
 
-MARKER_RADIUS = 0.009  # metres, task marker (cylinder) radius
-MARKER_HALF_LENGTH = 0.060  # metres, half of the 120 mm marker length
+#: the task marker of tasks.xml (metres): cylinder radius and half its length
+MARKER_RADIUS = task_marker_geometry().radius
+MARKER_HALF_LENGTH = task_marker_geometry().half_length
 PLATE_THICKNESS = 0.006  # metres, dropping plate
 PLATE_HALF_EXTENT = 0.15  # metres, half-side of the dropping plate
 BORE_WALL_THICKNESS = 0.010  # metres, walls of the insertion bore

@@ -16,7 +16,7 @@
 ``cutoffs.json`` names the ``models.pkl`` it was tuned with (by checksum) and the
 signature layout, so ``--thresholds`` never applies cut-offs to other models.
 
-Every file is written to a temporary name and moved into place.
+Every file is written with :func:`schemas.ground.files.atomic_write`.
 """
 
 from __future__ import annotations
@@ -24,8 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import pickle
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -34,8 +32,16 @@ import polars as pl
 
 from replay.chain import abort_indices
 from replay.protocol import ReplayResult, TableRow
-from schemas.ground.errors import DataError, SessionError
-from schemas.ground.files import _missing_columns, _of_session, _read_parquet
+from schemas.ground.errors import DataError
+from schemas.ground.files import (
+    atomic_bytes,
+    atomic_write,
+    load_versioned_pickle,
+    missing_columns,
+    of_session,
+    read_parquet,
+    save_versioned_pickle,
+)
 
 DERIVED = Path("derived") / "replay"
 MODELS_FILE = "models.pkl"
@@ -48,13 +54,6 @@ FORMAT_VERSION = 2
 
 def derived_dir(session_dir: Path) -> Path:
     return Path(session_dir) / DERIVED
-
-
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def json_safe(value, reasons: dict | None = None, key: str = ""):
@@ -170,7 +169,6 @@ def save_replay(
     keys = [(str(s), int(g)) for s, g in zip(session_ids, grasp_ids, strict=True)]
     split = result.split
     models = {
-        "format": FORMAT_VERSION,
         "config": asdict(result.config),
         "models": result.models,
         "split": {
@@ -180,8 +178,9 @@ def save_replay(
         "layout": asdict(layout),
         "scene": scene,  # the scene parameters of the grasps (a live run simulates them)
     }
-    model_bytes = pickle.dumps(models)
-    _atomic_bytes(out / MODELS_FILE, model_bytes)
+    model_sha256 = hashlib.sha256(
+        save_versioned_pickle(out / MODELS_FILE, models, FORMAT_VERSION).read_bytes()
+    ).hexdigest()
     table = {
         "format": FORMAT_VERSION,
         "protocol": result.config.protocol,
@@ -193,7 +192,7 @@ def save_replay(
         "seconds": result.seconds,
         "rows": [_row_dict(r) for r in result.rows],
     }
-    _atomic_bytes(out / TABLE_FILE, _json_bytes(table))
+    atomic_bytes(out / TABLE_FILE, _json_bytes(table))
     if result.information:
         info = {
             "format": FORMAT_VERSION,
@@ -202,7 +201,7 @@ def save_replay(
             "curves": _curves({n: v for n, v in result.information.items() if n != "compare"}),
             "compare_curves": _curves(result.information.get("compare", {})),
         }
-        _atomic_bytes(out / INFORMATION_FILE, _json_bytes(info))
+        atomic_bytes(out / INFORMATION_FILE, _json_bytes(info))
     rec = result.recommended_row
     policy = {
         "format": FORMAT_VERSION,
@@ -212,10 +211,10 @@ def save_replay(
         else {"n": rec.n, "policy": rec.policy, "never_abort": rec.policy == "never"},
         "policies": {str(r.n): r.policy or result.config.search for r in result.rows},
         "cutoffs": {str(r.n): r.cutoffs for r in result.rows},
-        "models": {"file": MODELS_FILE, "sha256": hashlib.sha256(model_bytes).hexdigest()},
+        "models": {"file": MODELS_FILE, "sha256": model_sha256},
         "layout": asdict(layout),
     }
-    _atomic_bytes(out / CUTOFFS_FILE, _json_bytes(policy))
+    atomic_bytes(out / CUTOFFS_FILE, _json_bytes(policy))
     labels = split.labels(len(keys))
     frames = []
     for row in result.rows:
@@ -242,33 +241,27 @@ def save_replay(
                 }
             )
         )
-    tmp = out / (PROBABILITIES_FILE + ".tmp")
-    pl.concat(frames).write_parquet(tmp)
-    os.replace(tmp, out / PROBABILITIES_FILE)
+    table = pl.concat(frames)
+    atomic_write(out / PROBABILITIES_FILE, table.write_parquet)
     return out
 
 
+#: what :func:`load_models` says when the models are missing or unusable
+MODELS_WHAT = "fitted replay models"
+MODELS_REMEDY = "run 'grasplog replay SESSION' (it fits the models that cut-offs re-apply)"
+
+
 def load_models(out: Path) -> dict:
-    """The fitted models and split of an earlier replay, with a clear error if absent."""
-    path = Path(out) / MODELS_FILE
-    if not path.exists():
-        raise SessionError(
-            f"no fitted models in {out}: run 'grasplog replay SESSION' first "
-            "(it fits the models that --thresholds re-applies)"
-        )
-    return _unpickle_models(path, path.read_bytes())
+    """The fitted models and split of an earlier replay, with a clear error if absent.
 
-
-def _unpickle_models(path: Path, raw: bytes) -> dict:
-    try:
-        models = pickle.loads(raw)
-    except Exception as e:  # a damaged or foreign pickle
-        raise SessionError(
-            f"{path}: unreadable ({type(e).__name__}); re-run 'grasplog replay'"
-        ) from e
-    if not isinstance(models, dict) or models.get("format") != FORMAT_VERSION:
-        raise SessionError(f"{path}: written by another grasplog version; re-run 'grasplog replay'")
-    return models
+    Raises
+    ------
+    DataError
+        ``models.pkl`` is missing, unreadable or of another format version.
+    """
+    return load_versioned_pickle(
+        Path(out) / MODELS_FILE, FORMAT_VERSION, MODELS_WHAT, MODELS_REMEDY
+    )
 
 
 @dataclass
@@ -309,13 +302,12 @@ def load_policy(path: Path) -> Policy:
     model_path = path.parent / str(ref.get("file", MODELS_FILE))
     if not model_path.is_file():
         raise DataError(f"{path}: its models {model_path} are missing; re-run 'grasplog replay'")
-    raw = model_path.read_bytes()
-    if hashlib.sha256(raw).hexdigest() != ref["sha256"]:
+    if hashlib.sha256(model_path.read_bytes()).hexdigest() != ref["sha256"]:
         raise DataError(
             f"{path} was tuned with other models than {model_path} (checksum differs): "
             "a replay run was overwritten or files were mixed; re-run 'grasplog replay'"
         )
-    saved = _unpickle_models(model_path, raw)
+    saved = load_versioned_pickle(model_path, FORMAT_VERSION, MODELS_WHAT, MODELS_REMEDY)
     layout = Layout(**{**saved["layout"], "channels": tuple(saved["layout"]["channels"])})
     policies = {int(k): str(v) for k, v in (doc.get("policies") or {}).items()}
     return Policy(
@@ -387,10 +379,10 @@ def load_probabilities(
     path = Path(session_dir) / REPLAY_PROBABILITIES
     if not path.exists():
         return None, None, f"no replay results ({REPLAY_PROBABILITIES} not found): no p(t) panel"
-    frame, why = _read_parquet(path)
+    frame, why = read_parquet(path)
     if frame is None:
         return None, None, f"{why}: no p(t) panel"
-    missing = _missing_columns(frame, PROBABILITY_COLUMNS)
+    missing = missing_columns(frame, PROBABILITY_COLUMNS)
     if missing:
         return None, None, f"{REPLAY_PROBABILITIES} lacks columns {missing}: no p(t) panel"
     available = sorted(int(n) for n in frame["n"].unique())
@@ -400,7 +392,7 @@ def load_probabilities(
             f"{path}: no results for --abort-points {n}; it has n = "
             + ", ".join(map(str, available))
         )
-    rows = _of_session(frame.filter(pl.col("n") == n), session_id, grasp_ids)
+    rows = of_session(frame.filter(pl.col("n") == n), session_id, grasp_ids)
     if rows.is_empty():
         return None, n, f"{REPLAY_PROBABILITIES} has no rows for the viewed grasps"
     return rows.sort("grasp_id", "abort_point"), n, ""

@@ -49,7 +49,7 @@ from recorder.scene import SCENE_VERSION, SceneParams
 from recorder.session import bin_pool_for, package_versions
 from schemas import SCHEMA_VERSION
 from schemas.ground.errors import DataError, SessionError
-from schemas.ground.files import write_json_atomic
+from schemas.ground.files import atomic_json
 from schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
@@ -263,11 +263,11 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
             )
         if cfg.successes != live["successes"]:
             live["successes"] = cfg.successes
-            write_json_atomic(path, run)
+            atomic_json(path, run)
         return run
     create_session_dir(out)
     run = _new_run(cfg)
-    write_json_atomic(path, run)
+    atomic_json(path, run)
     return run
 
 
@@ -431,7 +431,7 @@ def run_live(
         """Count an attempt whose file is in place."""
         summary.attempts.append(attempt)
         run["grasps"] = attempt.attempt + 1
-        write_json_atomic(out / SESSION_FILE, run)
+        atomic_json(out / SESSION_FILE, run)
         if progress:
             progress(summary)
 

@@ -27,9 +27,10 @@ import polars as pl
 
 from analytics.stats import wilson_interval
 from analytics.vision import pipeline as vision
-from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, _atomic_write, vision_dir
+from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
 from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
-from schemas.ground.geometry import quat_to_matrix
+from schemas.ground.files import atomic_bytes
+from schemas.ground.geometry import bin_geometry, quat_to_matrix
 from schemas.recording.layout import grasp_files, grasp_path, load_session
 from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
@@ -267,7 +268,7 @@ def unheld_in_view(record: GraspRecord, yellow: np.ndarray, held_sil: list[np.nd
     seen: set[int] = set()
     for poses in snapshots:
         in_palm = (poses[:, :3] - record.palm_pose[:3]) @ r_p
-        lifted = poses[:, 2] > 0.13
+        lifted = poses[:, 2] > bin_geometry().wall_top  # above the bin's walls
         if len(held):
             dist = np.linalg.norm(held[None] - in_palm[:, None], axis=2)
             lifted &= np.min(dist, axis=1) > 0.03
@@ -701,6 +702,6 @@ def save_step_images(
         ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
         if not ok:
             raise DataError(f"could not encode {png.name}")
-        _atomic_write(png, lambda p, b=buf: p.write_bytes(b.tobytes()))
+        atomic_bytes(png, buf.tobytes())
         saved.append((png, row))
     return saved

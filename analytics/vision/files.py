@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from schemas.recording.layout import DERIVED
-
-if TYPE_CHECKING:
-    from analytics.vision.evaluation import SessionVision, VisionReport
-import json
-import os
-from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import polars as pl
 
 from schemas.ground.errors import DataError
-from schemas.ground.files import _missing_columns, _of_session, _read_parquet
-from schemas.recording.layout import load_session
+from schemas.ground.files import (
+    atomic_json,
+    atomic_write,
+    missing_columns,
+    of_session,
+    read_parquet,
+)
+from schemas.recording.layout import DERIVED, load_session
+
+if TYPE_CHECKING:
+    from analytics.vision.evaluation import SessionVision, VisionReport
 
 VISION_GRASPS = Path(DERIVED, "vision", "grasps.parquet")
 VISION_COLUMNS = ("grasp_id", "count", "confidence", "marker_x", "marker_y", "marker_axis_angle")
@@ -30,13 +31,13 @@ def load_vision_table(
     path = Path(session_dir) / VISION_GRASPS
     if not path.exists():
         return None, f"no vision results ({VISION_GRASPS} not found)"
-    frame, why = _read_parquet(path)
+    frame, why = read_parquet(path)
     if frame is None:
         return None, f"{why}: vision counts not shown"
-    missing = _missing_columns(frame, VISION_COLUMNS)
+    missing = missing_columns(frame, VISION_COLUMNS)
     if missing:
         return None, f"{VISION_GRASPS} lacks columns {missing}: vision counts not shown"
-    return _of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
+    return of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
 
 
 VISION_DIR = Path("derived") / "vision"
@@ -60,25 +61,12 @@ def vision_dir(session_dir: Path) -> Path:
     return Path(session_dir) / VISION_DIR
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def save_results(result: SessionVision, report: VisionReport, out_dir: Path | None = None) -> Path:
     """Write ``grasps.parquet`` and ``report.json`` atomically; returns the table path."""
     out = Path(out_dir) if out_dir is not None else vision_dir(result.session_dir)
     table = out / TABLE_FILE
-    _atomic_write(table, lambda p: result.table().write_parquet(p))
-    _atomic_write(
-        out / REPORT_FILE, lambda p: p.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
-    )
+    atomic_write(table, result.table().write_parquet)
+    atomic_json(out / REPORT_FILE, report.to_dict(), sort_keys=False)
     return table
 
 

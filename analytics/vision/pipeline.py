@@ -60,11 +60,11 @@ import cv2
 import numpy as np
 
 from schemas.ground.errors import DataError
-from schemas.ground.geometry import quat_to_matrix
+from schemas.ground.geometry import marker_geometry, quat_to_matrix
 
-#: Marker geometry (recorder/assets/scene.xml, class "marker": capsule r 9 mm, half 51 mm).
-MARKER_DIAMETER = 0.018  # metres
-MARKER_LENGTH = 0.120  # metres, cylinder plus both caps
+#: The bin marker (scene.xml, class "marker"): diameter and length, caps included (metres).
+MARKER_DIAMETER = marker_geometry().diameter
+MARKER_LENGTH = marker_geometry().length
 #: Height of the back-projection plane above the palm face (palm-frame z), metres.
 PLANE_HEIGHT = 0.009
 #: Keys of :attr:`VisionResult.steps`, in pipeline order (Fig. 8 b-e).

@@ -59,11 +59,6 @@ def atomic_json(path: Path, obj, *, indent: int = 2, sort_keys: bool = True) -> 
     return atomic_text(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
 
 
-def write_json_atomic(path: Path, obj: dict) -> None:
-    """Write ``obj`` as JSON to a temporary name and move it into place."""
-    atomic_json(path, obj)
-
-
 def save_versioned_pickle(path: Path, payload: dict, version: int) -> Path:
     """Pickle ``payload`` with ``"format": version`` to ``path`` atomically."""
     data = pickle.dumps({**payload, "format": version}, protocol=pickle.HIGHEST_PROTOCOL)
@@ -116,8 +111,3 @@ def of_session(frame: pl.DataFrame, session_id: str, grasp_ids: list[int]) -> pl
         frame = frame.filter(pl.col("session_id") == session_id)
     return frame.filter(pl.col("grasp_id").is_in(grasp_ids))
 
-
-# names used before the move; the callers switch to the public ones
-_read_parquet = read_parquet
-_missing_columns = missing_columns
-_of_session = of_session

@@ -1,9 +1,9 @@
 """Rigid-body helpers and the scene's fixed sizes, read once from the MJCF models.
 
 Poses are ``(x, y, z, qw, qx, qy, qz)`` and quaternions ``(w, x, y, z)``, as MuJoCo
-writes them.  The marker and bin sizes have one home, :func:`marker_geometry` and
-:func:`bin_geometry`, which read them from ``recorder/assets/scene.xml`` (no MuJoCo
-needed): the simulator, the vision system and the view all take them from here.
+writes them.  The marker and bin sizes have one home, :func:`marker_geometry`,
+:func:`task_marker_geometry` and :func:`bin_geometry`, which read them from the MJCF
+models in ``recorder/assets/`` (no MuJoCo needed): the simulator, the vision system and the view all take them from here.
 """
 
 from __future__ import annotations
@@ -71,6 +71,18 @@ class MarkerGeometry:
 
 
 @dataclass(frozen=True)
+class TaskMarkerGeometry:
+    """The task marker of ``tasks.xml``: a flat-ended cylinder (metres)."""
+
+    radius: float
+    half_length: float  # half the marker's length, end to end
+
+    @property
+    def length(self) -> float:
+        return _mm(2 * self.half_length)
+
+
+@dataclass(frozen=True)
 class BinGeometry:
     """The square bin of ``scene.xml`` (metres, world frame, bin centred on the origin)."""
 
@@ -96,6 +108,14 @@ def marker_geometry() -> MarkerGeometry:
     geom = _geom_of(ET.parse(SCENE_XML).getroot(), ".//default[@class='marker']/geom")
     radius, half = _floats(geom, "size")
     return MarkerGeometry(_mm(radius), _mm(half))
+
+
+@functools.cache
+def task_marker_geometry() -> TaskMarkerGeometry:
+    """The task marker of ``tasks.xml`` (class ``task_marker``)."""
+    geom = _geom_of(ET.parse(TASKS_XML).getroot(), ".//default[@class='task_marker']/geom")
+    radius, half = _floats(geom, "size")
+    return TaskMarkerGeometry(_mm(radius), _mm(half))
 
 
 @functools.cache

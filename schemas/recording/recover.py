@@ -25,6 +25,7 @@ from mcap.writer import CompressionType, Writer
 
 from schemas import topics
 from schemas.ground.errors import RecordingError
+from schemas.ground.files import atomic_write
 from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -198,42 +199,37 @@ def salvage_bytes(data: bytes) -> Salvage:
 
 def write_salvage(salvage: Salvage, path: Path, library: str, source: str) -> None:
     """Write the salvaged records as a complete MCAP file (zstd chunks), atomically."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    try:
-        with open(tmp, "wb") as f:
-            w = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
-            w.start(profile="", library=library)
-            schema_ids = {
-                sid: w.register_schema(s.name, s.encoding, s.data)
-                for sid, s in salvage.schemas.items()
-            }
-            channel_ids = {
-                cid: w.register_channel(
-                    c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), c.metadata
-                )
-                for cid, c in salvage.channels.items()
-            }
-            for m in salvage.metadata:
-                w.add_metadata(m.name, m.metadata)
-            w.add_metadata(
-                RECOVERED_NAME,
-                {
-                    "source": source,
-                    "dropped": "\n".join(salvage.dropped),
-                    "unverified": "\n".join(salvage.unverified),
-                },
+    atomic_write(Path(path), lambda tmp: _write_mcap(salvage, tmp, library, source))
+
+
+def _write_mcap(salvage: Salvage, tmp: Path, library: str, source: str) -> None:
+    with open(tmp, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
+        w.start(profile="", library=library)
+        schema_ids = {
+            sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in salvage.schemas.items()
+        }
+        channel_ids = {
+            cid: w.register_channel(
+                c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), c.metadata
             )
-            for m in salvage.messages:
-                w.add_message(
-                    channel_ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence
-                )
-            w.finish()
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+            for cid, c in salvage.channels.items()
+        }
+        for m in salvage.metadata:
+            w.add_metadata(m.name, m.metadata)
+        w.add_metadata(
+            RECOVERED_NAME,
+            {
+                "source": source,
+                "dropped": "\n".join(salvage.dropped),
+                "unverified": "\n".join(salvage.unverified),
+            },
+        )
+        for m in salvage.messages:
+            w.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+        f.flush()
+        os.fsync(f.fileno())
 
 
 BACKUP_DIR = ".damaged"  # beside the file: --in-place keeps the original here
