@@ -21,7 +21,7 @@ import numpy as np
 from recorder.grasp import GraspSimulator, grasp_rng, mujoco
 from recorder.grasp_file import write_grasp
 from recorder.scene import SceneParams, settle_bin_pool
-from recorder.session import RecordConfig, _new_session, record_session
+from recorder.session import RecordConfig, new_session, record_session
 from schemas.recording.layout import grasp_path
 from schemas.recording.writer import encode_jpeg
 
@@ -51,7 +51,7 @@ def main() -> None:
     ids = range(args.grasps)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = RecordConfig(out=Path(tmp), grasps=args.grasps, seed=args.seed)
-        session = _new_session(cfg)
+        session = new_session(cfg)
         calib = encode_jpeg(sim.render_calibration(), params.jpeg_quality)
         K = sim.intrinsics()
         sim.run(0)  # warm up the renderer

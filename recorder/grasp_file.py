@@ -29,11 +29,11 @@ from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
 from schemas import SCHEMA_VERSION, topics
 from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker, TaskDecision
 from schemas.recording.writer import (
-    _camera_info,
-    _image,
-    _pose,
+    camera_calibration,
+    compressed_image,
     encode_jpeg,
     frame_transform,
+    pose_message,
     stamp,
     write_mcap_atomic,
 )
@@ -44,8 +44,8 @@ def _messages(
     trace: GraspTrace, calibration_jpeg: bytes, image_jpeg: bytes, K: np.ndarray, size
 ) -> Iterator[tuple[float, topics.Topic, Message]]:
     """Every message of the grasp as (time, topic, message), unsorted."""
-    yield 0.0, topics.CAMERA_INFO, _camera_info(K, *size)
-    yield 0.0, topics.CALIBRATION_IMAGE, _image(0.0, calibration_jpeg)
+    yield 0.0, topics.CAMERA_INFO, camera_calibration(K, *size)
+    yield 0.0, topics.CALIBRATION_IMAGE, compressed_image(0.0, calibration_jpeg)
     yield (
         0.0,
         topics.STATIC_TRANSFORMS,
@@ -92,7 +92,7 @@ def _messages(
             PosesInFrame(
                 timestamp=stamp(float(t)),
                 frame_id=topics.WORLD_FRAME,
-                poses=[_pose(p) for p in poses],
+                poses=[pose_message(p) for p in poses],
             ),
         )
     for dec in trace.decisions:
@@ -110,7 +110,7 @@ def _messages(
             ),
         )
     if image_jpeg is not None:  # an aborted attempt never reaches the camera
-        yield trace.image_time, topics.PALM_IMAGE, _image(trace.image_time, image_jpeg)
+        yield trace.image_time, topics.PALM_IMAGE, compressed_image(trace.image_time, image_jpeg)
     yield (
         trace.image_time,
         topics.OUTCOME,

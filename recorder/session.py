@@ -78,7 +78,7 @@ class RecordConfig:
         return self.workers or os.cpu_count() or 1
 
 
-def _new_session(cfg: RecordConfig) -> dict:
+def new_session(cfg: RecordConfig) -> dict:
     return {
         "session_id": uuid.uuid4().hex[:16],
         "seed": cfg.seed,
@@ -109,7 +109,7 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
             atomic_json(existing, session)
         return session
     create_session_dir(out)
-    session = _new_session(cfg)
+    session = new_session(cfg)
     atomic_json(existing, session)
     return session
 

@@ -53,7 +53,7 @@ class TimeEstimate(NamedTuple):
 # --------------------------------------------------------------------------- validation
 
 
-def _check_positive(name: str, value: float, *, strict: bool) -> float:
+def check_positive(name: str, value: float, *, strict: bool) -> float:
     value = float(value)
     if not np.isfinite(value) or value < 0 or (strict and value == 0):
         bound = "> 0" if strict else ">= 0"
@@ -113,7 +113,7 @@ def validate_grasps(p, success=None) -> tuple[np.ndarray, np.ndarray | None]:
     return p, success
 
 
-def _check_cutoffs(cutoffs, n: int) -> np.ndarray:
+def check_cutoffs(cutoffs, n: int) -> np.ndarray:
     cutoffs = np.asarray(cutoffs, dtype=float)
     if cutoffs.ndim not in (1, 2) or cutoffs.shape[-1] != n:
         raise ValueError(
@@ -151,7 +151,7 @@ def abort_points(n: int, T: float = 1.0) -> np.ndarray:
     """
     if int(n) != n or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
-    T = _check_positive("T", T, strict=True)
+    T = check_positive("T", T, strict=True)
     return np.arange(1, int(n) + 1) * (T / int(n))
 
 
@@ -178,8 +178,8 @@ def expected_time(P, dt: float, abort_cost: float = 0.0) -> np.ndarray | float:
         ``inf`` wherever ``prod_i P_i == 0`` (the success state is never reached).
     """
     P = _check_transition(P)
-    dt = _check_positive("dt", dt, strict=True)
-    R = _check_positive("abort_cost", abort_cost, strict=False)
+    dt = check_positive("dt", dt, strict=True)
+    R = check_positive("abort_cost", abort_cost, strict=False)
     running = np.cumprod(P, axis=-1)
     total = running[..., -1]
     visits = 1.0 + running[..., :-1].sum(axis=-1)
@@ -236,7 +236,7 @@ def improvement(tau_1, tau_n, T: float = 1.0):
     float or ndarray
         NaN where it is undefined (``tau_1 <= T`` or an infinite time).
     """
-    T = _check_positive("T", T, strict=True)
+    T = check_positive("T", T, strict=True)
     tau_1 = np.asarray(tau_1, dtype=float)
     tau_n = np.asarray(tau_n, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -249,7 +249,7 @@ def improvement(tau_1, tau_n, T: float = 1.0):
 # --------------------------------------------------------------------------- Eq. (5)
 
 
-def _first_aborts(p: np.ndarray, cutoffs: np.ndarray) -> np.ndarray:
+def first_aborts(p: np.ndarray, cutoffs: np.ndarray) -> np.ndarray:
     """First abort index per candidate and grasp, shape (M, K); ``n`` if never aborted."""
     K, n = p.shape
     out = np.empty((cutoffs.shape[0], K), dtype=np.int64)
@@ -280,12 +280,12 @@ def abort_indices(p, cutoffs) -> np.ndarray:
         when no classifier aborted it (it ran to the end).
     """
     p, _ = validate_grasps(p)
-    cutoffs = _check_cutoffs(cutoffs, p.shape[1])
-    first = _first_aborts(p, np.atleast_2d(cutoffs))
+    cutoffs = check_cutoffs(cutoffs, p.shape[1])
+    first = first_aborts(p, np.atleast_2d(cutoffs))
     return first[0] if cutoffs.ndim == 1 else first
 
 
-def _reach_from_aborts(first: np.ndarray, success: np.ndarray, n: int) -> np.ndarray:
+def reach_from_aborts(first: np.ndarray, success: np.ndarray, n: int) -> np.ndarray:
     M = first.shape[0]
     offsets = (n + 1) * np.arange(M)[:, None]
     hist = np.bincount((first + offsets).ravel(), minlength=M * (n + 1)).reshape(M, n + 1)
@@ -297,7 +297,7 @@ def _reach_from_aborts(first: np.ndarray, success: np.ndarray, n: int) -> np.nda
     return reach
 
 
-def _transition_from_reach(reach: np.ndarray) -> np.ndarray:
+def transition_from_reach(reach: np.ndarray) -> np.ndarray:
     before, after = reach[..., :-1], reach[..., 1:]
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(before > 0, after / np.maximum(before, 1), 0.0)
@@ -325,8 +325,8 @@ def reach_counts(p, success, cutoffs) -> np.ndarray:
         ``#reach S_1 .. #reach S_n, #reach S``; the first entry is always ``K``.
     """
     p, success = validate_grasps(p, success)
-    cutoffs = _check_cutoffs(cutoffs, p.shape[1])
-    reach = _reach_from_aborts(_first_aborts(p, np.atleast_2d(cutoffs)), success, p.shape[1])
+    cutoffs = check_cutoffs(cutoffs, p.shape[1])
+    reach = reach_from_aborts(first_aborts(p, np.atleast_2d(cutoffs)), success, p.shape[1])
     return reach[0] if cutoffs.ndim == 1 else reach
 
 
@@ -350,7 +350,7 @@ def transition_probabilities(p, success, cutoffs) -> np.ndarray:
     -------
     P : ndarray, shape (n,) or (M, n)
     """
-    return _transition_from_reach(reach_counts(p, success, cutoffs))
+    return transition_from_reach(reach_counts(p, success, cutoffs))
 
 
 # --------------------------------------------------------------------------- checks of the model
@@ -391,8 +391,8 @@ def simulate_chain(
     P = _check_transition(P)
     if P.ndim != 1:
         raise ValueError(f"simulate_chain takes one chain, P of shape (n,), got {P.shape}")
-    dt = _check_positive("dt", dt, strict=True)
-    R = _check_positive("abort_cost", abort_cost, strict=False)
+    dt = check_positive("dt", dt, strict=True)
+    R = check_positive("abort_cost", abort_cost, strict=False)
     if int(n_trials) != n_trials or n_trials < 2:
         raise ValueError(f"n_trials must be an integer >= 2, got {n_trials!r}")
     if np.prod(P) == 0:
@@ -458,12 +458,12 @@ def measured_time_to_success(
         episode ends in success, ``sem`` is NaN with a single episode.
     """
     p, success = validate_grasps(p, success)
-    cutoffs = _check_cutoffs(cutoffs, p.shape[1])
+    cutoffs = check_cutoffs(cutoffs, p.shape[1])
     if cutoffs.ndim != 1:
         raise ValueError(f"cutoffs must have shape ({p.shape[1]},), got {cutoffs.shape}")
-    R = _check_positive("abort_cost", abort_cost, strict=False)
+    R = check_positive("abort_cost", abort_cost, strict=False)
     t = abort_points(p.shape[1], T)
-    first = _first_aborts(p, cutoffs[None, :])[0]
+    first = first_aborts(p, cutoffs[None, :])[0]
     n = p.shape[1]
     won = (first == n) & success
     cost = t[np.minimum(first, n - 1)] + np.where(won, 0.0, R)

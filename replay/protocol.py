@@ -32,13 +32,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from replay.chain import (
-    _reach_from_aborts,
-    _transition_from_reach,
     abort_indices,
     baseline_expected_time,
     expected_time,
     improvement,
+    reach_from_aborts,
     simulate_chain,
+    transition_from_reach,
 )
 from replay.information import information_curve
 from replay.models import AbortPointModels
@@ -265,8 +265,8 @@ def _bootstrap_first(first, success, n: int, abort_cost: float, bootstrap: int, 
     K = len(first)
     rng = np.random.default_rng([seed, 0xB0])
     idx = rng.integers(0, K, size=(bootstrap, K))
-    boot_reach = _reach_from_aborts(first[idx], success[idx], n)
-    return np.asarray(expected_time(_transition_from_reach(boot_reach), 1.0 / n, abort_cost))
+    boot_reach = reach_from_aborts(first[idx], success[idx], n)
+    return np.asarray(expected_time(transition_from_reach(boot_reach), 1.0 / n, abort_cost))
 
 
 def evaluate_cutoffs(
@@ -280,8 +280,8 @@ def evaluate_cutoffs(
     """Eq. (2) with the P_i of Eq. (5) for fixed cut-offs, plus a bootstrap 95% CI."""
     K, n = p.shape
     first = abort_indices(p, cutoffs)
-    reach = _reach_from_aborts(first[None, :], success, n)[0]
-    P = _transition_from_reach(reach)
+    reach = reach_from_aborts(first[None, :], success, n)[0]
+    P = transition_from_reach(reach)
     tau = float(expected_time(P, 1.0 / n, abort_cost))
     lo = hi = float("nan")
     if bootstrap and K:

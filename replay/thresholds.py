@@ -24,13 +24,13 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 from replay.chain import (
-    _check_cutoffs,
-    _check_positive,
-    _first_aborts,
-    _reach_from_aborts,
-    _transition_from_reach,
     abort_points,
+    check_cutoffs,
+    check_positive,
     expected_time,
+    first_aborts,
+    reach_from_aborts,
+    transition_from_reach,
     validate_grasps,
 )
 
@@ -90,15 +90,15 @@ class _Objective:
             )
         self.p, self.success = p, success
         self.n = p.shape[1]
-        self.dt = _check_positive("dt", dt, strict=True)
-        self.R = _check_positive("abort_cost", abort_cost, strict=False)
+        self.dt = check_positive("dt", dt, strict=True)
+        self.R = check_positive("abort_cost", abort_cost, strict=False)
         self.evaluations = 0
         self.min_support = 0  # grasps an abort point must abort, if it aborts any (exact search)
 
     def transition(self, cutoffs: np.ndarray) -> np.ndarray:
         cutoffs = np.atleast_2d(cutoffs)
-        first = _first_aborts(self.p, cutoffs)
-        return _transition_from_reach(_reach_from_aborts(first, self.success, self.n))
+        first = first_aborts(self.p, cutoffs)
+        return transition_from_reach(reach_from_aborts(first, self.success, self.n))
 
     def __call__(self, cutoffs: np.ndarray) -> np.ndarray:
         """tau for each row of ``cutoffs`` (shape (M, n)) -> shape (M,)."""
@@ -141,9 +141,9 @@ def objective(p, success, cutoffs, dt: float, abort_cost: float = 0.0):
         ``tau``; ``inf`` where no grasp reaches the success state.
     """
     p, success = validate_grasps(p, success)
-    cutoffs = _check_cutoffs(cutoffs, p.shape[1])
-    first = _first_aborts(p, np.atleast_2d(cutoffs))
-    P = _transition_from_reach(_reach_from_aborts(first, success, p.shape[1]))
+    cutoffs = check_cutoffs(cutoffs, p.shape[1])
+    first = first_aborts(p, np.atleast_2d(cutoffs))
+    P = transition_from_reach(reach_from_aborts(first, success, p.shape[1]))
     tau = expected_time(P, dt, abort_cost)
     return float(tau[0]) if cutoffs.ndim == 1 else tau
 
@@ -207,7 +207,7 @@ def search_evolutionary(
 
     never = np.zeros(f.n)
     if x0 is not None:
-        x0 = _check_cutoffs(x0, f.n)
+        x0 = check_cutoffs(x0, f.n)
         if x0.ndim != 1:
             raise ValueError(f"x0 must have shape ({f.n},), got {x0.shape}")
         x0 = np.clip(x0, 0.0, 1.0)
@@ -257,7 +257,7 @@ def optimal_stopping_cutoffs(n: int, T: float, tau, abort_cost: float = 0.0) -> 
     -------
     ndarray, shape (n,) or (M, n)
     """
-    R = _check_positive("abort_cost", abort_cost, strict=False)
+    R = check_positive("abort_cost", abort_cost, strict=False)
     remaining = T - abort_points(n, T)
     c = np.asarray(tau, dtype=float)
     if np.isnan(c).any() or (c + R <= 0).any():
@@ -479,7 +479,7 @@ def _centre(f: _Objective, x: np.ndarray) -> np.ndarray:
     keeps a margin to both (like a max-margin classifier) for grasps not seen in the
     search; with no grasp aborted at ``t_i`` the cut-off becomes 0.
     """
-    first = _first_aborts(f.p, x[None, :])[0]
+    first = first_aborts(f.p, x[None, :])[0]
     out = x.copy()
     for i in range(f.n):
         column = f.p[first >= i, i]
@@ -500,7 +500,7 @@ def _enforce_support(f: _Objective, x: np.ndarray) -> np.ndarray:
     if f.min_support <= 0:
         return x
     for i in range(f.n):
-        first = _first_aborts(f.p, x[None, :])[0]
+        first = first_aborts(f.p, x[None, :])[0]
         aborted = int(np.count_nonzero(first == i))
         if 0 < aborted < f.min_support:
             x[i] = 0.0
@@ -571,7 +571,7 @@ def search_exact_coordinate(
         raise ValueError(f"pair_window must be >= 0 or None, got {pair_window!r}")
     starts = [np.zeros(f.n), _enforce_support(f, _search_stopping(f, grid=64, refine=2)[0])]
     if init is not None:
-        init = _check_cutoffs(init, f.n)
+        init = check_cutoffs(init, f.n)
         if init.ndim != 1:
             raise ValueError(f"init must have shape ({f.n},), got {init.shape}")
         starts.append(init.copy())

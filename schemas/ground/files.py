@@ -110,4 +110,3 @@ def of_session(frame: pl.DataFrame, session_id: str, grasp_ids: list[int]) -> pl
     if "session_id" in frame.columns:
         frame = frame.filter(pl.col("session_id") == session_id)
     return frame.filter(pl.col("grasp_id").is_in(grasp_ids))
-

@@ -23,7 +23,7 @@ from schemas.grasplog_pb2 import GraspOutcome
 from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
 from schemas.ground.geometry import compose
 from schemas.recording.damage import READ_ERRORS, describe
-from schemas.recording.damage import stream_records as _stream
+from schemas.recording.damage import stream_records as stream_damaged_records
 from schemas.recording.layout import (
     SESSION_FILE,
     grasp_files,
@@ -125,7 +125,7 @@ def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 def stream_records(f, path: Path):
     """:func:`schemas.recording.damage.stream_records` with the schema version checked."""
-    yield from _stream(f, path, check_schema_version)
+    yield from stream_damaged_records(f, path, check_schema_version)
 
 
 def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> GraspRecord:
@@ -350,6 +350,54 @@ def marker_array(data: bytes) -> np.ndarray:
     ).reshape(-1, 7)
 
 
+#: the topics :func:`wrist_poses` and :func:`marker_poses` decode: read them with
+#: ``read_grasp(path, keep=POSE_TOPICS)``
+POSE_TOPICS = (topics.WRIST_POSE.name, topics.MARKER_POSES.name)
+
+
+def wrist_poses(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, poses)``: the wrist's world poses, (N,) seconds and (N, 7) x y z qw qx qy qz.
+
+    From the ``/tf/wrist`` messages kept in ``record.raw`` (read with
+    ``keep=POSE_TOPICS``); empty arrays if none were kept.
+
+    Raises
+    ------
+    RecordingError
+        A message does not decode.
+    """
+    messages = record.raw.get(topics.WRIST_POSE.name, [])
+    try:
+        poses = [_pose7(topics.WRIST_POSE.message_type.FromString(data)) for _, data in messages]
+    except READ_ERRORS as e:
+        raise RecordingError(f"{record.path}: {topics.WRIST_POSE.name}: {describe(e)}") from e
+    t = np.array([t for t, _ in messages], dtype=float)
+    return t, np.asarray(poses, dtype=float).reshape(-1, 7)
+
+
+def marker_poses(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, poses)``: every marker's world poses, (N,) seconds and (N, K, 7).
+
+    From the ``/bin/markers`` messages kept in ``record.raw`` (read with
+    ``keep=POSE_TOPICS``), one row per message of :func:`marker_array`; empty arrays if
+    none were kept.
+
+    Raises
+    ------
+    RecordingError
+        A message does not decode, or the messages hold different numbers of markers.
+    """
+    messages = record.raw.get(topics.MARKER_POSES.name, [])
+    try:
+        poses = [marker_array(data) for _, data in messages]
+    except READ_ERRORS as e:
+        raise RecordingError(f"{record.path}: {topics.MARKER_POSES.name}: {describe(e)}") from e
+    if len({len(p) for p in poses}) > 1:
+        raise RecordingError(f"{record.path}: {topics.MARKER_POSES.name}: marker count varies")
+    t = np.array([t for t, _ in messages], dtype=float)
+    return t, np.asarray(poses, dtype=float).reshape(len(messages), -1, 7)
+
+
 def check_metadata(path: Path, meta: dict) -> None:
     """Refuse metadata that cannot describe a grasp (a damaged or foreign file)."""
     try:
@@ -514,9 +562,13 @@ __all__ = [
     "HeldPose",
     "SessionData",
     "SESSION_FILE",
+    "POSE_TOPICS",
     "grasp_files",
+    "marker_array",
+    "marker_poses",
     "read_grasp",
     "read_usable",
     "read_session",
     "signature_grid",
+    "wrist_poses",
 ]

@@ -38,7 +38,7 @@ def stamp(t: float) -> Timestamp:
     return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
 
 
-def _pose(p: np.ndarray) -> Pose:
+def pose_message(p: np.ndarray) -> Pose:
     """Pose from (x, y, z, qw, qx, qy, qz)."""
     return Pose(
         position=Vector3(x=p[0], y=p[1], z=p[2]),
@@ -64,13 +64,13 @@ def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     return buf.tobytes()
 
 
-def _image(t: float, jpeg: bytes) -> CompressedImage:
+def compressed_image(t: float, jpeg: bytes) -> CompressedImage:
     return CompressedImage(
         timestamp=stamp(t), frame_id=topics.CAMERA_FRAME, data=jpeg, format="jpeg"
     )
 
 
-def _camera_info(K: np.ndarray, width: int, height: int) -> CameraCalibration:
+def camera_calibration(K: np.ndarray, width: int, height: int) -> CameraCalibration:
     P = np.hstack([K, np.zeros((3, 1))])
     return CameraCalibration(
         timestamp=stamp(0.0),
