@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,8 +29,9 @@ import numpy as np
 import polars as pl
 
 from replay.artifacts import PROBABILITIES_FILE, derived_dir
-from schemas.ground.errors import DataError, SessionError
+from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_write
+from schemas.ground.progress import Progress
 from schemas.recording.layout import grasp_files, load_session
 from schemas.recording.reader import read_usable
 
@@ -159,7 +160,7 @@ def export_sessions(
     sessions: Sequence[Path],
     out_dir: Path,
     fmt: str = "parquet",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
 ) -> ExportSummary:
     """Write ``signatures.<fmt>`` and ``outcomes.<fmt>`` of ``sessions`` into ``out_dir``.
 
@@ -167,11 +168,13 @@ def export_sessions(
     ------
     SessionError
         A path is not a session, a session is named twice, or no grasp is readable.
+    ConfigError
+        ``fmt`` is unknown.
     DataError
-        ``fmt`` is unknown, or the sessions' signature channels differ.
+        The sessions' signature channels differ.
     """
     if fmt not in FORMATS:
-        raise DataError(f"--format must be one of {', '.join(FORMATS)} (got {fmt!r})")
+        raise ConfigError("format", f"must be one of {', '.join(FORMATS)} (got {fmt!r})")
     sessions = [Path(s) for s in sessions]
     ids = [load_session(s)["session_id"] for s in sessions]  # one-line error if not a session
     if len(set(ids)) != len(ids):

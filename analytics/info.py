@@ -9,6 +9,7 @@ import numpy as np
 
 from analytics.stats import wilson_interval
 from recorder.scene import SceneParams, session_scene_version
+from schemas.ground.progress import Progress
 from schemas.recording.layout import (
     GRASP_DIR,
     PARTIAL_DIR,
@@ -40,10 +41,10 @@ class SessionInfo:
     derived_bytes: int = 0  # derived/ results on disk
 
 
-def session_info(session_dir: Path, progress=None) -> SessionInfo:
+def session_info(session_dir: Path, progress: Progress | None = None) -> SessionInfo:
     """Scan a session directory: every grasp file is opened and checked.
 
-    ``progress`` is called with (files done, files) after each grasp file."""
+    ``progress(done, total)`` is called before each grasp file is read."""
     session_dir = Path(session_dir)
     session = load_session(session_dir)
     counts = []
@@ -240,5 +241,6 @@ def session_info_with_progress(session_dir: Path) -> SessionInfo:
     ) as bar:
         task = bar.add_task("info", total=None)
         return session_info(
-            session_dir, progress=lambda done, total: bar.update(task, completed=done, total=total)
+            session_dir,
+            progress=lambda done, total, stage="": bar.update(task, completed=done, total=total),
         )

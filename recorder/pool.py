@@ -32,7 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
-from schemas.ground.errors import GrasplogError
+from schemas.ground.errors import ConfigError, GrasplogError
 
 BACKENDS = ("local", "ray")
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
@@ -158,7 +158,7 @@ class LocalBackend(Backend):
 
     def __init__(self, workers: int = 0):
         if workers < 0:
-            raise GrasplogError(f"--workers must be 0 (one per core) or more (got {workers})")
+            raise ConfigError("workers", f"must be 0 (one per core) or more (got {workers})")
         self.workers = workers or os.cpu_count() or 1
 
     def _run_chunks(self, job, chunks, in_flight):
@@ -245,7 +245,7 @@ class RayBackend(Backend):
 
     def __init__(self, address: str | None = None, workers: int = 0):
         if workers < 0:
-            raise GrasplogError(f"--workers must be 0 (all CPUs) or more (got {workers})")
+            raise ConfigError("workers", f"must be 0 (all CPUs) or more (got {workers})")
         ray = import_ray()
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "logging_level": "ERROR"}
@@ -307,12 +307,12 @@ class RayBackend(Backend):
 
 
 def make_backend(name: str = "local", workers: int = 0, address: str | None = None) -> Backend:
-    """The backend named by ``--backend`` (``local`` or ``ray``), with a one-line error
-    for a bad name or an ``--address`` that only Ray takes."""
+    """The backend named ``name`` (``local`` or ``ray``), with a one-line error for a bad
+    name or an ``address`` that only Ray takes."""
     if name not in BACKENDS:
-        raise GrasplogError(f"--backend must be one of {', '.join(BACKENDS)} (got {name!r})")
+        raise ConfigError("backend", f"must be one of {', '.join(BACKENDS)} (got {name!r})")
     if name == "local":
         if address:
-            raise GrasplogError("--address names a Ray cluster; add --backend ray")
+            raise ConfigError("address", "names a Ray cluster; add --backend ray")
         return LocalBackend(workers)
     return RayBackend(address, workers)

@@ -27,9 +27,10 @@ import numpy as np
 from recorder.pool import Backend, LocalBackend, WorkerJob
 from recorder.scene import SCENE_VERSION, SceneParams, settle_bin_pool
 from schemas import SCHEMA_VERSION
-from schemas.ground.errors import SessionError
+from schemas.ground.errors import ConfigError, SessionError
 from schemas.ground.files import atomic_json, atomic_write
 from schemas.ground.geometry import HAND_XML, SCENE_XML
+from schemas.ground.progress import Progress
 from schemas.recording.layout import (
     BIN_POOL_FILE,
     SESSION_FILE,
@@ -67,11 +68,11 @@ class RecordConfig:
 
     def __post_init__(self) -> None:
         if self.grasps < 1:
-            raise SessionError(f"--grasps must be at least 1 (got {self.grasps})")
+            raise ConfigError("grasps", f"must be at least 1 (got {self.grasps})")
         if self.workers < 0:
-            raise SessionError(f"--workers must be 0 (all cores) or more (got {self.workers})")
+            raise ConfigError("workers", f"must be 0 (all cores) or more (got {self.workers})")
         if self.seed < 0:
-            raise SessionError(f"--seed must be a non-negative integer (got {self.seed})")
+            raise ConfigError("seed", f"must be a non-negative integer (got {self.seed})")
 
     @property
     def n_workers(self) -> int:
@@ -174,13 +175,15 @@ def _record_one(grasp_id: int) -> tuple[int, int, float]:
 def record_session(
     cfg: RecordConfig,
     resume: bool = False,
-    progress: Callable[[int, int, int], None] | None = None,
+    progress: Progress | None = None,
     session: dict | None = None,
     backend: Backend | None = None,
+    on_grasp: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Record (or resume) a session; returns a summary dict.
 
-    ``progress(done, total, n_markers)`` is called after every completed grasp.
+    After every completed grasp, ``on_grasp(grasp_id, n_markers)`` and then
+    ``progress(done, total)`` are called (grasps already recorded count as done).
     ``session`` is the result of :func:`prepare_session` when the caller already ran it
     (the CLI does, so that a bad ``--out`` fails before any progress bar appears).
     ``backend`` runs the grasps (default: a local pool of ``cfg.workers`` processes);
@@ -202,10 +205,12 @@ def record_session(
     # a task per grasp keeps a kill's loss small; on a big cluster several grasps per
     # task keep the driver's task rate (about a thousand a second) from limiting it
     chunk = max(1, backend.workers // 128)
-    for _grasp_id, n_held, _ in backend.run(job, todo, chunk=chunk):
+    for grasp_id, n_held, _ in backend.run(job, todo, chunk=chunk):
         done += 1
         summary["recorded"] += 1
+        if on_grasp:
+            on_grasp(grasp_id, n_held)
         if progress:
-            progress(done, session["grasps"], n_held)
+            progress(done, session["grasps"])
     summary["seconds"] = time.perf_counter() - t0
     return summary

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from schemas import topics
 from schemas.grasplog_pb2 import TaskTrial
 from schemas.ground.errors import DataError
 from schemas.ground.inhand import action_error
+from schemas.ground.progress import Progress
 from schemas.recording.trials import TRIAL_KINDS, TrialSpec, trial_metadata, trial_path
 
 SAMPLE_RATE = 100.0  # Hz, marker pose samples in a trial file
@@ -176,7 +177,7 @@ def record_trials(
     specs: Sequence[TrialSpec],
     params=None,
     workers: int = 0,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
     backend=None,
 ) -> dict[int, bool]:
     """Run and record the trials of ``specs`` not yet in ``directory``.

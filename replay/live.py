@@ -48,7 +48,7 @@ from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.scene import SCENE_VERSION, SceneParams
 from recorder.session import bin_pool_for, package_versions
 from schemas import SCHEMA_VERSION
-from schemas.ground.errors import DataError, SessionError
+from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_json
 from schemas.recording.layout import (
     SESSION_FILE,
@@ -158,11 +158,11 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.successes < 1:
-            raise DataError("--successes must be at least 1")
+            raise ConfigError("successes", "must be at least 1")
         if self.bin not in BIN_MODES:
-            raise DataError(f"--bin must be one of {', '.join(BIN_MODES)}")
+            raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
         if self.max_attempts is not None and self.max_attempts < 1:
-            raise DataError("--max-attempts must be at least 1")
+            raise ConfigError("max_attempts", "must be at least 1")
 
     @property
     def attempt_limit(self) -> int:
@@ -383,13 +383,14 @@ def run_live(
     cfg: RunConfig,
     policy: ModelPolicy | None,
     resume: bool = False,
-    progress: Callable[[RunSummary], None] | None = None,
+    on_attempt: Callable[[RunSummary], None] | None = None,
     run: dict | None = None,
     stage=None,
     backend=None,
 ) -> RunSummary:
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
 
+    ``on_attempt(summary)`` is called at the start and after every attempt counted.
     ``stage``: an :class:`analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
     tasks. ``backend`` (:mod:`recorder.pool`) runs fresh-bin attempts in parallel: they
@@ -408,9 +409,10 @@ def run_live(
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:
-        raise DataError(
-            "--bin sequential runs one attempt after the other (each starts from the bin "
-            "the last one left); use --workers 1"
+        raise ConfigError(
+            "bin",
+            "sequential runs one attempt after the other (each starts from the bin "
+            "the last one left); use --workers 1",
         )
     run = run or prepare_run(cfg, resume)
     out = Path(cfg.out)
@@ -424,16 +426,16 @@ def run_live(
     summary.resumed = len(done)
     pool = bin_pool_for(out, run)
     t0 = time.perf_counter()
-    if progress:
-        progress(summary)
+    if on_attempt:
+        on_attempt(summary)
 
     def taken(attempt: Attempt) -> None:
         """Count an attempt whose file is in place."""
         summary.attempts.append(attempt)
         run["grasps"] = attempt.attempt + 1
         atomic_json(out / SESSION_FILE, run)
-        if progress:
-            progress(summary)
+        if on_attempt:
+            on_attempt(summary)
 
     a = len(done)
     if keep:  # one simulator here, the bin carried from attempt to attempt

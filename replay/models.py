@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +37,7 @@ from sklearn.preprocessing import StandardScaler
 from replay.features import FEATURE_SETS, abort_point_features
 from replay.rvm import RelevanceVectorClassifier
 from schemas.ground.errors import DataError
+from schemas.ground.progress import Progress
 
 #: ``rvm`` is the paper's; ``logistic`` a linear alternative; ``hgb`` (scikit-learn's
 #: HistGradientBoostingClassifier) a strong non-paper reference for the information limit.
@@ -220,7 +221,7 @@ class AbortPointModels:
         signature: np.ndarray,
         success: np.ndarray,
         abort_point_counts: Iterable[int],
-        progress: Callable[[int, int], None] | None = None,
+        progress: Progress | None = None,
         folds: np.ndarray | None = None,
         workers: int = 1,
         backend=None,
@@ -232,7 +233,8 @@ class AbortPointModels:
         signature : ndarray, shape (K, S, C)
         success : ndarray of bool, shape (K,)
         abort_point_counts : the ``n`` whose abort points need models.
-        progress : called with ``(done, total)`` after each fitted model.
+        progress : called with ``(done, total)`` after each fitted model
+            (:mod:`schemas.ground.progress`).
         folds : ndarray of int, shape (K,), optional
             Cross-fitting fold of each grasp (``0..F-1``): ``F`` models per abort point.
         workers : processes fitting models side by side (0 = one per core).

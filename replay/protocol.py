@@ -26,7 +26,6 @@ and saving artefacts is :mod:`replay.artifacts`.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -44,7 +43,8 @@ from replay.information import information_curve
 from replay.models import AbortPointModels
 from replay.policy import choose
 from replay.thresholds import search
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
+from schemas.ground.progress import Progress
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
@@ -54,17 +54,17 @@ PROTOCOLS = ("crossfit", "paper")
 
 
 def check_abort_cost(R: float) -> None:
-    """R must be a finite number >= 0 (``--abort-cost``, in units of T)."""
+    """R must be a finite number >= 0 (the abort cost, in units of T)."""
     if not np.isfinite(R) or R < 0:
-        raise DataError(
-            "--abort-cost must be a finite number >= 0 (in units of the grasp duration T)"
+        raise ConfigError(
+            "abort_cost", "must be a finite number >= 0 (in units of the grasp duration T)"
         )
 
 
 def check_bootstrap(resamples: int) -> None:
-    """``--bootstrap`` must be >= 0."""
+    """The bootstrap resamples must be >= 0."""
     if resamples < 0:
-        raise DataError("--bootstrap must be >= 0 (0 turns the confidence intervals off)")
+        raise ConfigError("bootstrap", "must be >= 0 (0 turns the confidence intervals off)")
 
 
 @dataclass(frozen=True)
@@ -99,35 +99,35 @@ class ReplayConfig:
 
     def __post_init__(self) -> None:
         if self.protocol not in PROTOCOLS:
-            raise DataError(f"--protocol must be one of {', '.join(PROTOCOLS)}")
+            raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}")
         if not self.abort_points or any(int(n) != n or n < 1 for n in self.abort_points):
-            raise DataError("--abort-points must be positive integers, e.g. 1,2,4,8")
+            raise ConfigError("abort_points", "must be positive integers, e.g. 1,2,4,8")
         check_abort_cost(self.abort_cost)
         if (
             len(self.split) != 3
             or any(not np.isfinite(f) or f < 0 for f in self.split)
             or abs(sum(self.split) - 1) > 1e-6
         ):
-            raise DataError(
-                "--split needs three non-negative fractions summing to 1, e.g. 0.5,0.25,0.25"
+            raise ConfigError(
+                "split", "needs three non-negative fractions summing to 1, e.g. 0.5,0.25,0.25"
             )
         if self.split[0] <= 0 or self.split[1] <= 0:
-            raise DataError("--split needs training and tuning grasps (first two fractions > 0)")
+            raise ConfigError("split", "needs training and tuning grasps (first two fractions > 0)")
         if self.variance is not None and not 0 < self.variance <= 1:
-            raise DataError("--variance must be in (0, 1]")
+            raise ConfigError("variance", "must be in (0, 1]")
         check_bootstrap(self.bootstrap)
         if not 0 <= self.holdout < 1:
-            raise DataError("--holdout must be in [0, 1), e.g. 0.25")
+            raise ConfigError("holdout", "must be in [0, 1), e.g. 0.25")
         if not 2 <= self.folds <= 20:
-            raise DataError("--folds must be between 2 and 20")
+            raise ConfigError("folds", "must be between 2 and 20")
         if self.calibration not in ("platt", "none"):
-            raise DataError("--calibration must be 'platt' or 'none'")
+            raise ConfigError("calibration", "must be 'platt' or 'none'")
         if self.workers < 0:
-            raise DataError("--workers must be >= 0 (0 = one per core)")
+            raise ConfigError("workers", "must be >= 0 (0 = one per core)")
         if self.backend not in ("local", "ray"):
-            raise DataError("--backend must be 'local' or 'ray'")
+            raise ConfigError("backend", "must be 'local' or 'ray'")
         if self.address and self.backend != "ray":
-            raise DataError("--address names a Ray cluster; add --backend ray")
+            raise ConfigError("address", "names a Ray cluster; add --backend ray")
 
     @property
     def feature_set(self) -> str:
@@ -370,13 +370,15 @@ def run_protocol(
     signature: np.ndarray,
     success: np.ndarray,
     cfg: ReplayConfig,
-    progress: Callable[[str, int, int], None] | None = None,
+    progress: Progress | None = None,
     rate: float = 100.0,
 ) -> ReplayResult:
     """Run Section V on recorded signatures (K, S, C) with ground-truth ``success`` (K,).
 
     ``rate`` is the signature grid's samples per second.  ``cfg.protocol`` picks the
-    cross-fitted protocol or the paper's (:class:`ReplayConfig`).
+    cross-fitted protocol or the paper's (:class:`ReplayConfig`).  ``progress(done,
+    total, stage)`` reports the stages ``"fit"`` (the M_i), ``"compare"`` (the reference
+    classifier's M_i, crossfit with ``cfg.compare``) and ``"search"`` (one per n).
     """
     success = np.asarray(success, dtype=bool)
     _check_inputs(signature, success, cfg)
@@ -440,7 +442,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             folds=split.folds,
             workers=cfg.workers,
             backend=_backend(cfg),
-            progress=(lambda k, m: progress(stage, k, m)) if progress else None,
+            progress=(lambda k, m: progress(k, m, stage)) if progress else None,
         )
 
     models = fit(cfg.classifier, cfg.abort_points, "fit")
@@ -488,7 +490,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             row.improvement_holdout = float(improvement(base_hold, held.tau))
         rows.append(row)
         if progress:
-            progress("search", k + 1, len(cfg.abort_points))
+            progress(k + 1, len(cfg.abort_points), "search")
     seconds["search"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     n_info = information_n(cfg.abort_points)
@@ -529,7 +531,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         signature[split.train],
         success[split.train],
         cfg.abort_points,
-        progress=(lambda k, m: progress("fit", k, m)) if progress else None,
+        progress=(lambda k, m: progress(k, m, "fit")) if progress else None,
         workers=cfg.workers,
         backend=_backend(cfg),
     )
@@ -576,7 +578,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
             )
         )
         if progress:
-            progress("search", k + 1, len(cfg.abort_points))
+            progress(k + 1, len(cfg.abort_points), "search")
     seconds["search"] = time.perf_counter() - t0
     base = baseline_expected_time(success[tune], 1.0, R)
     base_hold = baseline_expected_time(success[hold], 1.0, R) if len(hold) else float("nan")

@@ -17,7 +17,7 @@ frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeli
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -31,6 +31,7 @@ from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
 from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
 from schemas.ground.files import atomic_bytes
 from schemas.ground.geometry import bin_geometry, quat_to_matrix
+from schemas.ground.progress import Progress
 from schemas.recording.layout import grasp_files, grasp_path, load_session
 from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
@@ -376,7 +377,7 @@ def rows_table(rows: Sequence[GraspVision]) -> pl.DataFrame:
 def run_session(
     session_dir: Path,
     workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
     grasp_ids: Sequence[int] | None = None,
     backend=None,
 ) -> SessionVision:

@@ -22,6 +22,7 @@ from schemas import check_schema_version, topics
 from schemas.grasplog_pb2 import GraspOutcome
 from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
 from schemas.ground.geometry import compose
+from schemas.ground.progress import Progress
 from schemas.recording.damage import READ_ERRORS, describe
 from schemas.recording.damage import stream_records as stream_damaged_records
 from schemas.recording.layout import (
@@ -485,9 +486,9 @@ class SessionData:
 
 
 def read_session(
-    session_dirs: Path | list[Path], images: bool = False, progress=None
+    session_dirs: Path | list[Path], images: bool = False, progress: Progress | None = None
 ) -> SessionData:
-    """Read every grasp of one or more sessions.
+    """Read every grasp of one or more sessions; ``progress(done, total)`` after each file.
 
     Damaged or incomplete files are left out of the arrays and listed in
     ``SessionData.damaged``.  Sessions must share the signature layout (T, rate, channels).

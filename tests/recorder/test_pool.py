@@ -39,9 +39,9 @@ def test_in_process_backend_runs_here():
 
 
 def test_backend_choice_errors_are_one_line(monkeypatch):
-    with pytest.raises(GrasplogError, match="--backend must be one of local, ray"):
+    with pytest.raises(GrasplogError, match="^backend must be one of local, ray"):
         make_backend("slurm")
-    with pytest.raises(GrasplogError, match="--workers must be 0"):
+    with pytest.raises(GrasplogError, match="^workers must be 0"):
         make_backend("local", -1)
     monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
     with pytest.raises(GrasplogError, match=r"pip install 'grasplog\[ray\]'"):

@@ -18,7 +18,7 @@ from replay.protocol import (
     split_crossfit,
     split_grasps,
 )
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 
 LAYOUT = Layout(
     scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")
@@ -200,12 +200,12 @@ def test_degenerate_data_gets_clear_errors():
         run_protocol(bad, success, cfg)
     with pytest.raises(DataError, match="abort points need at least"):
         run_protocol(sig, success, ReplayConfig(abort_points=(64,), classifier="logistic"))
-    with pytest.raises(DataError, match="--split"):
+    with pytest.raises(ConfigError, match="^split needs"):
         ReplayConfig(split=(0.5, 0.6, 0.1))
     for bad in (float("nan"), float("inf"), -1.0):
-        with pytest.raises(DataError, match="--abort-cost"):
+        with pytest.raises(ConfigError, match="^abort_cost must"):
             ReplayConfig(abort_cost=bad)
-    with pytest.raises(DataError, match="--bootstrap"):
+    with pytest.raises(ConfigError, match="^bootstrap must"):
         ReplayConfig(bootstrap=-5)
     with pytest.raises(DataError, match="cross-fitting"):
         run_protocol(sig[:20], success[:20], ReplayConfig(abort_points=(1, 2)))
