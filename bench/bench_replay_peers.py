@@ -8,9 +8,9 @@ environment has a newer numpy, give aeon an environment of its own (``pip instal
 
 One set of signatures (default ``sessions/s7`` and ``sessions/s11`` read together), one
 held-out split -- the cross-fitted protocol's ``split_crossfit`` (``--seed``, 25% of the
-grasps, stratified) -- and for each ``n`` (default 4 and 16) the held-out ``tau`` of Eq. (2)
-with the ``P_i`` of Eq. (5), in units of ``T``, with a bootstrap 95% CI over the held-out
-grasps, of:
+grasps, stratified) -- and for each ``n`` (default 4 and 16) the held-out ``tau`` of
+Prop. 1 with the ``P_i`` of Eq. 5 (abort paper), in units of ``T``, with a bootstrap 95% CI
+over the held-out grasps, of:
 
 (a) ``crossfit`` -- ``run_protocol`` with the default ``ReplayConfig`` (cross-fitted M_i,
     policy never / stopping / exact chosen by cross-validation): ``row.holdout``;
@@ -42,7 +42,7 @@ outcome decides.  A grasp that reaches t_n = T has run to the end whatever aeon'
 final decision says (aborting at t_n saves no time, so rule (1) never gains from it).
 This gives each grasp its first abort index (``n`` = not aborted), i.e. a ``p`` of 0 at
 that abort point and 1 elsewhere under cut-offs of 0.5, evaluated with the same
-``evaluate_cutoffs`` (Eq. (2) of Eq. (5), same bootstrap) as (a) and (b): tau = (dt *
+``evaluate_cutoffs`` (Prop. 1 of Eq. 5 (abort paper), same bootstrap) as (a) and (b): tau = (dt *
 sum of the slices spent + R * failures) / successes over the held-out grasps.
 
 Prints a table; ``impr`` is Table I's ``(tau_1 - tau_n) / (tau_1 - 1)`` against the
@@ -155,7 +155,7 @@ def stream_aborts(clf, X: np.ndarray, points: list[int]) -> tuple[np.ndarray, np
 
 
 def evaluate_first(first: np.ndarray, success: np.ndarray, n: int, args) -> Evaluation:
-    """Eq. (2) of Eq. (5) for given first-abort indices, via rule (1) on a 0/1 ``p``."""
+    """Prop. 1 of Eq. 5 (abort paper) for given first-abort indices, via rule (1) on a 0/1 ``p``."""
     p = np.ones((len(first), n))
     aborted = first < n
     p[np.flatnonzero(aborted), first[aborted]] = 0.0

@@ -1,10 +1,10 @@
 """Benchmark of the threshold searches of Section V: evolutionary baseline vs exact descent.
 
-For each number of abort points ``n`` both searches minimise Eq. (2) with ``P_i`` from
-Eq. (5) on the same grasps; the table shows the normalised expected times (``tau / T``),
+For each number of abort points ``n`` both searches minimise Prop. 1 (abort paper) with ``P_i`` from
+Eq. 5 (abort paper) on the same grasps; the table shows the normalised expected times (``tau / T``),
 the seconds each search took, their ratio and Table I's improvement
 ``(tau_1 - tau_n) / (tau_1 - 1)``, plus ``tau`` of the found cut-offs on held-out grasps
-that did not tune them.  Then it times Eq. (2) of Eq. (5) for many candidates at once.
+that did not tune them.  Then it times Prop. 1 of Eq. 5 (abort paper) for many candidates at once.
 
 Synthetic data (``synthetic_grasps``): every grasp has a latent outcome, success with
 probability ``f = 0.46`` (the paper's baseline ``1 / f = 2.17``).  Along the grasp the
@@ -138,7 +138,7 @@ def _cell(value) -> str:
 
 
 def evaluations_per_second(M: int = 10_000, n: int = 16, K: int = 100, seed: int = 0):
-    """Eq. (2) of Eq. (5) for ``M`` candidate cut-offs in one vectorised call, per second."""
+    """Prop. 1 of Eq. 5 (abort paper) for ``M`` candidate cut-offs in one call, per second."""
     rng = np.random.default_rng(seed)
     p, success = synthetic_grasps(K, n, rng)
     cutoffs = rng.uniform(0.0, 0.5, size=(M, n))
@@ -184,7 +184,7 @@ def main(argv=None) -> None:
     )
     print(format_table(rows))
     rate = evaluations_per_second(seed=args.seed)
-    print(f"Eq. (2) of Eq. (5), M = 10000 candidates, n = 16, K = 100: {rate:,.0f} per second")
+    print(f"Prop. 1 of Eq. 5, M = 10000 candidates, n = 16, K = 100: {rate:,.0f} per second")
 
 
 if __name__ == "__main__":

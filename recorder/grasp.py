@@ -80,7 +80,7 @@ class LiveTaskDecision:
 
     task: str
     action: tuple[float, float, float]  # p_best (x_palm m, y_palm m, theta rad)
-    probability: float  # Eq. 3 success probability of p_best
+    probability: float  # post-grasp paper, Eq. 3: success probability of p_best
     threshold: float
     execute: bool
     success: bool  # outcome of the executed action (False when aborted)

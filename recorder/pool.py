@@ -1,23 +1,8 @@
 """One way to run many independent tasks: a local process pool or a Ray cluster.
 
-Recording grasps, post-grasp task trials, the vision pipeline and the replay model fits
-are all "set up a worker once, then run a task per item".  A :class:`WorkerJob` says
-what that is; a :class:`Backend` runs it:
-
-``local``
-    A process pool on this machine (``spawn``: no GL or MuJoCo state crosses a fork).
-    Workers ignore Ctrl-C (the driver handles it) and end when the driver dies, even by
-    ``kill -9``.
-``ray``
-    Tasks on a Ray cluster (``ray.init(address=...)``, or a local Ray instance).  The
-    setup arguments go into the object store once; each worker process runs the setup
-    the first time it meets a job.  A task whose worker process dies is run again
-    (``max_retries``), so as long as a task writes its file atomically a killed worker
-    loses nothing.
-
-Either way at most ``in_flight`` tasks are submitted at a time (two per worker by
-default), so an interruption loses at most those, and results come back as they finish
-(or in item order with ``ordered=True``).
+A :class:`WorkerJob` says "set up a worker once, then run a task per item"; a
+:class:`Backend` runs it (``local``: a spawn process pool, ``ray``: a Ray cluster,
+in-process for small batches).  Details: docs/recording.md, "The worker pool".
 """
 
 from __future__ import annotations

@@ -1,51 +1,10 @@
 """Post-grasp task physics: placing, dropping and inserting a held marker in MuJoCo.
 
-The state-parameterised action ``a_p`` of the post-grasp paper (Sec. II) is simulated
-here: the robot *believes* the held marker is at in-hand state ``p`` and moves the hand so
-that a marker at ``p`` would be exactly on target; the marker really is at ``x``, so it
-arrives with the pose error implied by ``x - p``.  :func:`run_trial` returns whether the
-task succeeded; fitting ``phi(x - p)`` from many trials is :mod:`analytics.postgrasp.model`'s job.
-
-State and action
-----------------
-Both are the planar in-hand state ``(x_palm, y_palm, axis_angle)`` used by the statistics:
-the marker centre in the palm plane (metres, palm frame of :class:`recorder.grasp.HeldMarker`)
-and the direction of the marker axis in that plane (radians, periodic in ``[0, pi)``).
-
-Executing an action
--------------------
-The robot turns the hand so that the palm plane is vertical, the palm normal points along
-world +x, and the *believed* marker axis ``u_p = (cos p_a, sin p_a)`` points straight down;
-then ``v_p = (-sin p_a, cos p_a)`` points along world +y.  It moves the hand so that the
-believed marker centre sits over the target with the marker's lower end
-``release_height`` above the station surface, and opens the hand.  The true marker is then
-
-* shifted by ``d = x_xy - p_xy``: its component along ``u_p`` moves the marker down (a lower
-  release), its component along ``v_p`` moves it sideways along world y;
-* tilted by ``wrap(x_a - p_a)`` (into ``[-pi/2, pi/2)``) about world x.
-
-If the error would put the marker's lowest point into the station, it is raised to
-``min_gap`` above the surface (the hand would have been stopped by the contact).
-
-Release model: for placing and dropping the marker alone is released from that pose (no
-finger model), with a small seeded random linear and angular velocity standing in for the
-fingers opening.  Insertion is a pushing action: a kinematic gripper frame holds the marker
-through a compliant weld (the same velocity noise is applied at the start), pushes it
-``push_stroke`` straight down, then lets go.  A free-falling 120 mm marker landing on a
-1.5 mm-clearance bore topples off the lip even with a perfect action, which would make the
-task meaningless; the compliant push lets the lip steer small errors in, as a real wrist
-does.  This keeps a
-trial cheap and deterministic given the seed while making success a Bernoulli outcome near
-the edge of the requirement, as ``phi`` assumes.
-
-Success
--------
-* ``place``: after ``place_duration`` the marker stands on its end on the table (axis
-  within ``upright_tol`` of vertical, centre at table height + half-length), and is still.
-* ``drop``: after ``drop_duration`` the marker centre is below the plate's underside.
-* ``insert``: after ``insert_duration`` the marker's lowest point is at least
-  ``insert_depth`` below the top of the bore walls, with the centre of its lower end
-  inside the bore (within the inscribed radius of the bore axis).
+The state-parameterised action ``a_p`` of the post-grasp paper (Sec. II) is simulated here:
+the robot believes the held marker is at in-hand state ``p`` and moves so that a marker at
+``p`` would be on target; the marker really is at ``x``.  :func:`run_trial` says whether the
+task succeeded.  State and action, how an action is executed, the release model and the
+success criteria: docs/recording.md, "Post-grasp task physics".
 """
 
 from __future__ import annotations

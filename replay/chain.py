@@ -132,7 +132,7 @@ def _check_transition(P) -> np.ndarray:
     return P
 
 
-# --------------------------------------------------------------------------- Eq. (2)
+# --------------------------------------------------------------------------- Prop. 1 (abort paper)
 
 
 def abort_points(n: int, T: float = 1.0) -> np.ndarray:
@@ -156,7 +156,7 @@ def abort_points(n: int, T: float = 1.0) -> np.ndarray:
 
 
 def expected_time(P, dt: float, abort_cost: float = 0.0) -> np.ndarray | float:
-    """Expected time to a successful grasp, Proposition 1 / Eq. (2).
+    """Expected time to a successful grasp, Prop. 1 of the abort paper.
 
     ``tau = dt * (1 + sum_{i=1}^{n-1} prod_{j<=i} P_j) / prod_i P_i
     + R * (1 - prod_i P_i) / prod_i P_i``.
@@ -190,7 +190,7 @@ def expected_time(P, dt: float, abort_cost: float = 0.0) -> np.ndarray | float:
 
 
 def baseline_expected_time(success, T: float = 1.0, abort_cost: float = 0.0) -> float:
-    """Expected time without early abort: Eq. (2) with ``n = 1`` and ``pi_1 = 0``.
+    """Expected time without early abort: Prop. 1 (abort paper) with ``n = 1`` and ``pi_1 = 0``.
 
     Every grasp runs to the end and a failure costs ``T + R``, so with success rate ``f``
     (Section III-B) ``tau = (T + R (1 - f)) / f``, which is ``T / f`` when ``R = 0``.
@@ -246,7 +246,7 @@ def improvement(tau_1, tau_n, T: float = 1.0):
     return float(value) if value.ndim == 0 else value
 
 
-# --------------------------------------------------------------------------- Eq. (5)
+# --------------------------------------------------------------------------- Eq. 5 (abort paper)
 
 
 def first_aborts(p: np.ndarray, cutoffs: np.ndarray) -> np.ndarray:
@@ -331,7 +331,7 @@ def reach_counts(p, success, cutoffs) -> np.ndarray:
 
 
 def transition_probabilities(p, success, cutoffs) -> np.ndarray:
-    """Transition probabilities estimated from recorded grasps, Eq. (5).
+    """Transition probabilities estimated from recorded grasps, Eq. 5 (abort paper).
 
     ``P_i = #(grasps reaching S_{i+1}) / #(grasps reaching S_i)``, with ``P_i = 0`` when no
     grasp reaches ``S_i`` (then ``tau`` is infinite anyway).
@@ -434,8 +434,8 @@ def measured_time_to_success(
     and ends the episode.  The attempts after the last success (an unfinished episode)
     are dropped.
 
-    On the grasps up to the last completed episode the mean equals Eq. (2) with ``P_i``
-    from Eq. (5) exactly (both are total time over the number of successes); on fresh
+    On the grasps up to the last completed episode the mean equals Prop. 1 with ``P_i`` from
+    Eq. 5 (abort paper) exactly (both are total time over the number of successes); on fresh
     grasps it agrees with the chain only in expectation, which is what checks the model.
 
     Parameters

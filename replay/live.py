@@ -1,36 +1,11 @@
 """Live abort and retry in the simulator: the robot of Sec. IV, measured instead of predicted.
 
-The hand grasps, and at each abort point t_i the replay's model M_i computes p_i from the
-signature so far -- :meth:`replay.models.AbortPointModels.predict_abort_point`, the very
-call that gives the offline p_i -- and rule (1) aborts when p_i < pi_i.  An abort moves
-the closed hand back over the bin, up, and opens it (:data:`recorder.grasp.T_ABORT_BACK` +
-:data:`recorder.grasp.T_ABORT_OPEN` of simulated motion: the abort cost R).  Then the next
-attempt starts.  The loop stops after the requested number of successes.
-
-Time accounting is that of Proposition 1 (Eq. 2): an attempt that succeeds costs T; one
-that is aborted at t_i costs t_i + R (both simulated); one that runs to the end and
-fails costs T + R (the hand returns with the same motion, which is not simulated: nothing
-depends on it).  The measured expected time to success is total time / successes, with a
-bootstrap CI over attempts.
-
-Every attempt is one MCAP file in ``OUT/grasps/`` like a recorded grasp (attempt ``a``
-draws from the random stream of grasp ``a`` of the run's seed, so a policy that never
-aborts reproduces ``grasplog record`` of the same seed), plus its ``AbortDecision``
-messages.  Bins: ``fresh`` starts every attempt from a settled bin (independent attempts,
-the Markov assumption); ``sequential`` keeps the bin as the last attempt left it: markers
-lifted out are set aside, dropped ones stay where they fell, and the bin is refilled with
-a settled one when fewer than :data:`REFILL_BELOW` of the markers remain.
-
-With a post-grasp task (``--task``, :mod:`analytics.postgrasp.task_stage`) a grasp that succeeds is
-followed by the second paper's decision: the action of Eq. 3 is executed (a trial file in
-``OUT/trials/<task>/``) or the task is aborted below its threshold; the loop then counts
-finished tasks, an executed task adds its motion D to the attempt and an aborted one the
-abort cost R.
-
-Fresh-bin attempts are independent, so they run on a worker pool (:mod:`recorder.pool`):
-each worker writes a finished attempt to ``OUT/.staged/`` and the loop moves the files
-into place in attempt order and counts them, so a run on N workers is the run of one
-process; attempts still in flight at the target are dropped.
+At each abort point t_i the replay's model M_i gives p_i from the signature so far and
+rule (1) of the abort paper aborts when p_i < pi_i; the time of an attempt is charged as in
+Prop. 1 (abort paper), so total time / successes measures what Prop. 1 predicts.  With a
+post-grasp task a successful grasp is followed by the decision of Eq. 3 (post-grasp paper).
+Every attempt is one MCAP file in ``OUT/grasps/``.  Time accounting, bins, tasks and the
+pool: docs/replay.md, "Live abort and retry".
 """
 
 from __future__ import annotations
@@ -133,7 +108,7 @@ def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | Non
 
 
 def predicted_tau(policy, n: int, R: float, bootstrap: int):
-    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost ``R``
+    """Prop. 1 of the abort paper from the replay's held-out p_i with the live abort cost ``R``
     (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
     from replay.protocol import evaluate_cutoffs
 
@@ -182,8 +157,8 @@ class Attempt:
     task: dict | None = None  # the TaskDecision of a successful grasp (reader's fields)
 
     def cost(self, T: float, R: float) -> float:
-        """Seconds charged by Eq. 2: T for a success, t_i + R aborted, T + R failed; a
-        post-grasp task adds its motion D when executed and R when aborted."""
+        """Seconds charged by Prop. 1 (abort paper): T for a success, t_i + R aborted,
+        T + R failed; a post-grasp task adds its motion D when executed and R when aborted."""
         if self.success:
             if self.task is None:
                 return T

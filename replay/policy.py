@@ -5,12 +5,13 @@ A *policy* is a way of turning recorded ``(p, success)`` into cut-offs pi_1..pi_
 * ``never`` -- pi = 0: never abort (tau = T / f, Sec. III-B);
 * ``stopping`` -- the one-parameter optimal-stopping family pi_i = (T - t_i) / (c + R),
   the rule that is optimal when p is calibrated (:func:`replay.thresholds.search_optimal_stopping`);
-* ``exact`` -- the free search of Eq. (2), regularised: a cut-off aborts none or at least
-  :data:`MIN_SUPPORT` of the grasps that reach it, pair moves only between neighbours.
+* ``exact`` -- the free search of Prop. 1 (abort paper), regularised: a cut-off aborts none
+  or at least :data:`MIN_SUPPORT` of the grasps that reach it, pair moves only between
+  neighbours.
 
 Which policy (and which n) to recommend is chosen by cross-validation on the grasps the
 caller may use: each fold's cut-offs are tuned on the other folds and applied to it, and
-the pooled outcome gives the cross-validated tau of Eq. (2).  A policy is recommended over
+the pooled outcome gives the cross-validated tau of Prop. 1.  A policy is recommended over
 never aborting only when its cross-validated tau is at least :data:`MIN_GAIN` lower and it
 is faster in at least :data:`CONFIDENCE` of paired bootstrap resamples of those grasps, so
 a signature that carries no information leads to "never abort" (on pure-noise p, 1 of 40
@@ -56,9 +57,10 @@ def tune(policy: str, p: np.ndarray, success: np.ndarray, dt: float, R: float) -
 def attempt_outcomes(p: np.ndarray, success: np.ndarray, cutoffs: np.ndarray):
     """Per grasp under rule (1): abort-point intervals spent (1..n) and whether it won.
 
-    With Eq. (5)'s P_i, Eq. (2) equals ``(dt * sum(slices) + R * (K - wins)) / wins``
-    over the grasps (see :mod:`replay.thresholds`), so these two arrays are all a policy's
-    tau on a set of grasps depends on.
+    With the P_i of Eq. 5, Prop. 1 (abort paper) equals
+    ``(dt * sum(slices) + R * (K - wins)) / wins`` over the grasps (see
+    :mod:`replay.thresholds`), so these two arrays are all a policy's tau on a set of
+    grasps depends on.
     """
     n = p.shape[1]
     first = abort_indices(p, cutoffs)
@@ -66,7 +68,7 @@ def attempt_outcomes(p: np.ndarray, success: np.ndarray, cutoffs: np.ndarray):
 
 
 def pooled_tau(slices: np.ndarray, wins: np.ndarray, dt: float, R: float) -> np.ndarray:
-    """Eq. (2) from per-grasp outcomes; a leading batch axis is allowed (bootstrap)."""
+    """Prop. 1 (abort paper) from per-grasp outcomes; a leading batch axis is allowed."""
     steps = np.sum(slices, axis=-1)
     w = np.sum(wins, axis=-1)
     K = np.shape(slices)[-1]

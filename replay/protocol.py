@@ -1,25 +1,10 @@
-"""The Section V protocol on recorded grasps: fit M_i, choose cut-offs, test on fresh grasps.
+"""The Section V protocol of the abort paper on recorded grasps: fit M_i, choose cut-offs,
+test on fresh grasps.
 
-Two protocols (``ReplayConfig.protocol``):
-
-``crossfit`` (the default) -- the K grasps are split (seeded, independent of outcomes) into
-
-* **held-out** grasps (``holdout``, 25%) that neither train, tune nor choose anything:
-  the chosen cut-offs are measured on them once, at the end;
-* the rest, in ``folds`` stratified folds.  Every abort point gets one model per fold,
-  trained on the other folds, so each of these grasps has a cross-fitted p_i from a model
-  that never saw it, and the cut-off search sees all of them (not a quarter).  For each
-  n the policies of :mod:`replay.policy` (never / stopping family / regularised free
-  search) are judged by cross-validation on those p_i, and one is kept only if it reliably
-  beats never aborting; the recommended n is the one whose policy cross-validated best.
-  Held-out grasps get p_i from the mean of the fold models, as a new grasp would live.
-
-``paper`` -- as the paper did it: **train** fits the models (Sec. VI-C; the paper used
-K/2), **tune** re-applies rule (1) to its recorded signatures and searches the cut-offs
-on Eq. (2) with the P_i of Eq. (5) (Sec. V), **holdout** measures the same cut-offs again.
-
-Every figure comes with a bootstrap confidence interval over the evaluation grasps
-(cut-offs held fixed).  Everything here is pure computation on arrays; loading sessions
+``crossfit`` (the default) cross-fits the M_i and chooses a policy by cross-validation,
+measuring it once on held-out grasps; ``paper`` splits train / tune / held-out as the paper
+did and searches the cut-offs on Prop. 1 with the P_i of Eq. 5 (abort paper).  Both are
+described in docs/replay.md, "The protocols".  Pure computation on arrays; loading sessions
 and saving artefacts is :mod:`replay.artifacts`.
 """
 
@@ -253,8 +238,8 @@ def tau_bootstrap(
     bootstrap: int = 1000,
     seed: int = 0,
 ) -> np.ndarray:
-    """``bootstrap`` values of Eq. (2) for fixed cut-offs, each on grasps resampled with
-    replacement (the resamples behind :func:`evaluate_cutoffs`'s CI)."""
+    """``bootstrap`` values of Prop. 1 (abort paper) for fixed cut-offs, each on grasps
+    resampled with replacement (the resamples behind :func:`evaluate_cutoffs`'s CI)."""
     return _bootstrap_first(
         abort_indices(p, cutoffs), success, p.shape[1], abort_cost, bootstrap, seed
     )
@@ -277,7 +262,7 @@ def evaluate_cutoffs(
     bootstrap: int = 1000,
     seed: int = 0,
 ) -> Evaluation:
-    """Eq. (2) with the P_i of Eq. (5) for fixed cut-offs, plus a bootstrap 95% CI."""
+    """Prop. 1 with the P_i of Eq. 5 (abort paper) for fixed cut-offs, plus a bootstrap 95% CI."""
     K, n = p.shape
     first = abort_indices(p, cutoffs)
     reach = reach_from_aborts(first[None, :], success, n)[0]

@@ -1,80 +1,10 @@
 """Relevance Vector Machine classifier (sparse Bayesian kernel logistic regression).
 
-The model
----------
-Following Tipping (2001), the log-odds of the positive class is a linear model over
-``M = N + 1`` basis functions, one kernel function centred on every training point and
-a bias,
-
-.. math::
-
-    a(x; w) = w_0 + \\sum_{n=1}^{N} w_n K(x, x_n), \\qquad
-    P(t = 1 \\mid x, w) = \\sigma(a(x; w)),
-
-with a Bernoulli likelihood through the logistic link ``sigma`` (Tipping 2001, Eq. 23)
-and an automatic-relevance-determination (ARD) Gaussian prior with one precision per
-weight, ``p(w | alpha) = prod_i N(w_i | 0, 1 / alpha_i)`` (Eq. 5). Maximising the
-marginal likelihood ``p(t | alpha)`` over ``alpha`` ("type-II maximum likelihood")
-drives most ``alpha_i`` to infinity; the corresponding weights are pinned at zero and
-their basis functions pruned. The training points whose kernels survive are the
-*relevance vectors*.
-
-The weights cannot be integrated out under a Bernoulli likelihood, so every step uses
-the Laplace approximation of Tipping (2001, Sec. 3): for fixed ``alpha``, the posterior
-mode ``w_MP`` is found by Newton's method / iteratively reweighted least squares on the
-log joint (Eq. 24); the Hessian there gives the Gaussian posterior covariance
-``Sigma = (Phi^T B Phi + A)^-1`` (Eqs. 25-26) with ``B = diag(y_n (1 - y_n))``. This
-Gaussian is exactly the posterior of a linear-Gaussian model with "effective targets"
-``t_hat = Phi w_MP + B^-1 (t - y)`` and noise precisions ``B``, so the regression
-machinery applies to ``alpha``.
-
-Two hyperparameter solvers are provided:
-
-``solver="fast"`` (default)
-    Tipping & Faul (2003), "Fast marginal likelihood maximisation for sparse Bayesian
-    models". The model starts empty; each iteration computes, for *every* candidate
-    basis function ``phi_i``, the sparsity factor ``s_i`` and quality factor ``q_i``
-    (how much the other basis functions already explain of ``phi_i``, and how well
-    ``phi_i`` aligns with the part of the targets still unexplained). The marginal
-    likelihood as a function of one ``alpha_i`` alone has a unique maximum at
-    ``alpha_i = s_i^2 / (q_i^2 - s_i)`` when ``q_i^2 > s_i`` and at ``alpha_i = inf``
-    otherwise, which yields three possible moves - add, re-estimate or delete a basis
-    function. The move with the largest gain in log marginal likelihood is taken, the
-    posterior mode is re-found (warm-started) and the statistics refreshed. Only the
-    ``n_active`` basis functions in the model enter a matrix factorisation, so scoring
-    every candidate costs ``O(N^2 n_active)`` rather than ``O(N^3)``; while the model
-    is only being re-tuned, iterations score just its own functions, for
-    ``O(N n_active^2)`` (see :func:`_fit_fast`).
-
-``solver="em"``
-    The original re-estimation of Tipping (2001): start with every basis function,
-    update ``alpha_i <- gamma_i / mu_i^2`` with ``gamma_i = 1 - alpha_i Sigma_ii``
-    (Eq. 16) and prune basis functions whose ``alpha_i`` exceeds ``1e12``. It costs
-    ``O(N^3)`` per iteration at the start and is kept for comparison on small problems.
-
-Predictions use the posterior predictive probability, approximated as in MacKay (1992)
-by ``sigma(kappa * mu_a)`` with ``kappa = (1 + pi * var_a / 8)^(-1/2)``, where ``mu_a``
-and ``var_a`` are the mean and variance of the log-odds under the Laplace posterior
-(``predictive="moderated"``, the default), or by ``sigma(mu_a)`` at the posterior mode
-(``predictive="map"``).
-
-Numerical notes: basis columns are scaled to unit norm for the optimisation (the ARD
-prior is invariant to this; all reported quantities are in the original scale),
-log-odds are clipped to ``[-30, 30]`` before the sigmoid, Cholesky factorisations
-fall back to a growing diagonal jitter, and ``alpha`` values beyond ``1e12`` count as
-pruned.
-
-References
-----------
-M. E. Tipping (2001). Sparse Bayesian learning and the relevance vector machine.
-Journal of Machine Learning Research 1:211-244.
-
-M. E. Tipping and A. C. Faul (2003). Fast marginal likelihood maximisation for sparse
-Bayesian models. Proceedings of the Ninth International Workshop on Artificial
-Intelligence and Statistics (AISTATS).
-
-D. J. C. MacKay (1992). The evidence framework applied to classification networks.
-Neural Computation 4(5):720-736.
+The abort-point models M_i of the abort paper (Sec. V) are RVMs: Tipping (2001) with the
+Laplace approximation, fitted by the fast marginal-likelihood solver of Tipping & Faul
+(2003) (``solver="fast"``) or the original re-estimation (``solver="em"``), predicting with
+MacKay's (1992) moderated output.  The model, both solvers, the numerical notes and the
+references: docs/replay.md, "The relevance vector machine".
 """
 
 from __future__ import annotations
@@ -487,7 +417,7 @@ def _fit_em(Phi: np.ndarray, t: np.ndarray, max_iter: int, tol: float) -> _Fit:
 
     All basis functions start in the model with ``alpha_i = 1`` (unit-norm columns).
     Each iteration finds the Laplace posterior, sets ``gamma_i = 1 - alpha_i Sigma_ii``
-    and ``alpha_i <- gamma_i / mu_i^2`` (Eq. 16), and prunes ``alpha_i > 1e12``.
+    and ``alpha_i <- gamma_i / mu_i^2`` (Tipping 2001, Eq. 16), and prunes ``alpha_i > 1e12``.
     Converged when ``log alpha`` changes by less than ``tol`` for all kept functions.
     """
     n_basis = Phi.shape[1]

@@ -1,8 +1,8 @@
-"""Search of the cut-off probabilities pi_1..pi_n that minimise Eq. (2) (Section V).
+"""Search of the cut-off probabilities pi_1..pi_n that minimise Prop. 1 (abort paper) (Section V).
 
 The objective is ``tau(cutoffs) = expected_time(transition_probabilities(p, success,
-cutoffs), dt, R)``: Eq. (2) with the ``P_i`` of Eq. (5) re-estimated on the same recorded
-grasps for every candidate (Section V).  Three searches:
+cutoffs), dt, R)``: Prop. 1 with the ``P_i`` of Eq. 5 (abort paper) re-estimated on the
+same recorded grasps for every candidate (Section V).  Three searches:
 
 * :func:`search_evolutionary` -- the paper's kind of baseline (it used Matlab's ``ga``):
   differential evolution over ``[0, 1]^n``;
@@ -57,11 +57,11 @@ class SearchResult:
     cutoffs : ndarray, shape (n,)
         Best cut-off probabilities ``pi_1..pi_n`` found.
     tau : float
-        Eq. (2) at ``cutoffs`` with ``P_i`` from Eq. (5) on the searched grasps.
+        Prop. 1 at ``cutoffs`` with ``P_i`` from Eq. 5 (abort paper) on the searched grasps.
     P : ndarray, shape (n,)
-        Transition probabilities (Eq. 5) at ``cutoffs``.
+        Transition probabilities (abort paper, Eq. 5) at ``cutoffs``.
     evaluations : int
-        Number of candidate cut-off vectors for which Eq. (2) was evaluated.
+        Number of candidate cut-off vectors for which Prop. 1 (abort paper) was evaluated.
     seconds : float
         Wall-clock time of the search.
     method : str
@@ -80,7 +80,7 @@ class SearchResult:
 
 
 class _Objective:
-    """Eq. (2) of Eq. (5) on fixed, validated grasps; counts evaluations."""
+    """Prop. 1 of Eq. 5 (abort paper) on fixed, validated grasps; counts evaluations."""
 
     def __init__(self, p, success, dt, abort_cost):
         p, success = validate_grasps(p, success)
@@ -120,7 +120,8 @@ class _Objective:
 
 
 def objective(p, success, cutoffs, dt: float, abort_cost: float = 0.0):
-    """Expected time to success of candidate cut-offs on recorded grasps (Eqs. 2 and 5).
+    """Expected time to success of candidate cut-offs on recorded grasps (abort paper,
+    Prop. 1 and Eq. 5).
 
     Parameters
     ----------
@@ -162,7 +163,8 @@ def search_evolutionary(
     tol: float = 0.01,
     x0=None,
 ) -> SearchResult:
-    """Direct search of Eq. (2) by differential evolution, the paper's baseline (Section VII).
+    """Direct search of Prop. 1 by differential evolution, the abort paper's baseline
+    (Section VII).
 
     The paper used Matlab's genetic algorithm ``ga``; this uses
     :func:`scipy.optimize.differential_evolution` over ``[0, 1]^n`` with the whole
@@ -292,7 +294,7 @@ def _search_stopping(f: _Objective, grid: int, refine: int) -> tuple[np.ndarray,
 def search_optimal_stopping(
     p, success, dt: float, abort_cost: float = 0.0, grid: int = 64, refine: int = 2
 ) -> SearchResult:
-    """1-D search of Eq. (2) over the optimal-stopping family of cut-offs.
+    """1-D search of Prop. 1 (abort paper) over the optimal-stopping family of cut-offs.
 
     Searches the slope ``s = 1 / (c + R)`` of :func:`optimal_stopping_cutoffs` on a grid
     over ``[0, 1 / (T - t_1)]`` (``s = 0`` is never abort), then ``refine`` times on a
@@ -328,8 +330,8 @@ def search_optimal_stopping(
 
 # --------------------------------------------------------------------------- exact coordinate
 #
-# For the descent, tau is evaluated from counts: with Eq. (5), prod_i P_i = wins / K and
-# prod_{j<=i} P_j = reach_{i+1} / K, so Eq. (2) is (dt * steps + R * (K - wins)) / wins
+# For the descent, tau is evaluated from counts: with Eq. 5 (abort paper), prod_i P_i = wins / K and
+# prod_{j<=i} P_j = reach_{i+1} / K, so Prop. 1 is (dt * steps + R * (K - wins)) / wins
 # where steps = sum_i reach_i is the number of dt-slices spent by all K attempts and
 # wins = #reach S.  Holding every cut-off but one (or two) fixed, steps and wins are step
 # functions of the free cut-off(s) that cumulative sums give for all candidates at once.
@@ -518,10 +520,10 @@ def search_exact_coordinate(
     centre: bool = True,
     min_support: int = 0,
 ) -> SearchResult:
-    """Coordinate descent on Eq. (2) with every coordinate minimised exactly.
+    """Coordinate descent on Prop. 1 (abort paper) with every coordinate minimised exactly.
 
-    With the ``P_i`` of Eq. (5), ``tau`` is piecewise constant in each ``pi_i`` and changes
-    only where ``pi_i`` crosses a recorded ``p[k, i]`` of a grasp that reaches ``S_i``.
+    With the ``P_i`` of Eq. 5 (abort paper), ``tau`` is piecewise constant in each ``pi_i``
+    and changes only where ``pi_i`` crosses a recorded ``p[k, i]`` of a grasp that reaches ``S_i``.
     Each coordinate is therefore minimised exactly over ``{0} U unique(p[:, i])``, all
     candidates in one vectorised evaluation (cumulative counts of the grasps that the
     candidate aborts).  Coordinates are swept until a sweep brings no improvement; then
@@ -561,7 +563,7 @@ def search_exact_coordinate(
     Returns
     -------
     SearchResult
-        ``method == "exact"``; ``tau`` is recomputed with Eqs. (5) and (2).
+        ``method == "exact"``; ``tau`` is recomputed with Eq. 5 and Prop. 1 (abort paper).
     """
     started = time.perf_counter()
     f = _Objective(p, success, dt, abort_cost)
@@ -577,7 +579,7 @@ def search_exact_coordinate(
         starts.append(init.copy())
     ends = [_descend(f, start, max_sweeps, window) for start in starts]
     points = np.array(starts + ends)
-    taus = f(points)  # the canonical Eq. (5) -> Eq. (2), so never worse than a start
+    taus = f(points)  # the canonical Eq. 5 -> Prop. 1 (abort paper), so never worse than a start
     best = points[int(np.argmin(taus))]
     if centre and np.isfinite(taus.min()):
         centred = _centre(f, best)

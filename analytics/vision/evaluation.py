@@ -1,4 +1,4 @@
-"""Run the vision system (Sec. VI-B) over a recorded session and measure it.
+"""Run the vision system (abort paper, Sec. VI-B) over a recorded session and measure it.
 
 The I/O edge of :mod:`analytics.vision.pipeline`: read each grasp's MCAP file, decode the palm
 frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeline`, and

@@ -1,53 +1,11 @@
-"""The palm-camera vision system of Section VI-B: how many markers are held, and where.
+"""The palm-camera vision system of the abort paper, Sec. VI-B: how many markers are held,
+and where.
 
-"Abort and Retry in Grasping", Sec. VI-B, makes the system self-supervised: a camera
-looks at the palm after the lift and four steps turn the image into a marker count and
-a pose for each marker (Fig. 8):
-
-1. **Background subtraction** (:func:`background_subtraction`): black out every pixel
-   reasonably similar to the empty-hand calibration image.
-2. **Colour regions** (:func:`colour_regions`): threshold the brightly coloured
-   (yellow) pixels and remove small clusters.
-3. **Edges and lines** (:func:`edges_and_lines`): Canny edges near the colour regions,
-   then the Hough line detector; the long edges of each marker are among those lines.
-4. **Most likely marker position** (:func:`extract_markers`): score every line by the
-   colour on each of its sides, take the best marker edge, subtract that marker's
-   region from the colour, and repeat until too little colour is left for another
-   marker.
-
-:func:`run_pipeline` chains them and maps each marker from the image to the palm frame
-with the recorded camera intrinsics ``K`` and the camera and palm poses.  Everything
-here is pure: arrays in, arrays out, no file I/O (decoding JPEG bytes is the one
-convenience, :func:`decode_image`).
-
-What this adds to the paper's description
-----------------------------------------
-The four steps are as in Sec. VI-B; details the paper leaves open are filled in from
-what a marker is (an 18 x 120 mm capsule, so its image size follows from ``K`` and the
-palm's depth) and from what the P2 hand does to the image:
-
-- step 2 re-joins colour split by the hand's dark fingers lying across or along a
-  marker (a closing applied to dark pixels only);
-- step 3 takes Canny edges on both brightness and saturation, so the boundary where
-  one marker occludes another is found as well as the outline;
-- step 4 scores a line by clean colour on one side only, with a bonus when the
-  marker's opposite edge is seen one width away (the front marker of an overlapping
-  pair goes first); a marker's width is measured to that opposite edge, its extent
-  follows its axis across occlusion gaps up to a marker's length, a collinear piece
-  left over by a marker that looks longer (nearer the camera) is merged into it, and
-  a thick cluster with no straight edge (a marker seen end-on) counts as a marker.
-
-Image -> palm mapping
----------------------
-A single image cannot give depth, so pixels are back-projected through ``K`` and the
-camera pose onto the plane parallel to the palm at ``z = plane_height`` in the palm
-frame.  The default, :data:`PLANE_HEIGHT` = 9 mm, is the height of the axis of a marker
-lying flat on the palm face (the marker radius): singulated markers are held against
-the palm by the fingers (recorded axis heights: median about 8 mm, 95th percentile
-about 11-28 mm depending on the scene).  A marker whose axis is ``dz`` further from the
-palm is mislocated by about ``r * dz / Z`` (``r`` its radial distance in the palm
-plane, ``Z`` about 215 mm the camera-to-plane depth); ``analytics.vision.evaluation``
-measures this error on recorded grasps.
+Four steps (Fig. 8): :func:`background_subtraction`, :func:`colour_regions`,
+:func:`edges_and_lines`, :func:`extract_markers`; :func:`run_pipeline` chains them and maps
+each marker to the palm frame.  Pure: arrays in, arrays out (decoding JPEG bytes is the
+one convenience, :func:`decode_image`).  What the code adds to the paper's description and
+the image -> palm mapping: docs/replay.md, "The vision system".
 """
 
 from __future__ import annotations

@@ -135,7 +135,7 @@ class TrialSpec:
     task : {"place", "drop", "insert"}
     kind : {"perturbed", "belief", "most-likely"}
         A Sec. II-B trial with ``p = x + eps``, or a validation trial whose action was
-        chosen by the belief rule (Eq. 3) or by the most-likely pose.
+        chosen by the belief rule (post-grasp paper, Eq. 3) or by the most-likely pose.
     state, action : tuple of 3 float
         True ``x`` and believed ``p`` (``x_palm`` m, ``y_palm`` m, ``theta`` rad).
     seed : int
@@ -145,8 +145,8 @@ class TrialSpec:
     source_grasp : int
         Its grasp id (-1 if none).
     predicted, belief_probability : float
-        Success probability the deciding rule claimed, and Eq. 3's for the action (NaN
-        for perturbed trials).
+        Success probability the deciding rule claimed, and that of Eq. 3 (post-grasp paper)
+        for the action (NaN for perturbed trials).
     """
 
     trial_id: int
