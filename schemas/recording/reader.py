@@ -395,8 +395,9 @@ def marker_poses(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
         raise RecordingError(f"{record.path}: {topics.MARKER_POSES.name}: {describe(e)}") from e
     if len({len(p) for p in poses}) > 1:
         raise RecordingError(f"{record.path}: {topics.MARKER_POSES.name}: marker count varies")
-    t = np.array([t for t, _ in messages], dtype=float)
-    return t, np.asarray(poses, dtype=float).reshape(len(messages), -1, 7)
+    if not poses:
+        return np.zeros(0), np.zeros((0, 0, 7))
+    return np.array([t for t, _ in messages], dtype=float), np.stack(poses)
 
 
 def check_metadata(path: Path, meta: dict) -> None:

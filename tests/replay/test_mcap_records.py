@@ -51,3 +51,20 @@ def test_damage_inside_a_chunk_fails_as_mcap_fails(tiny_session, tmp_path, where
     with pytest.raises(Exception) as fast:
         _fast(bad)
     assert type(fast.value) is type(library.value)
+
+
+def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
+    import numpy as np
+
+    from schemas.recording.layout import grasp_files
+    from schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
+
+    rec = read_grasp(grasp_files(tiny_session)[0], images=False, keep=POSE_TOPICS)
+    t, wrist = wrist_poses(rec)
+    assert wrist.shape == (len(t), 7) and len(t) > 10 and np.all(np.diff(t) > 0)
+    assert np.allclose(np.linalg.norm(wrist[:, 3:], axis=1), 1.0)
+    tm, markers = marker_poses(rec)
+    assert markers.ndim == 3 and markers.shape[0] == len(tm) > 1 and markers.shape[2] == 7
+    assert np.allclose(markers[-1], rec.final_marker_poses)
+    bare = read_grasp(grasp_files(tiny_session)[0], images=False)
+    assert wrist_poses(bare)[1].shape == (0, 7) and marker_poses(bare)[1].shape[0] == 0
