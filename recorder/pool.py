@@ -1,23 +1,8 @@
 """One way to run many independent tasks: a local process pool or a Ray cluster.
 
-Recording grasps, post-grasp task trials, the vision pipeline and the replay model fits
-are all "set up a worker once, then run a task per item".  A :class:`WorkerJob` says
-what that is; a :class:`Backend` runs it:
-
-``local``
-    A process pool on this machine (``spawn``: no GL or MuJoCo state crosses a fork).
-    Workers ignore Ctrl-C (the driver handles it) and end when the driver dies, even by
-    ``kill -9``.
-``ray``
-    Tasks on a Ray cluster (``ray.init(address=...)``, or a local Ray instance).  The
-    setup arguments go into the object store once; each worker process runs the setup
-    the first time it meets a job.  A task whose worker process dies is run again
-    (``max_retries``), so as long as a task writes its file atomically a killed worker
-    loses nothing.
-
-Either way at most ``in_flight`` tasks are submitted at a time (two per worker by
-default), so an interruption loses at most those, and results come back as they finish
-(or in item order with ``ordered=True``).
+A :class:`WorkerJob` says "set up a worker once, then run a task per item"; a
+:class:`Backend` runs it (``local``: a spawn process pool, ``ray``: a Ray cluster,
+in-process for small batches).  Details: docs/recording.md, "The worker pool".
 """
 
 from __future__ import annotations
@@ -32,7 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
-from schemas.ground.errors import GrasplogError
+from schemas.ground.errors import ConfigError, GrasplogError
 
 BACKENDS = ("local", "ray")
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
@@ -158,7 +143,7 @@ class LocalBackend(Backend):
 
     def __init__(self, workers: int = 0):
         if workers < 0:
-            raise GrasplogError(f"--workers must be 0 (one per core) or more (got {workers})")
+            raise ConfigError("workers", f"must be 0 (one per core) or more (got {workers})")
         self.workers = workers or os.cpu_count() or 1
 
     def _run_chunks(self, job, chunks, in_flight):
@@ -245,7 +230,7 @@ class RayBackend(Backend):
 
     def __init__(self, address: str | None = None, workers: int = 0):
         if workers < 0:
-            raise GrasplogError(f"--workers must be 0 (all CPUs) or more (got {workers})")
+            raise ConfigError("workers", f"must be 0 (all CPUs) or more (got {workers})")
         ray = import_ray()
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "logging_level": "ERROR"}
@@ -307,12 +292,12 @@ class RayBackend(Backend):
 
 
 def make_backend(name: str = "local", workers: int = 0, address: str | None = None) -> Backend:
-    """The backend named by ``--backend`` (``local`` or ``ray``), with a one-line error
-    for a bad name or an ``--address`` that only Ray takes."""
+    """The backend named ``name`` (``local`` or ``ray``), with a one-line error for a bad
+    name or an ``address`` that only Ray takes."""
     if name not in BACKENDS:
-        raise GrasplogError(f"--backend must be one of {', '.join(BACKENDS)} (got {name!r})")
+        raise ConfigError("backend", f"must be one of {', '.join(BACKENDS)} (got {name!r})")
     if name == "local":
         if address:
-            raise GrasplogError("--address names a Ray cluster; add --backend ray")
+            raise ConfigError("address", "names a Ray cluster; add --backend ray")
         return LocalBackend(workers)
     return RayBackend(address, workers)

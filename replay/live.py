@@ -1,36 +1,11 @@
 """Live abort and retry in the simulator: the robot of Sec. IV, measured instead of predicted.
 
-The hand grasps, and at each abort point t_i the replay's model M_i computes p_i from the
-signature so far -- :meth:`replay.models.AbortPointModels.predict_abort_point`, the very
-call that gives the offline p_i -- and rule (1) aborts when p_i < pi_i.  An abort moves
-the closed hand back over the bin, up, and opens it (:data:`recorder.grasp.T_ABORT_BACK` +
-:data:`recorder.grasp.T_ABORT_OPEN` of simulated motion: the abort cost R).  Then the next
-attempt starts.  The loop stops after the requested number of successes.
-
-Time accounting is that of Proposition 1 (Eq. 2): an attempt that succeeds costs T; one
-that is aborted at t_i costs t_i + R (both simulated); one that runs to the end and
-fails costs T + R (the hand returns with the same motion, which is not simulated: nothing
-depends on it).  The measured expected time to success is total time / successes, with a
-bootstrap CI over attempts.
-
-Every attempt is one MCAP file in ``OUT/grasps/`` like a recorded grasp (attempt ``a``
-draws from the random stream of grasp ``a`` of the run's seed, so a policy that never
-aborts reproduces ``grasplog record`` of the same seed), plus its ``AbortDecision``
-messages.  Bins: ``fresh`` starts every attempt from a settled bin (independent attempts,
-the Markov assumption); ``sequential`` keeps the bin as the last attempt left it: markers
-lifted out are set aside, dropped ones stay where they fell, and the bin is refilled with
-a settled one when fewer than :data:`REFILL_BELOW` of the markers remain.
-
-With a post-grasp task (``--task``, :mod:`analytics.postgrasp.task_stage`) a grasp that succeeds is
-followed by the second paper's decision: the action of Eq. 3 is executed (a trial file in
-``OUT/trials/<task>/``) or the task is aborted below its threshold; the loop then counts
-finished tasks, an executed task adds its motion D to the attempt and an aborted one the
-abort cost R.
-
-Fresh-bin attempts are independent, so they run on a worker pool (:mod:`recorder.pool`):
-each worker writes a finished attempt to ``OUT/.staged/`` and the loop moves the files
-into place in attempt order and counts them, so a run on N workers is the run of one
-process; attempts still in flight at the target are dropped.
+At each abort point t_i the replay's model M_i gives p_i from the signature so far and
+rule (1) of the abort paper aborts when p_i < pi_i; the time of an attempt is charged as in
+Prop. 1 (abort paper), so total time / successes measures what Prop. 1 predicts.  With a
+post-grasp task a successful grasp is followed by the decision of Eq. 3 (post-grasp paper).
+Every attempt is one MCAP file in ``OUT/grasps/``.  Time accounting, bins, tasks and the
+pool: docs/replay.md, "Live abort and retry".
 """
 
 from __future__ import annotations
@@ -48,8 +23,8 @@ from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.scene import SCENE_VERSION, SceneParams
 from recorder.session import bin_pool_for, package_versions
 from schemas import SCHEMA_VERSION
-from schemas.ground.errors import DataError, SessionError
-from schemas.ground.files import write_json_atomic
+from schemas.ground.errors import ConfigError, DataError, SessionError
+from schemas.ground.files import atomic_json
 from schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
@@ -133,7 +108,7 @@ def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | Non
 
 
 def predicted_tau(policy, n: int, R: float, bootstrap: int):
-    """Proposition 1 (Eq. 2) from the replay's held-out p_i with the live abort cost ``R``
+    """Prop. 1 of the abort paper from the replay's held-out p_i with the live abort cost ``R``
     (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
     from replay.protocol import evaluate_cutoffs
 
@@ -158,11 +133,11 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.successes < 1:
-            raise DataError("--successes must be at least 1")
+            raise ConfigError("successes", "must be at least 1")
         if self.bin not in BIN_MODES:
-            raise DataError(f"--bin must be one of {', '.join(BIN_MODES)}")
+            raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
         if self.max_attempts is not None and self.max_attempts < 1:
-            raise DataError("--max-attempts must be at least 1")
+            raise ConfigError("max_attempts", "must be at least 1")
 
     @property
     def attempt_limit(self) -> int:
@@ -182,8 +157,8 @@ class Attempt:
     task: dict | None = None  # the TaskDecision of a successful grasp (reader's fields)
 
     def cost(self, T: float, R: float) -> float:
-        """Seconds charged by Eq. 2: T for a success, t_i + R aborted, T + R failed; a
-        post-grasp task adds its motion D when executed and R when aborted."""
+        """Seconds charged by Prop. 1 (abort paper): T for a success, t_i + R aborted,
+        T + R failed; a post-grasp task adds its motion D when executed and R when aborted."""
         if self.success:
             if self.task is None:
                 return T
@@ -263,11 +238,11 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
             )
         if cfg.successes != live["successes"]:
             live["successes"] = cfg.successes
-            write_json_atomic(path, run)
+            atomic_json(path, run)
         return run
     create_session_dir(out)
     run = _new_run(cfg)
-    write_json_atomic(path, run)
+    atomic_json(path, run)
     return run
 
 
@@ -383,13 +358,14 @@ def run_live(
     cfg: RunConfig,
     policy: ModelPolicy | None,
     resume: bool = False,
-    progress: Callable[[RunSummary], None] | None = None,
+    on_attempt: Callable[[RunSummary], None] | None = None,
     run: dict | None = None,
     stage=None,
     backend=None,
 ) -> RunSummary:
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
 
+    ``on_attempt(summary)`` is called at the start and after every attempt counted.
     ``stage``: an :class:`analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
     tasks. ``backend`` (:mod:`recorder.pool`) runs fresh-bin attempts in parallel: they
@@ -408,9 +384,10 @@ def run_live(
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:
-        raise DataError(
-            "--bin sequential runs one attempt after the other (each starts from the bin "
-            "the last one left); use --workers 1"
+        raise ConfigError(
+            "bin",
+            "sequential runs one attempt after the other (each starts from the bin "
+            "the last one left); use --workers 1",
         )
     run = run or prepare_run(cfg, resume)
     out = Path(cfg.out)
@@ -424,16 +401,16 @@ def run_live(
     summary.resumed = len(done)
     pool = bin_pool_for(out, run)
     t0 = time.perf_counter()
-    if progress:
-        progress(summary)
+    if on_attempt:
+        on_attempt(summary)
 
     def taken(attempt: Attempt) -> None:
         """Count an attempt whose file is in place."""
         summary.attempts.append(attempt)
         run["grasps"] = attempt.attempt + 1
-        write_json_atomic(out / SESSION_FILE, run)
-        if progress:
-            progress(summary)
+        atomic_json(out / SESSION_FILE, run)
+        if on_attempt:
+            on_attempt(summary)
 
     a = len(done)
     if keep:  # one simulator here, the bin carried from attempt to attempt

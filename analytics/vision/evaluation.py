@@ -1,4 +1,4 @@
-"""Run the vision system (Sec. VI-B) over a recorded session and measure it.
+"""Run the vision system (abort paper, Sec. VI-B) over a recorded session and measure it.
 
 The I/O edge of :mod:`analytics.vision.pipeline`: read each grasp's MCAP file, decode the palm
 frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeline`, and
@@ -17,7 +17,7 @@ frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeli
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -27,9 +27,11 @@ import polars as pl
 
 from analytics.stats import wilson_interval
 from analytics.vision import pipeline as vision
-from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, _atomic_write, vision_dir
+from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
 from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
-from schemas.ground.geometry import quat_to_matrix
+from schemas.ground.files import atomic_bytes
+from schemas.ground.geometry import bin_geometry, quat_to_matrix
+from schemas.ground.progress import Progress
 from schemas.recording.layout import grasp_files, grasp_path, load_session
 from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
@@ -267,7 +269,7 @@ def unheld_in_view(record: GraspRecord, yellow: np.ndarray, held_sil: list[np.nd
     seen: set[int] = set()
     for poses in snapshots:
         in_palm = (poses[:, :3] - record.palm_pose[:3]) @ r_p
-        lifted = poses[:, 2] > 0.13
+        lifted = poses[:, 2] > bin_geometry().wall_top  # above the bin's walls
         if len(held):
             dist = np.linalg.norm(held[None] - in_palm[:, None], axis=2)
             lifted &= np.min(dist, axis=1) > 0.03
@@ -375,7 +377,7 @@ def rows_table(rows: Sequence[GraspVision]) -> pl.DataFrame:
 def run_session(
     session_dir: Path,
     workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
     grasp_ids: Sequence[int] | None = None,
     backend=None,
 ) -> SessionVision:
@@ -701,6 +703,6 @@ def save_step_images(
         ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
         if not ok:
             raise DataError(f"could not encode {png.name}")
-        _atomic_write(png, lambda p, b=buf: p.write_bytes(b.tobytes()))
+        atomic_bytes(png, buf.tobytes())
         saved.append((png, row))
     return saved
