@@ -84,7 +84,7 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_p
 
 
 def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
-    from analytics.view.log import _annotation
+    from analytics.view.annotations import annotation
     from analytics.view.sources import GraspView
 
     stage = load_task_stage(drop_models, "drop", 0.0)
@@ -93,7 +93,7 @@ def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
     recs = [read_grasp(p) for p in sorted((tmp_path / "run" / "grasps").glob("*.mcap"))]
     assert any(rec.task is not None for rec in recs)  # seed 3 succeeds within 6 attempts
     for rec in recs:
-        text = _annotation(GraspView(rec, 0.0, None), None, None, None, None)
+        text = annotation(GraspView(rec, 0.0, None), None, None, None, None)
         if rec.task is None:
             assert "**Task" not in text
         else:
