@@ -10,6 +10,8 @@ from pathlib import Path
 
 import click
 
+from grasplog.options import out_option, progress_bar, quiet_option
+
 
 @click.command(name="export")
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
@@ -21,31 +23,17 @@ import click
     show_default=True,
     help="Table format.",
 )
-@click.option(
-    "--out",
-    "-o",
-    type=click.Path(path_type=Path, file_okay=False),
-    required=True,
-    help="Directory for signatures.<format> and outcomes.<format>.",
+@out_option(
+    "Directory for signatures.<format> and outcomes.<format>.", required=True, file_okay=False
 )
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@quiet_option
 def command(sessions: tuple[Path, ...], fmt: str, out: Path, quiet: bool) -> None:
     """Export the signature table (one row per grasp and sample) and the outcome table."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
     from analytics.export import export_sessions
 
     started = time.perf_counter()
-    columns = (TextColumn("[bold]exporting[/]"), BarColumn(), MofNCompleteColumn())
-    with Progress(*columns, console=Console(stderr=True), disable=quiet, transient=True) as bar:
-        task = bar.add_task("export", total=None)
-        summary = export_sessions(
-            sessions,
-            out,
-            fmt,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )
+    with progress_bar("exporting", quiet=quiet) as bars:
+        summary = export_sessions(sessions, out, fmt, progress=bars)
     msg = (
         f"{out}: {summary.grasps} grasps ({summary.rows} signature rows) in "
         f"{time.perf_counter() - started:.1f} s: {summary.signatures.name}, {summary.outcomes.name}"

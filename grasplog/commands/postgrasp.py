@@ -12,7 +12,19 @@ from pathlib import Path
 import click
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
-from grasplog.options import backend_options, parse_grasp_ids, progress_bar, workers_option
+from grasplog.options import (
+    backend_options,
+    grasp_ids_option,
+    labels_option,
+    out_option,
+    parse_grasp_ids,
+    progress_bar,
+    quiet_option,
+    ray_pool,
+    seed_option,
+    threshold_option,
+    workers_option,
+)
 from schemas.ground.errors import DataError
 
 TASK_NAMES = ("place", "drop", "insert")
@@ -71,10 +83,6 @@ def parse_grid(text: str) -> tuple[int, int, int]:
     return values
 
 
-def default_out(session: Path) -> Path:
-    return Path(session) / "derived" / "postgrasp"
-
-
 @click.group("postgrasp", short_help="Post-grasp belief, task requirements and best actions.")
 def command() -> None:
     """Post-grasp framework (second paper): pose belief P(x|z), task requirements phi,
@@ -91,8 +99,8 @@ def command() -> None:
 @click.option("--trials", type=int, default=None, help="Perturbed trials per task [1000].")
 @click.option("--validation", type=int, default=None, help="Validation grasps [500].")
 @click.option("--sensing", type=int, default=None, help="Most sensing-model grasps [2000].")
-@click.option("--threshold", type=float, default=0.5, show_default=True, help="Abort below.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@threshold_option()
+@seed_option()
 @click.option(
     "--eps",
     multiple=True,
@@ -102,27 +110,16 @@ def command() -> None:
 @click.option(
     "--grid", default="16,16,24", show_default=True, help="State grid cells (x, y, axis)."
 )
-@click.option(
-    "--labels",
-    type=click.Choice(["truth", "vision"]),
-    default="truth",
-    show_default=True,
-    help="Label x by the simulator, or by the vision system (run 'grasplog vision' first).",
-)
+@labels_option("Label x by the simulator, or by the vision system (run 'grasplog vision' first).")
 @click.option(
     "--gp-samples", type=int, default=1000, show_default=True, help="Most samples per GP fit."
 )
 @click.option("--quick", is_flag=True, help="Small run: 200 trials, 60 validation, 200 sensing.")
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="Output directory [first SESSION/derived/postgrasp].",
-)
+@out_option("Output directory [first SESSION/derived/postgrasp].", short=False)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @workers_option
 @backend_options
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@quiet_option
 def run(
     sessions, tasks, trials, validation, sensing, threshold, seed, eps, grid, labels,
     gp_samples, quick, out, no_plots, workers, backend, address, quiet,
@@ -130,7 +127,7 @@ def run(
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
     from analytics.postgrasp.evaluation import EvalConfig, evaluate, render_report
-    from analytics.postgrasp.files import save_evaluation, save_grids, save_models
+    from analytics.postgrasp.files import POSTGRASP_DIR, save_evaluation, save_grids, save_models
 
     names = parse_tasks(tasks)
     half = parse_eps(eps, names)
@@ -146,12 +143,8 @@ def run(
     for s in sessions:
         if not Path(s).is_dir():
             raise DataError(f"{s}: no such session directory")
-    out = out or default_out(sessions[0])
-    pool = None
-    if backend == "ray" or address:
-        from recorder.pool import make_backend
-
-        pool = make_backend(backend, workers, address)
+    out = out or Path(sessions[0]) / POSTGRASP_DIR
+    pool = ray_pool(backend, workers, address)
     config = EvalConfig(
         tasks=names,
         n_sensing=sensing,
@@ -164,17 +157,8 @@ def run(
         labels=labels,
         max_gp_samples=gp_samples,
     )
-    with progress_bar(label_width=24) as bar:
-        ids: dict[str, int] = {}
-
-        def progress(stage: str, done: int, total: int) -> None:
-            if quiet:
-                return
-            if stage not in ids:
-                ids[stage] = bar.add_task(stage, total=total)
-            bar.update(ids[stage], completed=done)
-
-        result = evaluate(list(sessions), config, progress, out=out, workers=workers, backend=pool)
+    with progress_bar("post-grasp", quiet=quiet, width=24) as bars:
+        result = evaluate(list(sessions), config, bars, out=out, workers=workers, backend=pool)
     click.echo(render_report(result))
     paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
     if not no_plots:
@@ -191,20 +175,20 @@ def run(
     epilog=LEFT_OUT_HELP,
 )
 @click.argument("session", type=click.Path(path_type=Path))
-@click.option("--grasp", "grasp", multiple=True, required=True, help="Grasp ids: 3, 3,7, 10-20.")
+@grasp_ids_option("grasp", "Grasp ids: 3, 3,7, 10-20.", required=True)
 @click.option(
     "--models",
     type=click.Path(path_type=Path),
     default=None,
     help="Directory of models.pkl [SESSION/derived/postgrasp].",
 )
-@click.option("--threshold", type=float, default=0.5, show_default=True, help="Abort below.")
+@threshold_option()
 def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
     import numpy as np
 
     from analytics.postgrasp.evaluation import decide_grasp
-    from analytics.postgrasp.files import load_models
+    from analytics.postgrasp.files import POSTGRASP_DIR, load_models
     from schemas.recording.layout import grasp_path
     from schemas.recording.reader import read_usable
 
@@ -213,7 +197,7 @@ def decide_cmd(session, grasp, models, threshold) -> None:
     if not Path(session).is_dir():
         raise DataError(f"{session}: no such session directory")
     ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
-    loaded = load_models(models or default_out(session))
+    loaded = load_models(models or Path(session) / POSTGRASP_DIR)
     deg = 180 / np.pi
     damaged = []
     for gid in ids:

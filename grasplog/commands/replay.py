@@ -3,33 +3,34 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import click
-import numpy as np
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
-from grasplog.options import backend_options, progress_bar
+from grasplog.options import (
+    abort_points_option,
+    backend_options,
+    bootstrap_option,
+    labels_option,
+    out_option,
+    parse_numbers,
+    progress_bar,
+    seed_option,
+    workers_option,
+)
 from schemas.ground.errors import DataError
 
-
-def _ints(text: str) -> tuple[int, ...]:
-    try:
-        values = tuple(int(v) for v in text.split(",") if v.strip())
-    except ValueError as e:
-        raise DataError(f"--abort-points: expected integers like 1,2,4,8 (got {text!r})") from e
-    return tuple(sorted(set(values)))
+#: how the tables name the --labels (the simulator's truth was "sim" when they were drawn)
+LABELS_SHOWN = {"truth": "sim", "vision": "vision"}
 
 
-def _floats(text: str, name: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(v) for v in text.split(","))
-    except ValueError as e:
-        raise DataError(f"{name}: expected numbers like 0.5,0.25,0.25 (got {text!r})") from e
+def _labels(data, sessions, labels: str):
+    """Success of every grasp: the simulator's truth, or exactly one marker by vision."""
+    import numpy as np
 
-
-def _labels(data, sessions, labels: str) -> np.ndarray:
-    if labels == "sim":
+    if labels in ("truth", "sim"):
         return data.success
     from analytics.vision.files import load_vision_labels
 
@@ -52,24 +53,24 @@ def _labels(data, sessions, labels: str) -> np.ndarray:
 
 
 def _pct(x: float) -> str:
-    return f"{round(100 * x, 1) + 0.0:.1f}%" if np.isfinite(x) else "-"  # never "-0.0%"
+    return f"{round(100 * x, 1) + 0.0:.1f}%" if math.isfinite(x) else "-"  # never "-0.0%"
 
 
 def _tau(x: float) -> str:
-    return f"{x:.3f}" if np.isfinite(x) else ("inf" if x > 0 else "-")
+    return f"{x:.3f}" if math.isfinite(x) else ("inf" if x > 0 else "-")
 
 
 def _fmt_ci(ev) -> str:
     lo, hi = ev.tau_ci
-    if not np.isfinite(ev.tau):
+    if not math.isfinite(ev.tau):
         return "inf (no success reached)"
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        return _tau(ev.tau) + (" [-, inf]" if np.isfinite(lo) or np.isinf(hi) else "")
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return _tau(ev.tau) + (" [-, inf]" if math.isfinite(lo) or math.isinf(hi) else "")
     return f"{ev.tau:.3f} [{lo:.2f}, {hi:.2f}]"
 
 
-def _never_line(tau: float, success: np.ndarray, R: float) -> str:
-    f = float(np.mean(success))
+def _never_line(tau: float, success, R: float) -> str:
+    f = float(success.mean()) if len(success) else float("nan")
     inv = f"1/f = {1 / f:.3f}" if f > 0 else "no success"
     if R:
         return f"tau = {_tau(tau)} (= (1 + R(1 - f))/f; {inv})"
@@ -165,7 +166,7 @@ def _print_crossfit_table(result, labels: str, success) -> None:
             _pct(row.improvement_tuned),
             _fmt_ci(h) if h else "-",
             _pct(row.improvement_holdout) if h else "-",
-            f"{_tau(row.cv.get('stopping', np.nan))} / {_tau(row.cv.get('exact', np.nan))}",
+            f"{_tau(row.cv.get('stopping', math.nan))} / {_tau(row.cv.get('exact', math.nan))}",
             _tau(row.tau_monte_carlo),
             f"{h.aborted}/{h.grasps}" if h else "-",
         )
@@ -228,7 +229,7 @@ def _print_information(result, console) -> None:
     hold = info.get("holdout")
 
     def num(x):
-        return f"{x:.3f}" if np.isfinite(x) else "-"
+        return f"{x:.3f}" if math.isfinite(x) else "-"
 
     for i, q in enumerate(info["crossfit"]):
         cells = [f"{q.t:.3f}", num(q.auc), num(hold[i].auc) if hold else "-", num(q.brier)]
@@ -242,13 +243,7 @@ def _print_information(result, console) -> None:
 
 @click.command("replay", epilog=LEFT_OUT_HELP)
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option(
-    "--abort-points",
-    "abort_points",
-    default="1,2,4,8,16,32,64",
-    show_default=True,
-    help="Numbers of abort points n to evaluate (comma-separated).",
-)
+@abort_points_option("Numbers of abort points n to evaluate (comma-separated).", many=True)
 @click.option(
     "--abort-cost",
     type=float,
@@ -327,36 +322,15 @@ def _print_information(result, console) -> None:
     default=None,
     help="PCA retained variance [default: 0.99 state, 0.95 prefix].",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Split and folds seed.")
-@click.option(
-    "--bootstrap",
-    type=int,
-    default=1000,
-    show_default=True,
-    help="Bootstrap resamples for the confidence intervals (0: none).",
+@seed_option("Split and folds seed.")
+@bootstrap_option("Bootstrap resamples for the confidence intervals (0: none).")
+@labels_option(
+    "Ground truth from the simulator (truth; 'sim' is accepted too) or from the vision system.",
+    aliases={"sim": "truth"},
 )
-@click.option(
-    "--labels",
-    type=click.Choice(["sim", "vision"]),
-    default="sim",
-    show_default=True,
-    help="Ground truth from the simulator or from the vision system.",
-)
-@click.option(
-    "--workers",
-    "-j",
-    type=int,
-    default=0,
-    show_default=True,
-    help="Processes fitting the models; 0 = one per core.",
-)
+@workers_option(help="Processes fitting the models; 0 = one per core.")
 @backend_options
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="Where artefacts go [default: FIRST_SESSION/derived/replay].",
-)
+@out_option("Where artefacts go [default: FIRST_SESSION/derived/replay].", short=False)
 def command(
     sessions,
     abort_points,
@@ -404,10 +378,11 @@ def command(
         if out.exists() and not out.is_dir():
             raise DataError(f"--out {out} exists and is not a directory")
         reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
+        points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
         cfg = ReplayConfig(
-            abort_points=_ints(abort_points),
+            abort_points=tuple(sorted(set(points))),
             abort_cost=abort_cost,
-            split=_floats(split_text, "--split") if split_text else (0.5, 0.25, 0.25),
+            split=parse_numbers(split_text, "--split") if split_text else (0.5, 0.25, 0.25),
             search=search_method or "exact",
             classifier=classifier,
             variance=variance,
@@ -423,12 +398,9 @@ def command(
             backend=backend,
             address=address,
         )
-    with progress_bar(9) as bar:
-        task = bar.add_task("reading", total=None)
-        data = read_session(
-            list(sessions), progress=lambda k, m: bar.update(task, completed=k, total=m)
-        )
-        bar.remove_task(task)
+    stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
+    with progress_bar("reading", width=11, stages=stages) as bars:
+        data = read_session(list(sessions), progress=bars)
         if data.aborted:
             click.echo(
                 f"note: {len(data.aborted)} live attempts aborted before T left out (their "
@@ -438,19 +410,11 @@ def command(
             )
         success = _labels(data, sessions, labels)
         if thresholds is not None:
-            bar.stop()
+            bars.stop()
             _reapply(data, success, policy, R, bootstrap)
             left_out(data.damaged, "the replay")
             return
-        tasks = {}
-        names = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
-
-        def progress(stage, k, m):
-            if stage not in tasks:
-                tasks[stage] = bar.add_task(names.get(stage, stage), total=m)
-            bar.update(tasks[stage], completed=k, total=m)
-
-        result = run_protocol(data.signature, success, cfg, progress=progress, rate=data.rate)
+        result = run_protocol(data.signature, success, cfg, progress=bars, rate=data.rate)
     slow = result.models.unconverged()
     if slow:
         click.echo(
@@ -461,9 +425,9 @@ def command(
     scene = json.loads(data.records[0].metadata.get("scene", "null"))
     save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data), scene)
     if cfg.protocol == "paper":
-        _print_paper_table(result, labels, success)
+        _print_paper_table(result, LABELS_SHOWN[labels], success)
     else:
-        _print_crossfit_table(result, labels, success)
+        _print_crossfit_table(result, LABELS_SHOWN[labels], success)
     click.echo(
         f"artefacts: {out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet"
         + (", information.json)" if result.information else ")")
@@ -472,6 +436,8 @@ def command(
 
 
 def _reapply(data, success, policy, R, bootstrap) -> None:
+    import numpy as np
+
     from replay.artifacts import layout_of
     from replay.chain import baseline_expected_time
     from replay.protocol import evaluate_cutoffs

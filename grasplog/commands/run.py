@@ -7,7 +7,16 @@ from pathlib import Path
 
 import click
 
-from grasplog.options import backend_options
+from grasplog.options import (
+    abort_points_option,
+    backend_options,
+    bootstrap_option,
+    out_option,
+    progress_bar,
+    quiet_option,
+    seed_option,
+    workers_option,
+)
 from schemas.ground.errors import DataError
 
 
@@ -112,15 +121,10 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     required=True,
     help="A replay run's directory (or its cutoffs.json), or 'never' (never abort).",
 )
-@click.option(
-    "--abort-points",
-    type=int,
-    default=None,
-    help="Which n of the policy to run [default: the one it recommends].",
-)
+@abort_points_option("Which n of the policy to run [default: the one it recommends].")
 @click.option("--successes", type=int, default=100, show_default=True, help="Stop after these.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Run seed.")
-@click.option("--out", "-o", type=click.Path(path_type=Path), required=True, help="Run directory.")
+@seed_option("Run seed.")
+@out_option("Run directory.", required=True)
 @click.option(
     "--bin",
     "bin_mode",
@@ -154,18 +158,15 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     "policy's replay run].",
 )
 @click.option("--max-attempts", type=int, default=None, help="Give up after this many.")
-@click.option(
-    "--workers",
-    "-j",
-    type=click.IntRange(0, 1024),
+@workers_option(
     default=None,
     help="Worker processes for fresh-bin attempts (0 = one per core) [default: one per core "
     "with --bin fresh, 1 with --bin sequential, which cannot run in parallel].",
 )
 @backend_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run in --out.")
-@click.option("--bootstrap", type=int, default=1000, show_default=True, help="CI resamples.")
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@bootstrap_option("CI resamples.")
+@quiet_option
 def command(
     policy_arg, abort_points, successes, seed, out, bin_mode, task, task_threshold,
     postgrasp_dir, max_attempts, workers, backend, address, resume, bootstrap, quiet,
@@ -178,8 +179,6 @@ def command(
     successful grasp is followed by the post-grasp decision (execute the Eq. 3 action or
     abort the task) and the loop counts finished tasks.
     """
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from replay.live import (
         ABORT_COST,
         RunConfig,
@@ -210,18 +209,13 @@ def command(
     lock.enter_context(writer_lock(out, "run"))
     run = prepare_run(cfg, resume)
     T = scene.grasp_duration
-    columns = (
-        TextColumn("[bold]finished tasks[/]" if stage else "[bold]successes[/]"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[line]}"),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, disable=quiet, transient=False) as bar:
-        task = bar.add_task("run", total=successes, line="")
+    label = "finished tasks" if stage else "successes"
+    with progress_bar(label, quiet=quiet, keep=True) as bars:
+        bars(0, successes)
 
-        def progress(summary) -> None:
-            bar.update(task, completed=summary.successes, line=describe(summary, T, ABORT_COST))
+        def progress(summary) -> None:  # run_live reports its RunSummary
+            bars(summary.successes, successes)
+            bars.note(describe(summary, T, ABORT_COST))
 
         summary = run_live(
             cfg, live, resume=resume, progress=progress, run=run, stage=stage, backend=pool

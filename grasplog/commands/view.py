@@ -10,14 +10,19 @@ import os
 import shutil
 import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import click
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
-from grasplog.options import parse_grasp_ids
+from grasplog.options import (
+    abort_points_option,
+    default_of,
+    grasp_ids_option,
+    parse_grasp_ids,
+    progress_bar,
+)
 from schemas.ground.errors import GrasplogError
 
 
@@ -176,7 +181,8 @@ def run_view(cfg: ViewConfig) -> None:
         return
     rec = rr.RecordingStream(APP_ID)
     url = _open_sinks(cfg, rec)
-    with _progress_bar(len(plan.files)) as progress:
+    with progress_bar("logging") as progress:
+        progress(0, len(plan.files))
         summary = log_session(
             cfg.session,
             cfg.grasps,
@@ -211,7 +217,8 @@ def _write_parts(cfg: ViewConfig, plan, started: float) -> None:
     """``--parts DIR``: the session as recordings of ``--part-size`` grasps, progress shown."""
     from analytics.view.log import log_parts
 
-    with _progress_bar(len(plan.files)) as progress:
+    with progress_bar("logging") as progress:
+        progress(0, len(plan.files))
         summary, files = log_parts(
             cfg.session, cfg.parts, part_size=cfg.part_size, plan=plan, progress=progress
         )
@@ -226,19 +233,6 @@ def _write_parts(cfg: ViewConfig, plan, started: float) -> None:
     click.echo(msg)
     for note in summary.notes:
         click.echo(f"  note: {note}")
-
-
-@contextmanager
-def _progress_bar(total: int):
-    """A progress bar on a terminal (nothing when stderr is not one); yields the callback."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-    console = Console(stderr=True)
-    columns = (TextColumn("[bold]logging[/]"), BarColumn(), MofNCompleteColumn())
-    with Progress(*columns, console=console, disable=not console.is_terminal) as bar:
-        task = bar.add_task("view", total=total)
-        yield lambda done, _total: bar.update(task, completed=done)
 
 
 def _serve_forever() -> None:
@@ -258,12 +252,8 @@ def _serve_forever() -> None:
     default=None,
     help="Write the recording to FILE.rrd (open it later with 'rerun FILE.rrd').",
 )
-@click.option(
-    "--grasp",
-    "grasp_specs",
-    multiple=True,
-    metavar="ID",
-    help="Only these grasps: --grasp 12 40, --grasp 12,40 or --grasp 0-199.",
+@grasp_ids_option(
+    "grasp_specs", "Only these grasps: --grasp 12 40, --grasp 12,40 or --grasp 0-199."
 )
 @click.option(
     "--web",
@@ -281,31 +271,25 @@ def _serve_forever() -> None:
 @click.option(
     "--part-size",
     type=int,
-    default=50,
+    default=default_of(ViewConfig, "part_size"),
     show_default=True,
     help="Grasps per recording with --parts (1: one per grasp, on its own grasp_time).",
 )
-@click.option(
-    "--abort-points",
-    type=int,
-    default=None,
-    metavar="N",
-    help="Show p(t) of the replay models with N abort points [default: the largest N].",
-)
+@abort_points_option("Show p(t) of the replay models with N abort points [default: the largest N].")
 @click.option(
     "--vision-steps/--no-vision-steps",
-    default=True,
+    default=default_of(ViewConfig, "vision_steps"),
     show_default=True,
     help="Run the vision pipeline on the frames to show its step images.",
 )
 @click.option("--no-3d", "no_world", is_flag=True, help="Leave out the 3D hand and markers.")
 @click.option(
-    "--web-port", type=click.IntRange(1, 65535), default=9090, show_default=True,
-    help="Web viewer port.",
+    "--web-port", type=click.IntRange(1, 65535), default=default_of(ViewConfig, "web_port"),
+    show_default=True, help="Web viewer port.",
 )  # fmt: skip
 @click.option(
-    "--grpc-port", type=click.IntRange(1, 65535), default=9876, show_default=True,
-    help="gRPC port.",
+    "--grpc-port", type=click.IntRange(1, 65535), default=default_of(ViewConfig, "grpc_port"),
+    show_default=True, help="gRPC port.",
 )  # fmt: skip
 def command(
     session,

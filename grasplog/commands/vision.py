@@ -11,37 +11,24 @@ from pathlib import Path
 import click
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
-from grasplog.options import backend_options, parse_grasp_ids, workers_option
-from schemas.ground.errors import GrasplogError
-
-
-def _progress(quiet: bool):
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(
-        TextColumn("[bold]vision[/]"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        disable=quiet,
-        transient=True,
-    )
+from grasplog.options import (
+    backend_options,
+    grasp_ids_option,
+    out_option,
+    parse_grasp_ids,
+    progress_bar,
+    quiet_option,
+    ray_pool,
+    workers_option,
+)
 
 
 @click.command(name="vision", epilog=LEFT_OUT_HELP)
 @click.argument("session", type=click.Path(path_type=Path))
-@click.option(
-    "--grasp",
-    "-g",
+@grasp_ids_option(
     "grasps",
-    multiple=True,
-    help="Only save the step images of these grasps (12, 12,40 or 10-20; repeatable).",
+    "Only save the step images of these grasps (12, 12,40 or 10-20; repeatable).",
+    short=True,
 )
 @click.option(
     "--save-dir",
@@ -49,15 +36,10 @@ def _progress(quiet: bool):
     default=None,
     help="Where --grasp images go [default: SESSION/derived/vision/steps].",
 )
-@click.option(
-    "--out",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="Where the table and report go [default: SESSION/derived/vision].",
-)
+@out_option("Where the table and report go [default: SESSION/derived/vision].", short=False)
 @workers_option
 @backend_options
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@quiet_option
 def command(session, grasps, save_dir, out, workers, backend, address, quiet) -> None:
     """Count the held markers in every grasp's palm image and compare with the simulator.
 
@@ -69,8 +51,6 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
     from analytics.vision import evaluation as ve
     from analytics.vision import files as vision_files
 
-    if workers < 0:
-        raise GrasplogError(f"--workers must be 0 (one per core) or more (got {workers})")
     if grasps:
         for png, row in ve.save_step_images(session, parse_grasp_ids(grasps) or (), save_dir):
             click.echo(
@@ -78,19 +58,9 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
                 f"{row.truth_count}, confidence {row.confidence:.2f})"
             )
         return
-    pool = None
-    if backend == "ray" or address:
-        from recorder.pool import make_backend
-
-        pool = make_backend(backend, workers, address)
-    with _progress(quiet) as bar:
-        task = bar.add_task("vision", total=None)
-        result = ve.run_session(
-            session,
-            workers=workers,
-            backend=pool,
-            progress=lambda done, total: bar.update(task, completed=done, total=total),
-        )
+    pool = ray_pool(backend, workers, address)
+    with progress_bar("vision", quiet=quiet) as bars:
+        result = ve.run_session(session, workers=workers, backend=pool, progress=bars)
     report = ve.build_report(result)
     table = vision_files.save_results(result, report, out)
     click.echo(ve.render_report(report))

@@ -106,7 +106,7 @@ def test_help_imports_no_heavy_library(heavy):
         "from grasplog.cli import main\n"
         "for argv in (['--help'], ['record', '--help'], ['replay', '--help'], ['view', '--help']):\n"
         "    try:\n"
-        "        main(argv, standalone_mode=False)\n"
+        "        main(argv)\n"
         "    except SystemExit:\n"
         "        pass\n"
         f"print({heavy!r} in sys.modules)\n"
