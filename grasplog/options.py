@@ -20,6 +20,10 @@ MAX_GRASP_IDS = 10_000_000
 #: the words ``--labels`` takes: ground truth from the simulator, or the vision system's count
 LABELS = ("truth", "vision")
 
+#: the post-grasp tasks: :data:`recorder.tasks.TASKS` without importing MuJoCo for
+#: ``--help`` (tests/cli/test_options.py keeps the two equal)
+TASKS = ("place", "drop", "insert")
+
 
 # -- defaults of the config dataclasses ---------------------------------------------------
 
@@ -135,11 +139,7 @@ def out_option(help: str, *, short: bool = True, required: bool = False, **path)
     """``--out/-o``: where the command writes (``path``: click.Path's file_okay/dir_okay)."""
     names = ("--out", "-o") if short else ("--out",)
     return click.option(
-        *names,
-        type=click.Path(path_type=Path, **path),
-        required=required,
-        default=None,
-        help=help,
+        *names, type=click.Path(path_type=Path, **path), required=required, help=help
     )
 
 
@@ -238,7 +238,8 @@ def progress_bar(
 
     ``label`` names the row of stage ``""``; ``stages`` the rows of named stages (a stage
     not in it is shown by its name).  ``quiet``: draw nothing; ``keep``: leave the last
-    state on screen (else it is removed when done); ``width``: pad the labels to this.
+    state on screen, also when stderr is not a terminal (else the bar is removed when
+    done, and not drawn off a terminal); ``width``: pad the labels to this.
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -251,5 +252,7 @@ def progress_bar(
         TimeElapsedColumn(),
     )
     console = Console(stderr=True)
-    with Progress(*columns, console=console, disable=quiet, transient=not keep) as bar:
+    # off a terminal a bar that is removed when done would leave only a blank line
+    off = quiet or (not keep and not console.is_terminal)
+    with Progress(*columns, console=console, disable=off, transient=not keep) as bar:
         yield Bars(bar, label, stages)

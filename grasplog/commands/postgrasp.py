@@ -13,6 +13,7 @@ import click
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
+    TASKS,
     backend_options,
     grasp_ids_option,
     labels_option,
@@ -27,7 +28,7 @@ from grasplog.options import (
 )
 from schemas.ground.errors import DataError
 
-TASK_NAMES = ("place", "drop", "insert")
+TASK_NAMES = TASKS
 FULL = {"trials": 1000, "validation": 500, "sensing": 2000}
 QUICK = {"trials": 200, "validation": 60, "sensing": 200}
 

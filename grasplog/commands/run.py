@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from grasplog.options import (
+    TASKS,
     abort_points_option,
     backend_options,
     bootstrap_option,
@@ -136,7 +137,7 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
 )
 @click.option(
     "--task",
-    type=click.Choice(["place", "drop", "insert"]),
+    type=click.Choice(TASKS),
     default=None,
     help="After each successful grasp, choose the action by Eq. 3 of the post-grasp "
     "models and execute it; --successes then counts finished tasks.",

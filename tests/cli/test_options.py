@@ -1,0 +1,121 @@
+"""The CLI's shared parts: options, the progress bar, defaults, ConfigError with its flag."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from grasplog import options
+from grasplog.cli import cli, config_message, main
+from schemas.ground.errors import ConfigError
+
+
+def test_a_config_error_is_shown_with_the_flag_of_its_setting():
+    assert config_message(ConfigError("grasps", "must be at least 1 (got 0)")) == (
+        "--grasps must be at least 1 (got 0)"
+    )
+    assert config_message(ConfigError("abort_cost", "must be finite")) == (
+        "--abort-cost must be finite"
+    )
+    assert config_message(ConfigError("n_markers", "must be at least 1")).startswith("--markers ")
+
+
+def test_the_error_handler_prints_a_config_error_in_one_line(capsys):
+    @cli.command("probe-config-error")
+    def probe() -> None:
+        raise ConfigError("part_size", "must be at least 1 (got 0)")
+
+    try:
+        with pytest.raises(SystemExit) as exit_:
+            main(["probe-config-error"])
+    finally:
+        cli.commands.pop("probe-config-error")
+    assert exit_.value.code == 1
+    assert capsys.readouterr().err == "grasplog: error: --part-size must be at least 1 (got 0)\n"
+
+
+def _labels_command(**kw):
+    @click.command()
+    @options.labels_option("labels", **kw)
+    def command(labels):
+        click.echo(labels)
+
+    return command
+
+
+def test_labels_take_truth_or_vision_and_old_words_as_aliases():
+    runner = CliRunner()
+    old = _labels_command(aliases={"sim": "truth"})
+    assert runner.invoke(old, []).output == "truth\n"
+    assert runner.invoke(old, ["--labels", "sim"]).output == "truth\n"
+    assert runner.invoke(old, ["--labels", "vision"]).output == "vision\n"
+    assert "[truth|vision]" in runner.invoke(old, ["--help"]).output
+    new = _labels_command()
+    assert runner.invoke(new, ["--labels", "sim"]).exit_code == 2
+
+
+class _FakeProgress:
+    def __init__(self):
+        self.rows: dict[int, dict] = {}
+
+    def add_task(self, description, total=None, **fields):
+        self.rows[len(self.rows)] = {"description": description, "total": total, **fields}
+        return len(self.rows) - 1
+
+    def update(self, task, **fields):
+        self.rows[task].update(fields)
+
+
+def test_one_progress_callback_draws_one_row_per_stage():
+    fake = _FakeProgress()
+    bars = options.Bars(fake, "reading", {"fit": "fitting M_i"})
+    bars(3, 10)
+    bars(1, 4, "fit")
+    bars(2, 4, stage="fit")
+    bars("search", 5, 6)  # (stage, done, total) of library calls not switched yet
+    bars.note("success 0.25")
+    assert [r["description"] for r in fake.rows.values()] == ["reading", "fitting M_i", "search"]
+    assert (fake.rows[0]["completed"], fake.rows[0]["total"], fake.rows[0]["note"]) == (
+        3,
+        10,
+        "success 0.25",
+    )
+    assert (fake.rows[1]["completed"], fake.rows[2]["completed"]) == (2, 5)
+
+
+def test_the_progress_bar_draws_nothing_when_quiet(capsys):
+    with options.progress_bar("x", quiet=True) as bars:
+        bars(1, 2)
+        bars(1, 2, "other")
+    assert capsys.readouterr() == ("", "")
+
+
+def test_defaults_come_from_the_config_dataclass():
+    @dataclass
+    class Config:
+        size: int = 50
+        names: list = field(default_factory=lambda: ["a"])
+        required: int = field(default=0, init=False)
+
+    assert options.default_of(Config, "size") == 50
+    assert options.default_of(Config, "names") == ["a"]
+    with pytest.raises(TypeError):
+        options.default_of(Config, "missing")
+
+
+def test_the_task_names_are_the_simulators():
+    from recorder.tasks import TASKS
+
+    assert options.TASKS == TASKS
+
+
+def test_list_options_parse_with_one_line_errors():
+    from schemas.ground.errors import GrasplogError
+
+    assert options.parse_numbers("1,2, 4", "--abort-points", int) == (1, 2, 4)
+    with pytest.raises(GrasplogError, match="--split: expected numbers like"):
+        options.parse_numbers("0.5,x", "--split")
+    assert options.parse_grasp_ids(("3", "5-7,9")) == (3, 5, 6, 7, 9)
