@@ -29,8 +29,8 @@ from grasplog.options import (
 from schemas.ground.errors import DataError
 
 TASK_NAMES = TASKS
-FULL = {"trials": 1000, "validation": 500, "sensing": 2000}
-QUICK = {"trials": 200, "validation": 60, "sensing": 200}
+#: the sizes of ``--quick`` (without it, EvalConfig's defaults)
+QUICK = {"n_trials": 200, "n_validation": 60, "n_sensing": 200}
 
 
 def parse_tasks(text: str) -> tuple[str, ...]:
@@ -133,11 +133,10 @@ def run(
     names = parse_tasks(tasks)
     half = parse_eps(eps, names)
     shape = parse_grid(grid)
-    sizes = QUICK if quick else FULL
-    trials = sizes["trials"] if trials is None else trials
-    validation = sizes["validation"] if validation is None else validation
-    sensing = sizes["sensing"] if sensing is None else sensing
-    if trials < 1 or validation < 1 or sensing < 1 or gp_samples < 5:
+    asked = {"n_trials": trials, "n_validation": validation, "n_sensing": sensing}
+    sizes = {k: QUICK[k] if v is None and quick else v for k, v in asked.items()}
+    sizes = {k: v for k, v in sizes.items() if v is not None}  # else EvalConfig's defaults
+    if any(v < 1 for v in sizes.values()) or gp_samples < 5:
         raise DataError("--trials, --validation, --sensing must be >= 1 and --gp-samples >= 5")
     if not 0.0 <= threshold <= 1.0:
         raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
@@ -148,9 +147,7 @@ def run(
     pool = ray_pool(backend, workers, address)
     config = EvalConfig(
         tasks=names,
-        n_sensing=sensing,
-        n_trials=trials,
-        n_validation=validation,
+        **sizes,
         threshold=threshold,
         seed=seed,
         eps_half_width=half,

@@ -379,11 +379,14 @@ def command(
             raise DataError(f"--out {out} exists and is not a directory")
         reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
         points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
+        paper = {  # given or ReplayConfig's defaults
+            **({"split": parse_numbers(split_text, "--split")} if split_text else {}),
+            **({"search": search_method} if search_method else {}),
+        }
         cfg = ReplayConfig(
             abort_points=tuple(sorted(set(points))),
             abort_cost=abort_cost,
-            split=parse_numbers(split_text, "--split") if split_text else (0.5, 0.25, 0.25),
-            search=search_method or "exact",
+            **paper,
             classifier=classifier,
             variance=variance,
             seed=seed,
