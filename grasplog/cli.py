@@ -73,7 +73,7 @@ _WRITE_ERRNOS = {
 }
 
 
-def _resume_hint(argv: list[str]) -> str:
+def resume_hint(argv: list[str]) -> str:
     """What continues the interrupted command, if anything does."""
     command = next((a for a in argv if not a.startswith("-")), "")
     return {
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
         )
         _fail(e.format_message() + hint, EXIT_USAGE)
     except (click.Abort, KeyboardInterrupt):
-        hint = _resume_hint(sys.argv[1:] if argv is None else argv)
+        hint = resume_hint(sys.argv[1:] if argv is None else argv)
         _fail("interrupted" + hint, EXIT_INTERRUPTED)
     except ConfigError as e:
         _fail(config_message(e))

@@ -14,7 +14,7 @@ from helpers import run_cli, start_cli, wait_for_grasp_files
 
 from analytics.postgrasp.evaluation import EvalConfig, _check_out
 from analytics.postgrasp.files import RESULT_FILE, _config_dict
-from grasplog.cli import _resume_hint
+from grasplog.cli import resume_hint
 from schemas import topics
 from schemas.ground.errors import DataError
 from schemas.recording.layout import PARTIAL_DIR
@@ -85,10 +85,10 @@ def test_a_write_that_fails_midway_leaves_nothing_behind(tmp_path):
 
 
 def test_interrupt_hints_name_the_command_that_continues():
-    assert "record --out DIR --resume" in _resume_hint(["record", "--out", "x"])
-    assert "run ... --resume" in _resume_hint(["run", "--policy", "never"])
-    assert "re-uses every trial" in _resume_hint(["postgrasp", "run", "s"])
-    assert _resume_hint(["replay", "s"]) == "" and _resume_hint(["view", "s"]) == ""
+    assert "record --out DIR --resume" in resume_hint(["record", "--out", "x"])
+    assert "run ... --resume" in resume_hint(["run", "--policy", "never"])
+    assert "re-uses every trial" in resume_hint(["postgrasp", "run", "s"])
+    assert resume_hint(["replay", "s"]) == "" and resume_hint(["view", "s"]) == ""
 
 
 def test_ctrl_c_in_record_is_one_line_with_the_resume_hint(tmp_path):
