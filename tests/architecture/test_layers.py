@@ -26,7 +26,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("vision", ("analytics.vision",)),
     ("post-grasp", ("analytics.postgrasp",)),
     ("view", ("analytics.view",)),
-    ("session tools", ("analytics.report", "analytics.info", "analytics.export")),
+    ("tools", ("analytics.report", "analytics.info", "analytics.export")),
     ("cli", ("grasplog",)),
 ]
 PACKAGES = ("schemas", "recorder", "replay", "analytics", "grasplog")
@@ -98,13 +98,27 @@ def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
         fake.unlink()
 
 
-@pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun"])
+#: every ``--help`` the test asks for: the group's and each command's
+HELPS = [
+    ["--help"],
+    *(
+        [name, "--help"]
+        for name in ("record", "info", "replay", "run", "vision", "view", "export", "report")
+    ),
+    ["recover", "--help"],
+    ["postgrasp", "--help"],
+    ["postgrasp", "run", "--help"],
+    ["postgrasp", "decide", "--help"],
+]
+
+
+@pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun", "polars", "cv2"])
 def test_help_imports_no_heavy_library(heavy):
     """``grasplog --help`` (and every command's --help) stays light."""
     code = (
         "import sys\n"
         "from grasplog.cli import main\n"
-        "for argv in (['--help'], ['record', '--help'], ['replay', '--help'], ['view', '--help']):\n"
+        f"for argv in {HELPS!r}:\n"
         "    try:\n"
         "        main(argv)\n"
         "    except SystemExit:\n"
