@@ -23,7 +23,7 @@ from grasplog.options import (
     parse_grasp_ids,
     progress_bar,
 )
-from schemas.ground.errors import GrasplogError
+from schemas.ground.errors import ConfigError, GrasplogError
 
 
 class ViewerError(GrasplogError):
@@ -48,15 +48,15 @@ class ViewConfig:
 
     def __post_init__(self) -> None:
         if self.save is not None and self.save.suffix != ".rrd":
-            raise GrasplogError(f"--save writes a Rerun recording: name it *.rrd (got {self.save})")
+            raise ConfigError("save", f"writes a Rerun recording: name it *.rrd (got {self.save})")
         if self.parts is not None and (self.save is not None or self.web):
             raise GrasplogError("--parts writes files of its own: leave out --save and --web")
         if self.parts is not None and self.parts.suffix == ".rrd":
-            raise GrasplogError(f"--parts names a directory, not a file (got {self.parts})")
+            raise ConfigError("parts", f"names a directory, not a file (got {self.parts})")
         if self.part_size < 1:
-            raise GrasplogError(f"--part-size must be at least 1 (got {self.part_size})")
+            raise ConfigError("part_size", f"must be at least 1 (got {self.part_size})")
         if self.abort_points is not None and self.abort_points < 1:
-            raise GrasplogError(f"--abort-points must be at least 1 (got {self.abort_points})")
+            raise ConfigError("abort_points", f"must be at least 1 (got {self.abort_points})")
 
     @property
     def native(self) -> bool:
