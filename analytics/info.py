@@ -227,20 +227,3 @@ def info_json(info: SessionInfo) -> str:
     from replay.artifacts import json_safe
 
     return json.dumps(json_safe(info_dict(info)), indent=2)
-
-
-def session_info_with_progress(session_dir: Path) -> SessionInfo:
-    """:func:`session_info` with a progress bar on a terminal's stderr."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-    console = Console(stderr=True)
-    columns = (TextColumn("[bold]checking[/]"), BarColumn(), MofNCompleteColumn())
-    with Progress(
-        *columns, console=console, disable=not console.is_terminal, transient=True
-    ) as bar:
-        task = bar.add_task("info", total=None)
-        return session_info(
-            session_dir,
-            progress=lambda done, total, stage="": bar.update(task, completed=done, total=total),
-        )
