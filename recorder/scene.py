@@ -20,11 +20,7 @@ import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 import numpy as np
 
 from schemas.ground.errors import SessionError
-from schemas.ground.geometry import (  # HAND_XML: the view still imports it from here
-    HAND_XML,  # noqa: F401
-    SCENE_XML,
-    bin_geometry,
-)
+from schemas.ground.geometry import SCENE_XML, bin_geometry
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

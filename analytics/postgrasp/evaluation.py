@@ -214,6 +214,3 @@ def check_out(out: Path | None, config: EvalConfig) -> None:
             f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
             "give another --out or delete that directory"
         )
-
-
-_check_out = check_out  # the name tests/cli/test_edges.py imports; it switches to check_out

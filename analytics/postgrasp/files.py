@@ -166,9 +166,6 @@ def config_dict(cfg: EvalConfig) -> dict:
     return d
 
 
-_config_dict = config_dict  # the name tests/cli/test_edges.py imports; it switches to config_dict
-
-
 def saved_config(out: Path) -> dict:
     """The ``config`` of an earlier run's ``out/postgrasp.json``; ``{}`` if none is readable."""
     path = Path(out) / RESULT_FILE

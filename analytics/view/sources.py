@@ -13,16 +13,20 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-from google.protobuf.message import DecodeError
 
 from analytics.postgrasp.files import PostgraspResults, load_postgrasp
 from analytics.view.vision_steps import VisionPipeline, load_vision_pipeline
 from analytics.vision.files import load_vision_table
 from replay.artifacts import load_probabilities, load_tau_table
-from schemas import topics
-from schemas.ground.errors import SessionError
+from schemas.ground.errors import RecordingError, SessionError
 from schemas.recording.layout import grasp_files, grasp_id_of, load_session
-from schemas.recording.reader import GraspRecord, marker_array, read_usable
+from schemas.recording.reader import (
+    POSE_TOPICS,
+    GraspRecord,
+    marker_poses,
+    read_usable,
+    wrist_poses,
+)
 
 BATCH = 32  # grasps read (and logged) together
 WORLD_RATE = 10.0  # Hz, hand pose in 3D (recorded at 100 Hz)
@@ -160,39 +164,23 @@ def _every(t: np.ndarray, rate: float) -> np.ndarray:
     return idx if idx[-1] == len(t) - 1 else np.append(idx, len(t) - 1)
 
 
-def _pose7(tr) -> list[float]:
-    return [tr.translation.x, tr.translation.y, tr.translation.z] + [
-        tr.rotation.w,
-        tr.rotation.x,
-        tr.rotation.y,
-        tr.rotation.z,
-    ]
-
-
 #: topics :func:`read_world` needs kept raw by the reader
-WORLD_TOPICS = (topics.WRIST_POSE.name, topics.MARKER_POSES.name)
+WORLD_TOPICS = POSE_TOPICS
 
 
-# reader decoders: wired at merge
 def read_world(record: GraspRecord) -> WorldTrace | None:
     """Wrist and marker poses of one grasp (``/tf/wrist``, ``/bin/markers``), or None.
 
     ``record`` was read with ``keep=WORLD_TOPICS``, so its file is read once."""
-    wrist_t, wrist, mark_t, marks = [], [], [], []
     try:
-        for t, data in record.raw.get(topics.WRIST_POSE.name, []):
-            wrist_t.append(t)
-            wrist.append(_pose7(topics.WRIST_POSE.message_type.FromString(data)))
-        for t, data in record.raw.get(topics.MARKER_POSES.name, []):
-            mark_t.append(t)
-            marks.append(marker_array(data).tolist())
-    except DecodeError:
+        wrist_t, wrist = wrist_poses(record)
+        mark_t, marks = marker_poses(record)
+    except RecordingError:
         return None  # the 3D view is optional, the rest of the grasp is shown
-    if not wrist_t or not mark_t:
+    if not len(wrist_t) or not len(mark_t):
         return None
-    wt, mt = np.asarray(wrist_t), np.asarray(mark_t)
-    wi, mi = _every(wt, WORLD_RATE), _every(mt, MARKER_RATE)
-    return WorldTrace(wt[wi], np.asarray(wrist)[wi], mt[mi], np.asarray(marks)[mi])
+    wi, mi = _every(wrist_t, WORLD_RATE), _every(mark_t, MARKER_RATE)
+    return WorldTrace(wrist_t[wi], wrist[wi], mark_t[mi], marks[mi])
 
 
 @dataclass

@@ -68,6 +68,7 @@ class GraspRecord:
     camera_k: np.ndarray | None = None  # (3, 3)
     camera_pose: np.ndarray | None = None  # (7,) world, optical convention
     palm_pose: np.ndarray | None = None  # (7,) palm frame in world when the image was taken
+    palm_in_wrist: np.ndarray | None = None  # (7,) the palm frame in the wrist frame (/tf/static)
     image_time: float | None = None  # seconds
     complete: bool = True
     problem: str = ""
@@ -331,6 +332,7 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
         problem=problem,
         decisions=decisions,
         aborted_at=aborted_at,
+        palm_in_wrist=palm_in_wrist,
         final_marker_poses=final_markers,
         task=task,
         marker_snapshots=marker_snapshots,

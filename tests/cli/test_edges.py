@@ -12,8 +12,9 @@ import time
 import pytest
 from helpers import run_cli, start_cli, wait_for_grasp_files
 
-from analytics.postgrasp.evaluation import EvalConfig, _check_out
-from analytics.postgrasp.files import RESULT_FILE, _config_dict
+from analytics.postgrasp.config import EvalConfig
+from analytics.postgrasp.evaluation import check_out
+from analytics.postgrasp.files import RESULT_FILE, config_dict
 from grasplog.cli import resume_hint
 from schemas import topics
 from schemas.ground.errors import DataError
@@ -105,15 +106,15 @@ def test_ctrl_c_in_record_is_one_line_with_the_resume_hint(tmp_path):
 
 def test_a_subset_of_tasks_into_a_three_task_run_is_not_refused_for_eps(tmp_path):
     three = EvalConfig(tasks=("place", "drop", "insert"), seed=1)
-    (tmp_path / RESULT_FILE).write_text(json.dumps({"config": _config_dict(three)}))
-    _check_out(tmp_path, EvalConfig(tasks=("place",), seed=1))  # only --tasks differs
+    (tmp_path / RESULT_FILE).write_text(json.dumps({"config": config_dict(three)}))
+    check_out(tmp_path, EvalConfig(tasks=("place",), seed=1))  # only --tasks differs
     with pytest.raises(DataError, match=r"other settings \(eps_half_width\)"):
-        _check_out(
+        check_out(
             tmp_path,
             EvalConfig(tasks=("place",), seed=1, eps_half_width={"place": (0.01, 0.01, 0.1)}),
         )
     with pytest.raises(DataError, match=r"other settings \(seed\)"):
-        _check_out(tmp_path, EvalConfig(tasks=("place",), seed=2))
+        check_out(tmp_path, EvalConfig(tasks=("place",), seed=2))
 
 
 def _listening(port: int) -> set[str]:
