@@ -6,14 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from recorder.scene import (
-    HAND_XML,
-    SCENE_XML,
-    ModelIndex,
-    SceneParams,
-    build_model,
-    settle_bin_pool,
-)
+from recorder.scene import ModelIndex, SceneParams, build_model, settle_bin_pool
+from schemas.ground.geometry import HAND_XML, SCENE_XML
 
 
 def _step_and_check(model: mujoco.MjModel, n: int = 400) -> mujoco.MjData:
