@@ -40,6 +40,15 @@ from schemas.recording.writer import (
 from schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns
 
 
+def _decision(message_type: type[Message], t: float, grasp_id: int, decision) -> Message:
+    """A decision message (``AbortDecision``, ``TaskDecision``) stamped at ``t``: every
+    field but ``timestamp`` and ``grasp_id`` is the same-named field of ``decision``
+    (:class:`~recorder.grasp.LiveDecision`, :class:`~recorder.grasp.LiveTaskDecision`)."""
+    names = [f.name for f in message_type.DESCRIPTOR.fields]
+    fields = {n: getattr(decision, n) for n in names if n not in ("timestamp", "grasp_id")}
+    return message_type(timestamp=stamp(t), grasp_id=grasp_id, **fields)
+
+
 def _messages(
     trace: GraspTrace, calibration_jpeg: bytes, image_jpeg: bytes, K: np.ndarray, size
 ) -> Iterator[tuple[float, topics.Topic, Message]]:
@@ -96,19 +105,7 @@ def _messages(
             ),
         )
     for dec in trace.decisions:
-        yield (
-            dec.t,
-            topics.ABORT,
-            AbortDecision(
-                timestamp=stamp(dec.t),
-                grasp_id=trace.grasp_id,
-                abort_point=dec.abort_point,
-                n_abort_points=dec.n_abort_points,
-                probability=dec.probability,
-                cutoff=dec.cutoff,
-                abort=dec.abort,
-            ),
-        )
+        yield dec.t, topics.ABORT, _decision(AbortDecision, dec.t, trace.grasp_id, dec)
     if image_jpeg is not None:  # an aborted attempt never reaches the camera
         yield trace.image_time, topics.PALM_IMAGE, compressed_image(trace.image_time, image_jpeg)
     yield (
@@ -139,23 +136,8 @@ def _messages(
         ),
     )
     if trace.task is not None:  # live runs with a post-grasp task (grasplog run --task)
-        d = trace.task
-        yield (
-            trace.image_time,
-            topics.TASK_DECISION,
-            TaskDecision(
-                timestamp=stamp(trace.image_time),
-                grasp_id=trace.grasp_id,
-                task=d.task,
-                action=list(d.action),
-                probability=d.probability,
-                threshold=d.threshold,
-                execute=d.execute,
-                success=d.success,
-                trial_seed=d.trial_seed,
-                duration=d.duration,
-            ),
-        )
+        t = trace.image_time
+        yield t, topics.TASK_DECISION, _decision(TaskDecision, t, trace.grasp_id, trace.task)
 
 
 def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:

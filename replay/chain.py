@@ -263,6 +263,14 @@ def first_aborts(p: np.ndarray, cutoffs: np.ndarray) -> np.ndarray:
     return out
 
 
+def _checked_first_aborts(p, success, cutoffs):
+    """Validated ``p``, ``success`` and ``cutoffs``, and the first abort indices (M, K) of
+    rule (1) for the cut-off rows (one row when ``cutoffs`` is 1-D)."""
+    p, success = validate_grasps(p, success)
+    cutoffs = check_cutoffs(cutoffs, p.shape[1])
+    return p, success, cutoffs, first_aborts(p, np.atleast_2d(cutoffs))
+
+
 def abort_indices(p, cutoffs) -> np.ndarray:
     """First abort point of each grasp under rule (1), ``p_i < pi_i``.
 
@@ -279,9 +287,7 @@ def abort_indices(p, cutoffs) -> np.ndarray:
         0-based index ``i - 1`` of the first ``t_i`` where the grasp is aborted, or ``n``
         when no classifier aborted it (it ran to the end).
     """
-    p, _ = validate_grasps(p)
-    cutoffs = check_cutoffs(cutoffs, p.shape[1])
-    first = first_aborts(p, np.atleast_2d(cutoffs))
+    _, _, cutoffs, first = _checked_first_aborts(p, None, cutoffs)
     return first[0] if cutoffs.ndim == 1 else first
 
 
@@ -324,9 +330,8 @@ def reach_counts(p, success, cutoffs) -> np.ndarray:
     ndarray of int, shape (n + 1,) or (M, n + 1)
         ``#reach S_1 .. #reach S_n, #reach S``; the first entry is always ``K``.
     """
-    p, success = validate_grasps(p, success)
-    cutoffs = check_cutoffs(cutoffs, p.shape[1])
-    reach = reach_from_aborts(first_aborts(p, np.atleast_2d(cutoffs)), success, p.shape[1])
+    p, success, cutoffs, first = _checked_first_aborts(p, success, cutoffs)
+    reach = reach_from_aborts(first, success, p.shape[1])
     return reach[0] if cutoffs.ndim == 1 else reach
 
 
@@ -338,13 +343,9 @@ def transition_probabilities(p, success, cutoffs) -> np.ndarray:
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    cutoffs : array_like, shape (n,) or (M, n)
-        Cut-off probabilities; ``M`` candidates are evaluated at once (in chunks that
-        bound memory to about ``2**22`` booleans).
+    p, success, cutoffs
+        As in :func:`reach_counts`; the ``M`` candidate rows of ``cutoffs`` are evaluated
+        at once (in chunks that bound memory to about ``2**22`` booleans).
 
     Returns
     -------
@@ -457,13 +458,12 @@ def measured_time_to_success(
         Mean time per episode and its standard error over episodes; ``(inf, nan)`` when no
         episode ends in success, ``sem`` is NaN with a single episode.
     """
-    p, success = validate_grasps(p, success)
-    cutoffs = check_cutoffs(cutoffs, p.shape[1])
+    p, success, cutoffs, first = _checked_first_aborts(p, success, cutoffs)
     if cutoffs.ndim != 1:
         raise ValueError(f"cutoffs must have shape ({p.shape[1]},), got {cutoffs.shape}")
     R = check_positive("abort_cost", abort_cost, strict=False)
     t = abort_points(p.shape[1], T)
-    first = first_aborts(p, cutoffs[None, :])[0]
+    first = first[0]
     n = p.shape[1]
     won = (first == n) & success
     cost = t[np.minimum(first, n - 1)] + np.where(won, 0.0, R)

@@ -739,6 +739,11 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
 
     # --------------------------------------------------------------- prediction
 
+    def _one_vs_rest(self, method: str, X):
+        """``method`` of the fitted one-vs-rest model (more than two classes) on ``X``."""
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        return getattr(self._ovr, method)(X)
+
     def _log_odds_moments(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and variance of the log-odds ``a(x)`` (binary model)."""
         basis = np.hstack([np.ones((X.shape[0], 1)), self._kernel(X, self.relevance_vectors_)])
@@ -765,9 +770,9 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
             Log-odds; one column per class (one-vs-rest) for more than two classes.
         """
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, reset=False)
         if self.classes_.size > 2:
-            return self._ovr.decision_function(X)
+            return self._one_vs_rest("decision_function", X)
+        X = validate_data(self, X, dtype=np.float64, reset=False)
         mean, var = self._log_odds_moments(X)
         if self.predictive == "map":
             return mean
@@ -789,8 +794,7 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         """
         check_is_fitted(self)
         if self.classes_.size > 2:
-            X = validate_data(self, X, dtype=np.float64, reset=False)
-            return self._ovr.predict_proba(X)
+            return self._one_vs_rest("predict_proba", X)
         p = expit(self.decision_function(X))
         return np.column_stack([1.0 - p, p])
 
@@ -829,6 +833,5 @@ class RelevanceVectorClassifier(ClassifierMixin, BaseEstimator):
         """
         check_is_fitted(self)
         if self.classes_.size > 2:
-            X = validate_data(self, X, dtype=np.float64, reset=False)
-            return self._ovr.predict(X)
+            return self._one_vs_rest("predict", X)
         return self.classes_[(self.decision_function(X) > 0.0).astype(int)]

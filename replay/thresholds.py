@@ -31,6 +31,7 @@ from replay.chain import (
     first_aborts,
     reach_from_aborts,
     transition_from_reach,
+    transition_probabilities,
     validate_grasps,
 )
 
@@ -125,12 +126,9 @@ def objective(p, success, cutoffs, dt: float, abort_cost: float = 0.0):
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    cutoffs : array_like, shape (n,) or (M, n)
-        Candidate cut-off probabilities.
+    p, success, cutoffs
+        The recorded grasps and the candidate cut-offs, as in
+        :func:`replay.chain.reach_counts`.
     dt : float
         Spacing of the abort points, ``T / n``.
     abort_cost : float
@@ -141,12 +139,7 @@ def objective(p, success, cutoffs, dt: float, abort_cost: float = 0.0):
     float or ndarray, shape (M,)
         ``tau``; ``inf`` where no grasp reaches the success state.
     """
-    p, success = validate_grasps(p, success)
-    cutoffs = check_cutoffs(cutoffs, p.shape[1])
-    first = first_aborts(p, np.atleast_2d(cutoffs))
-    P = transition_from_reach(reach_from_aborts(first, success, p.shape[1]))
-    tau = expected_time(P, dt, abort_cost)
-    return float(tau[0]) if cutoffs.ndim == 1 else tau
+    return expected_time(transition_probabilities(p, success, cutoffs), dt, abort_cost)
 
 
 # --------------------------------------------------------------------------- evolutionary
@@ -157,6 +150,7 @@ def search_evolutionary(
     success,
     dt: float,
     abort_cost: float = 0.0,
+    *,
     seed=None,
     maxiter: int = 200,
     popsize: int = 15,
@@ -173,14 +167,8 @@ def search_evolutionary(
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    dt : float
-        Spacing of the abort points, ``T / n``.
-    abort_cost : float
-        Abort cost ``R``.
+    p, success, dt, abort_cost
+        As in :func:`objective`.
     seed : int or numpy.random.Generator or None
         Seed for reproducibility.
     maxiter : int
@@ -292,7 +280,7 @@ def _search_stopping(f: _Objective, grid: int, refine: int) -> tuple[np.ndarray,
 
 
 def search_optimal_stopping(
-    p, success, dt: float, abort_cost: float = 0.0, grid: int = 64, refine: int = 2
+    p, success, dt: float, abort_cost: float = 0.0, *, grid: int = 64, refine: int = 2
 ) -> SearchResult:
     """1-D search of Prop. 1 (abort paper) over the optimal-stopping family of cut-offs.
 
@@ -302,14 +290,8 @@ def search_optimal_stopping(
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    dt : float
-        Spacing of the abort points, ``T / n`` (so ``T = n * dt``).
-    abort_cost : float
-        Abort cost ``R``.
+    p, success, dt, abort_cost
+        As in :func:`objective` (``T = n * dt``).
     grid : int
         Points per grid.
     refine : int
@@ -514,11 +496,12 @@ def search_exact_coordinate(
     success,
     dt: float,
     abort_cost: float = 0.0,
-    init=None,
+    *,
     max_sweeps: int = 100,
     pair_window: int | None = None,
     centre: bool = True,
     min_support: int = 0,
+    init=None,
 ) -> SearchResult:
     """Coordinate descent on Prop. 1 (abort paper) with every coordinate minimised exactly.
 
@@ -538,16 +521,8 @@ def search_exact_coordinate(
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    dt : float
-        Spacing of the abort points, ``T / n``.
-    abort_cost : float
-        Abort cost ``R``.
-    init : array_like, shape (n,), optional
-        Extra start (e.g. the result of another search).
+    p, success, dt, abort_cost
+        As in :func:`objective`.
     max_sweeps : int
         Maximum number of sweeps per start.
     pair_window : int or None
@@ -559,6 +534,8 @@ def search_exact_coordinate(
     min_support : int
         Regularisation: a cut-off either aborts none of the grasps that reach its abort
         point or at least this many (``0``: any cut-off).
+    init : array_like, shape (n,), optional
+        Extra start (e.g. the result of another search).
 
     Returns
     -------
@@ -599,14 +576,8 @@ def search(
 
     Parameters
     ----------
-    p : array_like, shape (K, n)
-        Recorded success probabilities.
-    success : array_like of bool, shape (K,)
-        Ground-truth outcomes.
-    dt : float
-        Spacing of the abort points, ``T / n``.
-    abort_cost : float
-        Abort cost ``R``.
+    p, success, dt, abort_cost
+        As in :func:`objective`.
     method : {"exact", "evolutionary", "stopping"}
         :func:`search_exact_coordinate`, :func:`search_evolutionary` or
         :func:`search_optimal_stopping`.
