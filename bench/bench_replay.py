@@ -22,7 +22,6 @@ a test.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -33,12 +32,10 @@ from sklearn.exceptions import ConvergenceWarning
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_thresholds import format_table, run  # noqa: E402
+from replay_sessions import read_grasps, replay_parser  # noqa: E402
 
 from replay.protocol import ReplayConfig, run_protocol
-from schemas.recording.reader import read_session
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
 TARGET_S = 120.0
 
 
@@ -78,20 +75,9 @@ def format_times(runs: dict, target: float) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    ap = replay_parser(
+        __doc__, "1,2,4,8,16,32,64", "the n of Table I", "split, fold and search seed"
     )
-    ap.add_argument(
-        "sessions",
-        nargs="*",
-        type=Path,
-        default=DEFAULT_SESSIONS,
-        help="session directories, read together (default: sessions/s7 sessions/s11)",
-    )
-    ap.add_argument("--grasps", type=int, default=0, help="use the first K usable grasps (0 = all)")
-    ap.add_argument("--abort-points", default="1,2,4,8,16,32,64", help="the n of Table I")
-    ap.add_argument("--seed", type=int, default=0, help="split, fold and search seed")
-    ap.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (CIs)")
     ap.add_argument("--workers", type=int, default=0, help="model-fitting processes (0 = cores)")
     ap.add_argument(
         "--protocols", default="crossfit,paper", help="which protocols to time (comma-separated)"
@@ -107,10 +93,7 @@ def main() -> None:
     protocols = [p.strip() for p in args.protocols.split(",") if p.strip()]
 
     load0 = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    data = read_session(args.sessions)
-    read_s = time.perf_counter() - t0
-    K = len(data) if args.grasps <= 0 else min(args.grasps, len(data))
+    data, K, read_s = read_grasps(args)
     signature, success = data.signature[:K], data.success[:K]
     rate = data.rate
     print(

@@ -51,7 +51,6 @@ held-out grasps' never-abort baseline ``1 / f``.  Prints only; never run as a te
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -61,13 +60,13 @@ from pathlib import Path
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from replay_sessions import read_grasps, replay_parser  # noqa: E402
+
 from replay.chain import improvement
 from replay.models import prefix_length
 from replay.protocol import Evaluation, ReplayConfig, evaluate_cutoffs, run_protocol
-from schemas.recording.reader import read_session
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]
 PEERS = ("threshold", "teaser", "teaser-prefix")
 DEFAULT_PEERS = "threshold,teaser"
 PEER_NAMES = {
@@ -183,20 +182,12 @@ def tau_cell(ev: Evaluation) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    ap = replay_parser(
+        __doc__,
+        "4,16",
+        "the n to compare (comma-separated)",
+        "split, fold, subsample and aeon seed",
     )
-    ap.add_argument(
-        "sessions",
-        nargs="*",
-        type=Path,
-        default=DEFAULT_SESSIONS,
-        help="session directories, read together (default: sessions/s7 sessions/s11)",
-    )
-    ap.add_argument("--grasps", type=int, default=0, help="use the first K usable grasps (0 = all)")
-    ap.add_argument("--abort-points", default="4,16", help="the n to compare (comma-separated)")
-    ap.add_argument("--seed", type=int, default=0, help="split, fold, subsample and aeon seed")
-    ap.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (CIs)")
     ap.add_argument("--abort-cost", type=float, default=0.0, help="R, in units of T")
     ap.add_argument("--workers", type=int, default=0, help="processes / threads (0 = cores)")
     ap.add_argument(
@@ -243,15 +234,13 @@ def main() -> None:
             print(missing, file=sys.stderr, flush=True)
             peers = []
 
-    t0 = time.perf_counter()
-    data = read_session(args.sessions)
-    K = len(data) if args.grasps <= 0 else min(args.grasps, len(data))
+    data, K, read_s = read_grasps(args)
     signature, success = data.signature[:K], data.success[:K]
     rate = data.rate
     S = signature.shape[1]
     print(
         f"read {len(data)} grasps from {', '.join(str(s) for s in args.sessions)} in "
-        f"{time.perf_counter() - t0:.1f} s; K = {K}, success rate {success.mean():.3f}, "
+        f"{read_s:.1f} s; K = {K}, success rate {success.mean():.3f}, "
         f"signature {signature.shape[1:]} at {rate:g} Hz; seed {args.seed}, R = {args.abort_cost}"
     )
 

@@ -26,8 +26,6 @@ import time
 import traceback
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from helpers import DAMAGE_KINDS, damage  # noqa: E402
@@ -35,17 +33,9 @@ from helpers import DAMAGE_KINDS, damage  # noqa: E402
 from analytics.info import session_info
 from analytics.view.sources import plan_view, read_views
 from schemas.ground.errors import GrasplogError
+from schemas.recording.damage import reads_the_same
 from schemas.recording.layout import SESSION_FILE, grasp_files
 from schemas.recording.reader import read_grasp, read_session
-
-
-def _same(a, b) -> bool:
-    return (
-        np.array_equal(a.signature, b.signature)
-        and a.n_markers == b.n_markers
-        and a.metadata == b.metadata
-        and a.image_jpeg == b.image_jpeg
-    )
 
 
 def main() -> None:
@@ -88,7 +78,7 @@ def main() -> None:
                     if v in named:
                         result = "named"
                     else:
-                        result = "intact" if _same(read_grasp(v), clean[v]) else "WRONG"
+                        result = "intact" if reads_the_same(read_grasp(v), clean[v]) else "WRONG"
                     outcomes[result] += 1
                     by_kind[kinds[v]][result] += 1
             except GrasplogError as e:  # e.g. every grasp damaged: a one-line refusal

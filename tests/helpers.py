@@ -7,10 +7,24 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from recorder.scene import SceneParams
+from schemas.ground.errors import RecordingError
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.
 QUICK_SCENE = SceneParams(bin_pool=2)
+
+
+def assert_refuses_non_mcap_and_missing(read, folder: Path, name: str, match: str) -> None:
+    """``read`` raises a RecordingError matching ``match`` on a file ``name`` of non-MCAP
+    bytes in ``folder``, and one saying "no such file" on a missing file."""
+    bad = folder / name
+    bad.write_bytes(b"not mcap at all")
+    with pytest.raises(RecordingError, match=match):
+        read(bad)
+    with pytest.raises(RecordingError, match="no such file"):
+        read(folder / "missing.mcap")
 
 
 def rerun_cli() -> str:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
+import numpy as np
 from google.protobuf.message import DecodeError
 from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
@@ -117,3 +118,18 @@ def stream_records(f, path: Path, check_version=None):
                 check_version(path, meta)  # only once the bytes are known to be intact
             yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
             return
+
+
+def reads_the_same(a, b) -> bool:
+    """Whether two reads of a grasp (:class:`~schemas.recording.reader.GraspRecord`) yield
+    the same data: signature, markers held, metadata and palm image.
+
+    A file whose damage the reader did not notice must read the same as its undamaged
+    original (damage confined to the MCAP summary, which only repeats the data).
+    """
+    return (
+        np.array_equal(a.signature, b.signature)
+        and a.n_markers == b.n_markers
+        and a.metadata == b.metadata
+        and a.image_jpeg == b.image_jpeg
+    )

@@ -12,7 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_grasp_files
+from helpers import (
+    QUICK_SCENE,
+    assert_refuses_non_mcap_and_missing,
+    rerun_mcap_check,
+    run_cli,
+    start_cli,
+    wait_for_grasp_files,
+)
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -21,7 +28,7 @@ from recorder.grasp_file import write_grasp
 from recorder.scene import settle_bin_pool
 from recorder.session import RecordConfig, prepare_session, record_session
 from schemas import SCHEMA_VERSION, SchemaMinorWarning, parse_schema_version, topics
-from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
+from schemas.ground.errors import SchemaVersionError, SessionError
 from schemas.recording.layout import grasp_path, load_session, pending_grasps
 from schemas.recording.reader import read_grasp, read_session
 from schemas.recording.writer import encode_jpeg
@@ -108,12 +115,9 @@ def test_truncated_file_is_reported_not_crashed_on(tiny_session, tmp_path):
 
 
 def test_garbage_file_is_a_clear_error(tmp_path):
-    bad = tmp_path / "grasp_000000.mcap"
-    bad.write_bytes(b"this is not mcap at all")
-    with pytest.raises(RecordingError, match="not a readable grasplog recording"):
-        read_grasp(bad)
-    with pytest.raises(RecordingError, match="no such file"):
-        read_grasp(tmp_path / "missing.mcap")
+    assert_refuses_non_mcap_and_missing(
+        read_grasp, tmp_path, "grasp_000000.mcap", "not a readable grasplog recording"
+    )
 
 
 def _rewrite_with_schema_version(src: Path, dst: Path, version: str) -> None:

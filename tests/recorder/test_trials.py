@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import rerun_mcap_check
+from helpers import assert_refuses_non_mcap_and_missing, rerun_mcap_check
 
 from recorder.trials import record_trials
 from schemas import topics
@@ -69,12 +69,9 @@ def test_truncated_trial_file_is_a_clear_error_and_is_recorded_again(tmp_path):
 
 
 def test_not_a_trial_file(tmp_path):
-    path = tmp_path / "trial_000000.mcap"
-    path.write_bytes(b"not mcap at all")
-    with pytest.raises(RecordingError, match="not a grasplog task-trial file"):
-        read_trial(path)
-    with pytest.raises(RecordingError, match="no such file"):
-        read_trial(tmp_path / "missing.mcap")
+    assert_refuses_non_mcap_and_missing(
+        read_trial, tmp_path, "trial_000000.mcap", "not a grasplog task-trial file"
+    )
 
 
 def test_other_runs_trials_are_never_overwritten(tmp_path):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import random
 import shutil
 
-import numpy as np
 import pytest
 from helpers import DAMAGE_KINDS, damage, run_cli
 
 from analytics.info import session_info
 from analytics.view.sources import plan_view, read_views
 from analytics.vision.evaluation import run_session
+from schemas.recording.damage import reads_the_same
 from schemas.recording.reader import read_grasp, read_session, read_usable
 
 
@@ -21,15 +21,6 @@ def victim_session(tiny_session, tmp_path_factory):
     copy = tmp_path_factory.mktemp("damage") / "s"
     shutil.copytree(tiny_session, copy)
     return copy
-
-
-def _same(a, b) -> bool:
-    return (
-        np.array_equal(a.signature, b.signature)
-        and a.n_markers == b.n_markers
-        and a.metadata == b.metadata
-        and a.image_jpeg == b.image_jpeg
-    )
 
 
 def test_seeded_fuzz_over_every_reading_entry_point(victim_session):
@@ -62,7 +53,9 @@ def test_seeded_fuzz_over_every_reading_entry_point(victim_session):
                 assert len(views) == len(files) - 1
             else:
                 assert kind not in ("empty", "foreign"), f"{kind} damage went unnoticed"
-                assert _same(read_grasp(victim), clean[victim]), f"{kind}: changed data passed"
+                assert reads_the_same(read_grasp(victim), clean[victim]), (
+                    f"{kind}: changed data passed"
+                )
                 assert len(data) == len(files) and not info.damaged and not skipped
         finally:
             victim.write_bytes(originals[victim])
@@ -84,7 +77,7 @@ def test_seeded_fuzz_of_the_reader_alone(victim_session, tmp_path):
             assert why and "\n" not in why
             outcomes["damaged"] += 1
         else:
-            assert kind not in ("empty", "foreign") and _same(rec, clean), kind
+            assert kind not in ("empty", "foreign") and reads_the_same(rec, clean), kind
             outcomes["intact"] += 1
     assert outcomes["damaged"] >= 200, outcomes
 
