@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from recorder.grasp import GraspSimulator, grasp_rng, mujoco
+from recorder.grasp import GraspSimulator, mujoco
 from recorder.grasp_file import write_grasp
 from recorder.scene import SceneParams, settle_bin_pool
 from recorder.session import RecordConfig, new_session, record_session
@@ -28,10 +28,8 @@ from schemas.recording.writer import encode_jpeg
 
 def bare_steps(sim: GraspSimulator, grasp_id: int) -> None:
     """Only the physics of one grasp: same reset, same control schedule, no recording."""
-    approach = sim.draw_approach(grasp_rng(sim.seed, grasp_id))
-    sim.reset(approach)
-    _, targets = sim.schedule(approach)
-    ids = np.append(sim.index.arm_act, sim.index.motor_act)
+    *_, targets = sim.start(grasp_id)
+    ids = sim.control_ids
     m, d = sim.model, sim.data
     for k in range(len(targets)):
         d.ctrl[ids] = targets[k]

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from recorder.grasp import GraspSimulator, grasp_rng, mujoco
+from recorder.grasp import GraspSimulator, mujoco
 from recorder.scene import SceneParams, settle_bin_pool
 
 #: (label, solver, iteration cap): the scene's Newton, and CG at the same and a higher cap
@@ -32,10 +32,8 @@ VARIANTS = (
 
 def stepped(sim: GraspSimulator, grasp_id: int) -> tuple[float, float, float]:
     """Seconds, deepest penetration (m) and share of steps at the iteration cap, one grasp."""
-    approach = sim.draw_approach(grasp_rng(sim.seed, grasp_id))
-    sim.reset(approach)
-    _, targets = sim.schedule(approach)
-    ids = np.append(sim.index.arm_act, sim.index.motor_act)
+    *_, targets = sim.start(grasp_id)
+    ids = sim.control_ids
     m, d = sim.model, sim.data
     deepest, seconds, capped = 0.0, 0.0, 0
     for k in range(len(targets)):

@@ -273,6 +273,26 @@ class GraspSimulator:
         d.ctrl[self.index.arm_act] = d.qpos[m.jnt_qposadr[arm_joints]]
         mujoco.mj_forward(m, d)
 
+    @property
+    def control_ids(self) -> np.ndarray:
+        """The actuators that the targets of :meth:`schedule` drive, in their order."""
+        return np.append(self.index.arm_act, self.index.motor_act)
+
+    def start(
+        self, grasp_id: int, keep_bin: bool = False
+    ) -> tuple[np.random.Generator, dict, np.ndarray, np.ndarray]:
+        """Reset for grasp ``grasp_id``: ``(rng, approach, t, targets)``.
+
+        ``rng`` is the grasp's random stream after the approach was drawn from it,
+        ``approach`` the drawn variation (:meth:`draw_approach`), ``t, targets`` its
+        control schedule (:meth:`schedule`); ``keep_bin`` as in :meth:`reset`.
+        """
+        rng = grasp_rng(self.seed, grasp_id)
+        approach = self.draw_approach(rng)
+        self.reset(approach, keep_bin=keep_bin)
+        t, targets = self.schedule(approach)
+        return rng, approach, t, targets
+
     def run(
         self,
         grasp_id: int,
@@ -295,11 +315,8 @@ class GraspSimulator:
         keep_bin : start from the markers as they are (a bin that is not reset between
             attempts) instead of the drawn settled bin.
         """
-        rng = grasp_rng(self.seed, grasp_id)
-        approach = self.draw_approach(rng)
-        self.reset(approach, keep_bin=keep_bin)
+        rng, approach, t, targets = self.start(grasp_id, keep_bin=keep_bin)
         m, d, ix = self.model, self.data, self.index
-        t, targets = self.schedule(approach)
         n = self.n_ticks
         # The encoder noise of the whole grasp, drawn where the recorder always drew it
         # (no other draw happens during the motion), so a live attempt that is never
@@ -313,7 +330,7 @@ class GraspSimulator:
         hand = np.empty((cap, 7))
         snap_every = max(1, int(round(0.1 / self.control_dt)))
         marker_t, marker_poses = [], []
-        ctrl_ids = np.append(ix.arm_act, ix.motor_act)
+        ctrl_ids = self.control_ids
         xquat = d.xquat
         decisions: list[LiveDecision] = []
         checks = {int(L): i for i, L in enumerate(checkpoints)} if decide is not None else {}

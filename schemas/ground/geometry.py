@@ -102,20 +102,23 @@ def _floats(geom: ET.Element, key: str) -> list[float]:
     return [float(v) for v in geom.attrib[key].split()]
 
 
+def _radius_half_length(xml: Path, default_class: str) -> tuple[float, float]:
+    """Radius and half length, metres, of the capsule or cylinder geom of a default class."""
+    geom = _geom_of(ET.parse(xml).getroot(), f".//default[@class='{default_class}']/geom")
+    radius, half = _floats(geom, "size")
+    return _mm(radius), _mm(half)
+
+
 @functools.cache
 def marker_geometry() -> MarkerGeometry:
     """The bin marker of ``scene.xml``."""
-    geom = _geom_of(ET.parse(SCENE_XML).getroot(), ".//default[@class='marker']/geom")
-    radius, half = _floats(geom, "size")
-    return MarkerGeometry(_mm(radius), _mm(half))
+    return MarkerGeometry(*_radius_half_length(SCENE_XML, "marker"))
 
 
 @functools.cache
 def task_marker_geometry() -> TaskMarkerGeometry:
     """The task marker of ``tasks.xml`` (class ``task_marker``)."""
-    geom = _geom_of(ET.parse(TASKS_XML).getroot(), ".//default[@class='task_marker']/geom")
-    radius, half = _floats(geom, "size")
-    return TaskMarkerGeometry(_mm(radius), _mm(half))
+    return TaskMarkerGeometry(*_radius_half_length(TASKS_XML, "task_marker"))
 
 
 @functools.cache
