@@ -7,6 +7,24 @@ from pathlib import Path
 
 import numpy as np
 
+from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.reader import read_grasp
+
+
+def replay_probability_rows(session: Path, ns, values) -> list[dict]:
+    """Rows of ``derived/replay/probabilities.parquet`` (held-out split): one per grasp of
+    ``session``, n of ``ns`` and abort point i; ``values(rec, n, i)`` gives the row's
+    other columns (t, p, cutoff, aborted, ..., success)."""
+    sid = load_session(session)["session_id"]
+    rows = []
+    for path in grasp_files(session):
+        rec = read_grasp(path, images=False)
+        for n in ns:
+            for i in range(1, n + 1):
+                key = {"session_id": sid, "grasp_id": rec.grasp_id, "split": "holdout"}
+                rows.append(key | {"n": n, "abort_point": i} | values(rec, n, i))
+    return rows
+
 
 def write_postgrasp_results(session: Path, tasks=("place", "insert")) -> Path:
     """Synthetic ``derived/postgrasp`` artifacts on a 4 x 3 x 5 grid (the eval's contract)."""

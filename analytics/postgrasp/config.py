@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 
 DEFAULT_EPS = {
     "place": (0.02, 0.02, 0.35),
@@ -22,6 +23,12 @@ DEFAULT_EPS = {
 
 LABELS = ("truth", "vision")
 """What labels the states the models learn from: the simulator, or the vision system."""
+
+QUICK = {"n_trials": 200, "n_validation": 60, "n_sensing": 200}
+"""The sizes of a quick run (``grasplog postgrasp run --quick``)."""
+
+MIN_GP_SAMPLES = 5
+"""The fewest samples a Gaussian-process fit of the sensing model may be given."""
 
 
 @dataclass
@@ -43,14 +50,47 @@ class EvalConfig:
     labels: str = "truth"
     max_gp_samples: int = 1000
 
+    def __post_init__(self) -> None:
+        for name in ("n_trials", "n_validation", "n_sensing"):
+            check_at_least(name, getattr(self, name), 1)
+        check_at_least("max_gp_samples", self.max_gp_samples, MIN_GP_SAMPLES)
+        check_probability("threshold", self.threshold)
+        for task in self.tasks:
+            task_eps(self.eps_half_width, task)
+
+    @classmethod
+    def sized(cls, quick: bool = False, **settings) -> EvalConfig:
+        """The config of ``settings``; sizes given as None take :data:`QUICK`'s (``quick``)
+        or the defaults."""
+        for name, size in QUICK.items():
+            if settings.get(name) is None:
+                settings.pop(name, None)
+                if quick:
+                    settings[name] = size
+        return cls(**settings)
+
+
+def check_at_least(option: str, value: int, least: int) -> None:
+    """``ConfigError(option, "must be at least ...")`` below ``least``."""
+    if value < least:
+        raise ConfigError(option, f"must be at least {least} (got {value})")
+
+
+def check_probability(option: str, value: float) -> float:
+    """A threshold in [0, 1]; ``ConfigError(option, ...)`` otherwise."""
+    if not 0.0 <= value <= 1.0:
+        raise ConfigError(option, f"must be a probability in [0, 1] (got {value})")
+    return float(value)
+
 
 def check_eps(eps_half_width: Sequence[float]) -> np.ndarray:
     """Three non-negative half widths (axial m, lateral m, tilt rad) as an array."""
     eps = np.asarray(eps_half_width, dtype=float).reshape(-1)
     if eps.shape != (3,) or not np.all(np.isfinite(eps)) or np.any(eps < 0):
-        raise DataError(
-            "--eps: give three non-negative half widths (axial m, lateral m, tilt rad), "
-            f"e.g. 0.02,0.02,0.35 (got {tuple(eps_half_width)})"
+        raise ConfigError(
+            "eps_half_width",
+            "takes three non-negative half widths (axial m, lateral m, tilt rad), "
+            f"e.g. 0.02,0.02,0.35 (got {tuple(eps_half_width)})",
         )
     return eps
 
@@ -61,4 +101,15 @@ def task_eps(eps_half_width, task: str) -> tuple[float, float, float]:
         value = eps_half_width.get(task, DEFAULT_EPS.get(task))
     else:
         value = eps_half_width
+    if value is None:
+        raise ConfigError("tasks", f"unknown task {task!r}; choose from {', '.join(DEFAULT_EPS)}")
     return tuple(float(v) for v in check_eps(value))
+
+
+def session_directories(session_dirs: Path | Sequence[Path]) -> list[Path]:
+    """The sessions of an evaluation as a list; a clear error for one that is no directory."""
+    dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise DataError(f"{d}: no such session directory")
+    return [Path(d) for d in dirs]

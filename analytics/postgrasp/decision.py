@@ -7,11 +7,14 @@ the belief. :data:`RULES` names the two rules once.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
+from analytics.postgrasp.config import check_probability, session_directories
 from analytics.postgrasp.grid import StateGrid
 from analytics.postgrasp.requirement import TaskRequirement, requirement_matrix
 from schemas.ground.errors import DataError
@@ -113,55 +116,42 @@ def decide(
     grid: StateGrid,
     threshold: float = 0.5,
     probabilities: np.ndarray | None = None,
+    rule: str = BELIEF,
 ) -> Decision:
-    """Choose the action ``a_p`` most likely to succeed, or abort (post-grasp paper, Eq. 3).
+    """Choose the action ``a_p`` by one of the :data:`RULES`, or abort (post-grasp paper, Eq. 3).
 
-    ``p_best = argmax_p P(a_p = 1|z)``; abort when even that probability is below
-    ``threshold``. ``probabilities``: Eq. 3 for this posterior if already computed
+    ``BELIEF``: ``p_best = argmax_p P(a_p = 1|z)``, claiming that probability.
+    ``MOST_LIKELY``, the baseline of the paper's comparison: act on the most likely pose
+    ``p = argmax_x P(x|z)`` alone, claiming ``phi(0)`` (a point estimate believes it is
+    exactly right); the Eq. 3 probability of that action under the full belief is
+    ``Decision.belief_probability``.  Either rule aborts when its claimed probability is
+    below ``threshold``.  ``probabilities``: Eq. 3 for this posterior if already computed
     (:func:`success_probabilities`), so that both rules can share it.
     """
     threshold = _check_threshold(threshold)
-    probs = _eq3(posterior, requirement, grid, probabilities)
-    best = int(np.argmax(probs))
+    if rule not in RULES:
+        raise DataError(f"unknown decision rule {rule!r}: choose from {', '.join(RULES)}")
+    if rule == BELIEF:
+        probs = _eq3(posterior, requirement, grid, probabilities)
+        best = int(np.argmax(probs))
+        claimed = float(probs[best])
+    else:
+        post = _check_posterior(posterior, grid).reshape(-1)
+        matrix = _matrix_of(requirement, grid)
+        best = int(np.argmax(post))
+        claimed = float(matrix[best, best])  # phi(x_g - x_g) = phi(0)
+        probs = _eq3(post, matrix, grid, probabilities)
     return Decision(
         p_best=grid.point(best),
-        probability=float(probs[best]),
-        abort=bool(probs[best] < threshold),
+        probability=claimed,
+        abort=bool(claimed < threshold),
         probabilities=probs,
         index=best,
     )
 
 
-def most_likely_decision(
-    posterior: np.ndarray,
-    requirement: Requirement,
-    grid: StateGrid,
-    threshold: float = 0.5,
-    probabilities: np.ndarray | None = None,
-) -> Decision:
-    """Baseline of the paper's comparison: act on the most likely pose alone.
-
-    ``p = argmax_x P(x|z)`` and the claimed success probability is ``phi(0)`` (a point
-    estimate believes it is exactly right); abort when ``phi(0) < threshold``. The Eq. 3
-    probability of that action under the full belief is ``Decision.belief_probability``
-    (``probabilities`` as in :func:`decide`).
-    """
-    threshold = _check_threshold(threshold)
-    post = _check_posterior(posterior, grid).reshape(-1)
-    matrix = _matrix_of(requirement, grid)
-    best = int(np.argmax(post))
-    claimed = float(matrix[best, best])  # phi(x_g - x_g) = phi(0)
-    return Decision(
-        p_best=grid.point(best),
-        probability=claimed,
-        abort=bool(claimed < threshold),
-        probabilities=_eq3(post, matrix, grid, probabilities),
-        index=best,
-    )
-
-
-DECIDE = {BELIEF: decide, MOST_LIKELY: most_likely_decision}
-"""The decision function of each rule of :data:`RULES`."""
+most_likely_decision = partial(decide, rule=MOST_LIKELY)
+"""The baseline rule: :func:`decide` with ``rule=MOST_LIKELY``."""
 
 
 def _eq3(posterior, requirement, grid: StateGrid, probabilities) -> np.ndarray:
@@ -206,3 +196,43 @@ def decide_grasp(
             task, d.p_best, d.probability, d.abort, m.p_best, m.belief_probability
         )
     return out
+
+
+@dataclass
+class RecordedDecision:
+    """What :func:`decide_session` says for one recorded grasp."""
+
+    grasp_id: int
+    path: Path
+    record: object | None  # the grasp's GraspRecord (no images); None: left out
+    problem: str | None  # why the file was left out
+    decisions: dict[str, GraspDecision]  # per task (empty when left out)
+
+
+def decide_session(
+    session_dir: Path, grasp_ids: Sequence[int], models_dir: Path | None = None, threshold=0.5
+) -> Iterator[RecordedDecision]:
+    """Eq. 3 (:func:`decide_grasp`) for recorded grasps of a session, one after the other.
+
+    ``models_dir``: where ``models.pkl`` is (default ``SESSION/derived/postgrasp``).  The
+    threshold, the session and the models are checked before the first grasp is read; a
+    grasp file that cannot be read is yielded with its ``problem`` and no decisions.
+    """
+    from analytics.postgrasp.files import POSTGRASP_DIR, load_models
+
+    check_probability("threshold", threshold)
+    (session_dir,) = session_directories(session_dir)
+    models = load_models(models_dir or session_dir / POSTGRASP_DIR)
+    return (_decide_recorded(session_dir, gid, models, threshold) for gid in grasp_ids)
+
+
+def _decide_recorded(session_dir: Path, gid: int, models: dict, threshold) -> RecordedDecision:
+    from schemas.recording.layout import grasp_path
+    from schemas.recording.reader import read_usable
+
+    path = grasp_path(session_dir, gid)
+    rec, problem = read_usable(path, images=False)
+    if rec is None:
+        return RecordedDecision(gid, path, None, problem, {})
+    decisions = decide_grasp(models, rec.encoder_position[-1], threshold)
+    return RecordedDecision(gid, path, rec, None, decisions)

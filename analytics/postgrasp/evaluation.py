@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analytics.postgrasp.config import EvalConfig, task_eps
+from analytics.postgrasp.config import EvalConfig, session_directories
 from analytics.postgrasp.files import config_dict, saved_config
 from analytics.postgrasp.grid import StateGrid
 from analytics.postgrasp.sensing import SensingModel
@@ -27,9 +27,9 @@ from analytics.postgrasp.states import (
     split_indices,
     state_grid,
 )
-from analytics.postgrasp.trials import fit_requirement, run_task_trials
+from analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
 from analytics.postgrasp.validation import TaskEvaluation, validate_task
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 from schemas.ground.progress import Progress, report
 
 SETTINGS_OF_TRIALS = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width",
@@ -63,11 +63,9 @@ class PostgraspEvaluation:
 def evaluate_states(
     states: GraspStates,
     config: EvalConfig | None = None,
-    params=None,
+    runner: TrialRunner | None = None,
     progress: Progress | None = None,
     out: Path | None = None,
-    workers: int = 0,
-    backend=None,
 ) -> PostgraspEvaluation:
     """Fit and validate the framework on single-marker grasps.
 
@@ -77,15 +75,12 @@ def evaluate_states(
         From :func:`grasp_states`.
     config : EvalConfig, optional
         Default :class:`EvalConfig` (paper-sized).
-    params : recorder.tasks.TaskParams, optional
+    runner : TrialRunner, optional
+        The task scene and where the task trials run (default: ``TrialRunner()``).
     progress : callable, optional
         ``progress(done, total, stage)`` (:mod:`schemas.ground.progress`).
     out : Path, optional
         Output directory; trial files go to ``out/trials`` (temporary if not given).
-    workers : int
-        Processes for the task simulations; 0 = one per core.
-    backend : recorder.pool.Backend, optional
-        Where the task trials run (default: a local pool of ``workers``).
 
     Returns
     -------
@@ -102,7 +97,7 @@ def evaluate_states(
     config = EvalConfig() if config is None else config
     bad = [t for t in config.tasks if t not in TASKS]
     if bad or not config.tasks:
-        raise DataError(f"--tasks: unknown {bad or 'empty'}; choose from {', '.join(TASKS)}")
+        raise ConfigError("tasks", f"unknown {bad or 'empty'}; choose from {', '.join(TASKS)}")
     x, z = np.asarray(states.x, dtype=float), np.asarray(states.z, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or z.ndim != 2 or len(z) != len(x):
         raise DataError(f"x must be (N, 3) and z (N, m) with the same N; got {x.shape}, {z.shape}")
@@ -126,9 +121,8 @@ def evaluate_states(
     for task in config.tasks:
         t = time.perf_counter()
         trials = run_task_trials(
-            task, sensing_set, config.seed, config.n_trials, config.eps_half_width, params,
-            progress, None if trials_dir is None else trials_dir / task / "perturbed", workers,
-            backend,
+            task, sensing_set, config.seed, config.n_trials, config.eps_half_width, runner,
+            progress, None if trials_dir is None else trials_dir / task / "perturbed",
         )  # fmt: skip
         timings[f"{task}_trials_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -140,9 +134,8 @@ def evaluate_states(
         t = time.perf_counter()
         belief, ml = validate_task(
             task, posteriors, req, grid, validation, config.seed,
-            threshold=config.threshold, bins=config.bins, params=params, progress=progress,
+            threshold=config.threshold, bins=config.bins, runner=runner, progress=progress,
             directory=None if trials_dir is None else trials_dir / task / "validation",
-            workers=workers, backend=backend,
         )  # fmt: skip
         timings[f"{task}_validation_s"] = time.perf_counter() - t
         results[task] = TaskEvaluation(
@@ -169,28 +162,24 @@ def evaluate_states(
 def evaluate(
     session_dirs: Path | Sequence[Path],
     config: EvalConfig | None = None,
+    runner: TrialRunner | None = None,
     progress: Progress | None = None,
     out: Path | None = None,
-    workers: int = 0,
-    backend=None,
 ) -> PostgraspEvaluation:
     """Evaluate the post-grasp framework on recorded sessions (Sec. II, Sec. III / Fig. 4).
 
     Reads the sessions, keeps the single-marker grasps (:func:`grasp_states`) and runs
-    :func:`evaluate_states`; see there and docs/postgrasp.md for the procedure.
+    :func:`evaluate_states`; see there and docs/postgrasp.md for the procedure.  Every
+    session must be a directory (a clear error before anything is read).
     """
     from schemas.recording.reader import read_session
 
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
-    for task in config.tasks:
-        task_eps(config.eps_half_width, task)
-    dirs = [Path(session_dirs)] if isinstance(session_dirs, (str, Path)) else list(session_dirs)
+    dirs = session_directories(session_dirs)
     data = read_session(dirs, progress=lambda d, n: report(progress, d, n, "read grasps"))
     states = grasp_states(data, config.labels, dirs)
-    result = evaluate_states(
-        states, config, progress=progress, out=out, workers=workers, backend=backend
-    )
+    result = evaluate_states(states, config, runner, progress, out)
     result.sessions = [str(d) for d in dirs]
     result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
@@ -212,5 +201,5 @@ def check_out(out: Path | None, config: EvalConfig) -> None:
     if changed:
         raise DataError(
             f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
-            "give another --out or delete that directory"
+            "write this run to another directory, or delete that one"
         )

@@ -341,10 +341,14 @@ def _numbers(rows: list[dict], key: str) -> np.ndarray:
     return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
 
 
-def _interval(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+def _points(rows: list[dict], columns: dict[str, str], count: str) -> dict[str, np.ndarray]:
+    """Arrays of ``rows``: ``columns`` (name -> key, NaN where null), the Wilson interval
+    ``ci_low``/``ci_high`` and the integer ``count`` column."""
     ci = np.array([[np.nan if c is None else c for c in r["ci"]] for r in rows], dtype=float)
     ci = ci.reshape(len(rows), 2)
-    return ci[:, 0], ci[:, 1]
+    points = {name: _numbers(rows, key) for name, key in columns.items()}
+    counts = np.array([int(r[count]) for r in rows], dtype=int)
+    return points | {"ci_low": ci[:, 0], "ci_high": ci[:, 1], count: counts}
 
 
 def calibration_points(rule: dict) -> dict[str, np.ndarray]:
@@ -358,14 +362,7 @@ def calibration_points(rule: dict) -> dict[str, np.ndarray]:
         for b in rule["calibration"]
         if b and b["count"] and b["mean_predicted"] is not None and b["observed"] is not None
     ]
-    low, high = _interval(rows)
-    return {
-        "predicted": _numbers(rows, "mean_predicted"),
-        "observed": _numbers(rows, "observed"),
-        "ci_low": low,
-        "ci_high": high,
-        "count": np.array([int(b["count"]) for b in rows], dtype=int),
-    }
+    return _points(rows, {"predicted": "mean_predicted", "observed": "observed"}, "count")
 
 
 def rejection_points(rule: dict) -> dict[str, np.ndarray]:
@@ -375,14 +372,8 @@ def rejection_points(rule: dict) -> dict[str, np.ndarray]:
     ``n_accepted``, one entry per rejected fraction.
     """
     rows = [c for c in rule["rejection"] if c]
-    low, high = _interval(rows)
-    return {
-        "fraction": _numbers(rows, "fraction"),
-        "success_rate": _numbers(rows, "success_rate"),
-        "ci_low": low,
-        "ci_high": high,
-        "n_accepted": np.array([int(c["n_accepted"]) for c in rows], dtype=int),
-    }
+    columns = {"fraction": "fraction", "success_rate": "success_rate"}
+    return _points(rows, columns, "n_accepted")
 
 
 def _rerun_hint(path: Path) -> str:

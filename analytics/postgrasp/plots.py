@@ -278,24 +278,21 @@ def _count_labels(ax: Axes, x, y, counts, colour: str, below: bool) -> None:
         )
 
 
+def _rule_curve(ax: Axes, k: int, rule: str, x, y: str, c: dict, count: str, **style) -> None:
+    """One rule's points ``(x, c[y])`` with their 95% intervals and counts (Fig. 4)."""
+    colour = RULE_COLOURS[rule]
+    yerr = _error_bars(c[y], c["ci_low"], c["ci_high"])
+    ax.errorbar(x, c[y], yerr=yerr, fmt="o-", color=colour, capsize=3, ms=5, **style)
+    _count_labels(ax, x, c[y], c[count], colour, below=k > 0)
+
+
 def _calibration_panel(ax: Axes, task: str, info: dict) -> None:
     """Observed vs predicted success per bin, Wilson intervals, counts (Fig. 4 centre)."""
     ax.plot([0, 1], [0, 1], color="#7f7f7f", ls="--", lw=1, label="perfect calibration")
     for k, rule in enumerate(POSTGRASP_RULES):
         c = calibration_points(info[rule])
-        colour = RULE_COLOURS[rule]
-        ax.errorbar(
-            c["predicted"],
-            c["observed"],
-            yerr=_error_bars(c["observed"], c["ci_low"], c["ci_high"]),
-            fmt="o-",
-            color=colour,
-            capsize=3,
-            ms=5,
-            lw=1.2,
-            label=f"{RULE_LABELS[rule]}, ECE {_num(info[rule].get('ece'))}",
-        )
-        _count_labels(ax, c["predicted"], c["observed"], c["count"], colour, below=k > 0)
+        label = f"{RULE_LABELS[rule]}, ECE {_num(info[rule].get('ece'))}"
+        _rule_curve(ax, k, rule, c["predicted"], "observed", c, "count", lw=1.2, label=label)
     ax.set_xlim(-0.02, 1.02)
     ax.set_ylim(-0.02, 1.08)
     ax.set_aspect("equal")
@@ -312,18 +309,7 @@ def _rejection_panel(ax: Axes, task: str, info: dict) -> None:
     for k, rule in enumerate(POSTGRASP_RULES):
         c = rejection_points(info[rule])
         x = 100 * c["fraction"] + 0.6 * (k - 0.5)  # percent, the two rules' bars apart
-        colour = RULE_COLOURS[rule]
-        ax.errorbar(
-            x,
-            c["success_rate"],
-            yerr=_error_bars(c["success_rate"], c["ci_low"], c["ci_high"]),
-            fmt="o-",
-            color=colour,
-            capsize=3,
-            ms=5,
-            label=RULE_LABELS[rule],
-        )
-        _count_labels(ax, x, c["success_rate"], c["n_accepted"], colour, below=k > 0)
+        _rule_curve(ax, k, rule, x, "success_rate", c, "n_accepted", label=RULE_LABELS[rule])
         top = max(top, float(np.nanmax(x, initial=0.0)))
     ax.set_xlim(-3, (top or 100) + 8)
     ax.set_ylim(-0.02, 1.08)

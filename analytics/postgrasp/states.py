@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analytics.postgrasp.config import LABELS, EvalConfig
+from analytics.postgrasp.config import LABELS, EvalConfig, check_at_least
 from analytics.postgrasp.grid import MIN_SAMPLES, StateGrid
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 
 MIN_SINGLE_GRASPS = 2 * MIN_SAMPLES
 """Fewest single-marker grasps an evaluation needs (sensing and validation)."""
@@ -107,7 +107,7 @@ def grasp_states(
         No grasp holds exactly one marker; vision labels missing.
     """
     if labels not in LABELS:
-        raise DataError(f"--labels must be one of {', '.join(LABELS)} (got {labels!r})")
+        raise ConfigError("labels", f"must be one of {', '.join(LABELS)} (got {labels!r})")
     rows = [r for r in session_data.records if r.n_markers == 1 and len(r.held) == 1]
     notes: dict = {}
     vision = None
@@ -175,11 +175,8 @@ def split_indices(ids: Sequence, n_sensing: int, n_validation: int, seed: int):
             f"{n} single-marker grasps are too few to fit the sensing model and validate "
             f"it; record grasps until at least {MIN_SINGLE_GRASPS} hold exactly one marker"
         )
-    if n_sensing < MIN_SAMPLES or n_validation < 1:
-        raise DataError(
-            f"--sensing must be at least {MIN_SAMPLES} and --validation at least 1 "
-            f"(got {n_sensing}, {n_validation})"
-        )
+    check_at_least("n_sensing", n_sensing, MIN_SAMPLES)
+    check_at_least("n_validation", n_validation, 1)
     perm = np.argsort([_split_key(seed, i) for i in ids], kind="stable")
     n_val = min(n_validation, n // 2)
     n_sen = min(n_sensing, n - n_val)

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from schemas.ground.errors import DataError
+from analytics.postgrasp.config import check_probability
+from schemas.ground.errors import ConfigError, DataError
 
 TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
 
@@ -118,9 +119,8 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
     from recorder.tasks import TASKS, TaskParams
 
     if task not in TASKS:
-        raise DataError(f"--task must be one of {', '.join(TASKS)} (got {task!r})")
-    if not 0.0 <= threshold <= 1.0:
-        raise DataError(f"--task-threshold must be a probability in [0, 1] (got {threshold})")
+        raise ConfigError("task", f"must be one of {', '.join(TASKS)} (got {task!r})")
+    check_probability("task_threshold", threshold)
     directory = Path(directory)
     models = load_models(directory)
     if task not in models["requirements"]:

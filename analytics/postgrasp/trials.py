@@ -19,7 +19,7 @@ from analytics.postgrasp.config import DEFAULT_EPS, task_eps
 from analytics.postgrasp.grid import StateGrid
 from analytics.postgrasp.requirement import TaskRequirement
 from analytics.postgrasp.states import GraspStates
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 from schemas.ground.inhand import action_error, action_for_error
 from schemas.ground.progress import Progress, report
 
@@ -92,30 +92,46 @@ def trial_directory(directory: Path | None, prefix: str):
         yield Path(tmp)
 
 
-def record_and_read(
-    directory: Path, specs, params, workers: int, progress, stage: str, backend=None
-) -> list:
-    """Record the trials (re-using identical ones already there) and read them back;
-    ``progress(done, total, stage)`` as they finish."""
-    from recorder.trials import record_trials
-    from schemas.recording.trials import read_trials
+@dataclass(frozen=True)
+class TrialRunner:
+    """How the task trials are simulated: the task physics and where they run.
 
-    record_trials(
-        directory,
-        specs,
-        params,
-        workers,
-        None if progress is None else (lambda d, n: report(progress, d, n, stage)),
-        backend=backend,
-    )
-    from schemas.recording.writer import remove_empty_partial
+    Attributes
+    ----------
+    params : recorder.tasks.TaskParams, optional
+        The task scene (default: ``TaskParams()``).
+    workers : int
+        Processes for the simulation; 0 = one per core.
+    backend : recorder.pool.Backend, optional
+        Where the trials run (default: a local pool of ``workers``; or Ray).
+    """
 
-    remove_empty_partial(directory)
-    by_id = {r.spec.trial_id: r for r in read_trials(directory, {s.trial_id for s in specs})}
-    missing = [s.trial_id for s in specs if s.trial_id not in by_id]
-    if missing:
-        raise DataError(f"{directory}: trial files {missing[:5]} missing after recording")
-    return [by_id[s.trial_id] for s in specs]
+    params: object = None
+    workers: int = 0
+    backend: object = None
+
+    def record_and_read(self, directory: Path, specs, progress, stage: str) -> list:
+        """Record the trials (re-using identical ones already there) and read them back;
+        ``progress(done, total, stage)`` as they finish."""
+        from recorder.trials import record_trials
+        from schemas.recording.trials import read_trials
+        from schemas.recording.writer import remove_empty_partial
+
+        record_trials(
+            directory,
+            specs,
+            self.params,
+            self.workers,
+            None if progress is None else (lambda d, n: report(progress, d, n, stage)),
+            backend=self.backend,
+        )
+        remove_empty_partial(directory)
+        wanted = {s.trial_id for s in specs}
+        by_id = {r.spec.trial_id: r for r in read_trials(directory, wanted)}
+        missing = [s.trial_id for s in specs if s.trial_id not in by_id]
+        if missing:
+            raise DataError(f"{directory}: trial files {missing[:5]} missing after recording")
+        return [by_id[s.trial_id] for s in specs]
 
 
 def run_task_trials(
@@ -124,11 +140,9 @@ def run_task_trials(
     seed: int,
     n_trials: int,
     eps_half_width: Sequence[float] | dict | None = None,
-    params=None,
+    runner: TrialRunner | None = None,
     progress: Progress | None = None,
     directory: Path | None = None,
-    workers: int = 0,
-    backend=None,
 ) -> TaskTrials:
     """Run and record the paper's perturbed task trials (Sec. II-B).
 
@@ -146,27 +160,24 @@ def run_task_trials(
     n_trials : int
     eps_half_width : sequence of 3 float or dict task -> 3 floats, optional
         Metres, metres, radians (default: the task's :data:`DEFAULT_EPS`).
-    params : recorder.tasks.TaskParams, optional
+    runner : TrialRunner, optional
+        The task scene and where the trials run (default: ``TrialRunner()``).
     progress : callable, optional
         ``progress(done, n_trials, task)`` (:mod:`schemas.ground.progress`).
     directory : Path, optional
         Where the trial files go (a temporary directory if not given).
-    workers : int
-        Processes for the simulation; 0 = one per core.
-    backend : recorder.pool.Backend, optional
-        Where the trials run (default: a local pool of ``workers``; Ray: ``--backend ray``).
 
     Returns
     -------
     TaskTrials
         Read back from the recorded files.
     """
-    from recorder.tasks import TASKS, TaskParams
+    from recorder.tasks import TASKS
 
     if task not in TASKS:
         raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")
     if n_trials < 1:
-        raise DataError(f"--trials must be at least 1 (got {n_trials})")
+        raise ConfigError("n_trials", f"must be at least 1 (got {n_trials})")
     if not isinstance(states, GraspStates):
         x = np.asarray(states, dtype=float)
         if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
@@ -179,13 +190,13 @@ def run_task_trials(
     # then uniform over a box of the state space turned with the marker's axis
     actions = action_for_error(states.label[pick], -rng.uniform(-1.0, 1.0, (n_trials, 3)) * eps)
     seeds = rng.integers(0, 2**31 - 1, n_trials)
-    params = TaskParams() if params is None else params
+    runner = TrialRunner() if runner is None else runner
     specs = [
         trial_spec(i, task, PERTURBED, states.x[k], actions[i], seeds[i], states.ids[k])
         for i, k in enumerate(pick)
     ]
     with trial_directory(directory, "grasplog-trials-") as where:
-        records = record_and_read(where, specs, params, workers, progress, task, backend)
+        records = runner.record_and_read(where, specs, progress, task)
     outcomes = np.array([r.success for r in records], dtype=bool)
     labels = states.label[pick]
     return TaskTrials(
@@ -205,9 +216,10 @@ def fit_requirement(trials: TaskTrials, grid: StateGrid, seed: int = 0) -> TaskR
     n, k = len(trials.outcomes), int(np.sum(trials.outcomes))
     if k in (0, n):
         how = "succeeded" if k == n else "failed"
-        raise DataError(
-            f"all {n} trials of {trials.task} {how}; widen --eps or run more --trials so "
-            "that phi sees both outcomes"
+        raise ConfigError(
+            "eps_half_width",
+            f"leaves phi one outcome: all {n} trials of {trials.task} {how}; widen it, or "
+            "run more trials, so that phi sees both outcomes",
         )
     return TaskRequirement(grid, seed=seed, error_model="planar").fit(
         trials.errors, trials.outcomes

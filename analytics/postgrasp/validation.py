@@ -20,11 +20,11 @@ from analytics.postgrasp.calibration import (
     rejection_curve,
 )
 from analytics.postgrasp.config import EvalConfig
-from analytics.postgrasp.decision import DECIDE, RULES, success_probabilities
+from analytics.postgrasp.decision import RULES, decide, success_probabilities
 from analytics.postgrasp.grid import StateGrid
 from analytics.postgrasp.requirement import TaskRequirement
 from analytics.postgrasp.states import GraspStates
-from analytics.postgrasp.trials import TaskTrials, record_and_read, trial_directory, trial_spec
+from analytics.postgrasp.trials import TaskTrials, TrialRunner, trial_directory, trial_spec
 from schemas.ground.progress import Progress
 
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
@@ -105,25 +105,24 @@ def validate_task(
     seed: int,
     threshold: float = EvalConfig.threshold,
     bins: int = EvalConfig.bins,
-    params=None,
+    runner: TrialRunner | None = None,
     progress: Progress | None = None,
     directory: Path | None = None,
-    workers: int = 0,
-    backend=None,
 ) -> tuple[RuleResult, RuleResult]:
     """Choose, execute and record actions for validation grasps (Eq. 3; Sec. III, Fig. 4).
 
     For grasp ``i`` the belief rule executes ``decide(posteriors[i])`` and the baseline
     ``most_likely_decision(posteriors[i])``, both on the true state and with the same
-    trial seed; trials go to ``directory/<rule>/trial_<i>.mcap``.
+    trial seed; trials go to ``directory/<rule>/trial_<i>.mcap``, simulated by ``runner``
+    (default: ``TrialRunner()``).
 
     Returns
     -------
     belief, most_likely : RuleResult
     """
-    from recorder.tasks import TASKS, TaskParams
+    from recorder.tasks import TASKS
 
-    params = TaskParams() if params is None else params
+    runner = TrialRunner() if runner is None else runner
     n = len(validation)
     seeds = np.random.default_rng([int(seed), TASKS.index(task), 2]).integers(0, 2**31 - 1, n)
     # Eq. 3 once per grasp, shared by both rules (the baseline reports its action's value)
@@ -131,7 +130,7 @@ def validate_task(
     for i in range(n):
         probs = success_probabilities(posteriors[i], requirement, grid)
         for rule in RULES:
-            by_rule[rule].append(DECIDE[rule](posteriors[i], requirement, grid, threshold, probs))
+            by_rule[rule].append(decide(posteriors[i], requirement, grid, threshold, probs, rule))
     out = []
     with trial_directory(directory, "grasplog-validation-") as where:
         for rule_name, decisions in by_rule.items():
@@ -149,14 +148,8 @@ def validate_task(
                 )
                 for i, d in enumerate(decisions)
             ]
-            records = record_and_read(
-                where / rule_name,
-                specs,
-                params,
-                workers,
-                progress,
-                f"{task} val {rule_name}",
-                backend,
+            records = runner.record_and_read(
+                where / rule_name, specs, progress, f"{task} val {rule_name}"
             )
             out.append(
                 score_rule(

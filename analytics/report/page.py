@@ -14,6 +14,7 @@ from pathlib import Path
 from analytics.report import figures as rf
 from analytics.report.data import ReportData, read_report_data
 from analytics.stats import wilson_interval
+from schemas.ground.errors import ConfigError
 from schemas.ground.files import atomic_text
 from schemas.ground.progress import Progress
 
@@ -147,9 +148,12 @@ def write_report(
 ) -> tuple[Path, ReportData]:
     """Read ``session_dir``, write its report to ``out`` atomically; returns (path, data).
 
-    ``out`` defaults to ``SESSION/derived/report.html``; ``progress(grasps read, grasp
-    files)`` is called while the grasps are read.
+    ``out`` defaults to ``SESSION/derived/report.html`` and must name an HTML file
+    (``ConfigError`` before anything is read); ``progress(grasps read, grasp files)`` is
+    called while the grasps are read.
     """
+    if out is not None and Path(out).suffix.lower() not in (".html", ".htm"):
+        raise ConfigError("out", f"writes an HTML page: name it *.html (got {out})")
     session_dir = Path(session_dir)
     data = read_report_data(session_dir, progress)
     page = render_html(data)

@@ -7,6 +7,7 @@ fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgra
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -29,8 +30,6 @@ from grasplog.options import (
 from schemas.ground.errors import DataError
 
 TASK_NAMES = TASKS
-#: the sizes of ``--quick`` (without it, EvalConfig's defaults)
-QUICK = {"n_trials": 200, "n_validation": 60, "n_sensing": 200}
 
 
 def parse_tasks(text: str) -> tuple[str, ...]:
@@ -127,38 +126,23 @@ def run(
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
-    from analytics.postgrasp.config import EvalConfig
+    from analytics.postgrasp.config import EvalConfig, session_directories
     from analytics.postgrasp.evaluation import evaluate
     from analytics.postgrasp.files import POSTGRASP_DIR, save_evaluation, save_grids, save_models
     from analytics.postgrasp.report import render_report
+    from analytics.postgrasp.trials import TrialRunner
 
     names = parse_tasks(tasks)
-    half = parse_eps(eps, names)
-    shape = parse_grid(grid)
-    asked = {"n_trials": trials, "n_validation": validation, "n_sensing": sensing}
-    sizes = {k: QUICK[k] if v is None and quick else v for k, v in asked.items()}
-    sizes = {k: v for k, v in sizes.items() if v is not None}  # else EvalConfig's defaults
-    if any(v < 1 for v in sizes.values()) or gp_samples < 5:
-        raise DataError("--trials, --validation, --sensing must be >= 1 and --gp-samples >= 5")
-    if not 0.0 <= threshold <= 1.0:
-        raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
-    for s in sessions:
-        if not Path(s).is_dir():
-            raise DataError(f"{s}: no such session directory")
-    out = out or Path(sessions[0]) / POSTGRASP_DIR
-    pool = ray_pool(backend, workers, address)
-    config = EvalConfig(
-        tasks=names,
-        **sizes,
-        threshold=threshold,
-        seed=seed,
-        eps_half_width=half,
-        grid_shape=shape,
-        labels=labels,
-        max_gp_samples=gp_samples,
-    )
+    config = EvalConfig.sized(
+        quick, n_trials=trials, n_validation=validation, n_sensing=sensing, tasks=names,
+        threshold=threshold, seed=seed, eps_half_width=parse_eps(eps, names),
+        grid_shape=parse_grid(grid), labels=labels, max_gp_samples=gp_samples,
+    )  # fmt: skip
+    dirs = session_directories(sessions)
+    out = out or dirs[0] / POSTGRASP_DIR
+    runner = TrialRunner(workers=workers, backend=ray_pool(backend, workers, address))
     with progress_bar("post-grasp", quiet=quiet, width=24) as bars:
-        result = evaluate(list(sessions), config, bars, out=out, workers=workers, backend=pool)
+        result = evaluate(dirs, config, runner, bars, out)
     click.echo(render_report(result))
     paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
     if not no_plots:
@@ -185,47 +169,43 @@ def run(
 @threshold_option()
 def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
-    import numpy as np
+    from analytics.postgrasp.decision import decide_session
 
-    from analytics.postgrasp.decision import decide_grasp
-    from analytics.postgrasp.files import POSTGRASP_DIR, load_models
-    from schemas.recording.layout import grasp_path
-    from schemas.recording.reader import read_usable
-
-    if not 0.0 <= threshold <= 1.0:
-        raise DataError(f"--threshold must be a probability in [0, 1] (got {threshold})")
-    if not Path(session).is_dir():
-        raise DataError(f"{session}: no such session directory")
     ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
-    loaded = load_models(models or Path(session) / POSTGRASP_DIR)
-    deg = 180 / np.pi
     damaged = []
-    for gid in ids:
-        path = grasp_path(Path(session), gid)
-        rec, problem = read_usable(path, images=False)
-        if rec is None:
-            click.echo(f"grasp {gid}: left out, {path.name} {problem}")
-            damaged.append((path, problem))
+    for one in decide_session(session, ids, models, threshold):
+        if one.record is None:
+            click.echo(f"grasp {one.grasp_id}: left out, {one.path.name} {one.problem}")
+            damaged.append((one.path, one.problem))
             continue
-        truth = f"holds {rec.n_markers} marker(s)"
-        if rec.n_markers == 1 and rec.held:
-            h = rec.held[0]
-            truth += (
-                f", truly at x={1e3 * h.position[0]:.1f} mm y={1e3 * h.position[1]:.1f} mm "
-                f"theta={deg * h.axis_angle:.1f} deg"
-            )
-        click.echo(f"grasp {gid} ({truth})")
-        if rec.n_markers != 1:
-            click.echo(
-                "  note: the post-grasp models assume one held marker; count the markers "
-                "first (grasplog vision) and retry the grasp otherwise"
-            )
-        for task, d in decide_grasp(loaded, rec.encoder_position[-1], threshold).items():
-            p = d.p_best
-            click.echo(
-                f"  {task:<6} best p = ({1e3 * p[0]:.1f} mm, {1e3 * p[1]:.1f} mm, "
-                f"{deg * p[2]:.1f} deg)  P(success) = {d.probability:.3f}  -> "
-                + ("ABORT" if d.abort else "execute")
-                + f"   [most likely pose: P = {d.most_likely_probability:.3f}]"
-            )
+        for line in _decision_lines(one):
+            click.echo(line)
     left_out(damaged, "the decisions")
+
+
+def _decision_lines(one) -> list[str]:
+    """The lines of ``postgrasp decide`` for one grasp: its truth, then one per task."""
+    deg = 180 / math.pi
+    rec = one.record
+    truth = f"holds {rec.n_markers} marker(s)"
+    if rec.n_markers == 1 and rec.held:
+        h = rec.held[0]
+        truth += (
+            f", truly at x={1e3 * h.position[0]:.1f} mm y={1e3 * h.position[1]:.1f} mm "
+            f"theta={deg * h.axis_angle:.1f} deg"
+        )
+    lines = [f"grasp {one.grasp_id} ({truth})"]
+    if rec.n_markers != 1:
+        lines.append(
+            "  note: the post-grasp models assume one held marker; count the markers "
+            "first (grasplog vision) and retry the grasp otherwise"
+        )
+    for task, d in one.decisions.items():
+        p = d.p_best
+        lines.append(
+            f"  {task:<6} best p = ({1e3 * p[0]:.1f} mm, {1e3 * p[1]:.1f} mm, "
+            f"{deg * p[2]:.1f} deg)  P(success) = {d.probability:.3f}  -> "
+            + ("ABORT" if d.abort else "execute")
+            + f"   [most likely pose: P = {d.most_likely_probability:.3f}]"
+        )
+    return lines

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import click
@@ -36,9 +35,7 @@ def command(target, out, in_place) -> None:
     overwritten unless --in-place, which keeps it under .damaged/ beside it.  A grasp
     whose outcome was lost stays listed as damaged by 'grasplog info'.
     """
-    from schemas.recording.layout import GRASP_DIR, grasp_files, load_session
-    from schemas.recording.reader import read_usable
-    from schemas.recording.recover import recover_file
+    from schemas.recording.recover import recover_file, recover_session
 
     if out is not None and in_place:
         raise GrasplogError("give --out or --in-place, not both")
@@ -46,23 +43,9 @@ def command(target, out, in_place) -> None:
         salvage = recover_file(target, out, in_place)
         click.echo(_line(target, salvage) + f" -> {target if in_place else out}")
         return
-    session = load_session(target)
-    damaged = []
-    for p in grasp_files(target):
-        rec, why = read_usable(p, images=False, session_id=session.get("session_id"))
-        if rec is None:
-            damaged.append(p)
-    if out is not None:
-        if out.exists():
-            raise GrasplogError(f"{out} exists; recover never overwrites: name a new directory")
-        if not in_place and out.resolve().is_relative_to(target.resolve()):
-            raise GrasplogError(f"--out {out} is inside {target}; name a directory outside it")
-        skip = {p.name for p in damaged}
-        shutil.copytree(target, out, ignore=lambda d, names: [n for n in names if n in skip])
-    elif not in_place:
-        raise GrasplogError(f"{target}: name a new session directory with --out, or --in-place")
-    for p in damaged:
-        dst = None if in_place else out / GRASP_DIR / p.name
-        click.echo(_line(p, recover_file(p, dst, in_place)))
+    n = 0
+    for path, salvage in recover_session(target, out, in_place):
+        click.echo(_line(path, salvage))
+        n += 1
     where = target if in_place else out
-    click.echo(f"{where}: {len(damaged)} damaged grasp file(s) recovered")
+    click.echo(f"{where}: {n} damaged grasp file(s) recovered")

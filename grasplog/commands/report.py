@@ -12,7 +12,6 @@ from pathlib import Path
 import click
 
 from grasplog.options import out_option, progress_bar, quiet_option
-from schemas.ground.errors import GrasplogError
 
 
 @click.command(name="report")
@@ -24,8 +23,6 @@ def command(session: Path, out: Path | None, open_browser: bool, quiet: bool) ->
     """Write an HTML report of SESSION: outcomes, Table I, p(t), vision, post-grasp."""
     from analytics.report.page import write_report
 
-    if out is not None and out.suffix.lower() not in (".html", ".htm"):
-        raise GrasplogError(f"--out writes an HTML page: name it *.html (got {out})")
     started = time.perf_counter()
     with progress_bar("reading grasps", quiet=quiet) as bars:
         path, data = write_report(session, out, progress=bars)

@@ -14,6 +14,7 @@ import io
 import os
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from schemas import topics
-from schemas.ground.errors import RecordingError
+from schemas.ground.errors import ConfigError, RecordingError, SessionError
 from schemas.ground.files import atomic_write
 from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
 
@@ -232,7 +233,7 @@ def _write_mcap(salvage: Salvage, tmp: Path, library: str, source: str) -> None:
         os.fsync(f.fileno())
 
 
-BACKUP_DIR = ".damaged"  # beside the file: --in-place keeps the original here
+BACKUP_DIR = ".damaged"  # beside the file: a recovery in place keeps the original here
 
 
 def recover_file(src: Path, dst: Path | None, in_place: bool = False) -> Salvage:
@@ -242,6 +243,8 @@ def recover_file(src: Path, dst: Path | None, in_place: bool = False) -> Salvage
     ------
     RecordingError
         ``src`` is missing or not MCAP, ``dst`` exists, or the backup exists already.
+    ConfigError
+        Neither ``dst`` nor ``in_place``.
     """
     from importlib.metadata import version
 
@@ -251,10 +254,14 @@ def recover_file(src: Path, dst: Path | None, in_place: bool = False) -> Salvage
     if in_place:
         backup = src.parent / BACKUP_DIR / src.name
         if backup.exists():
-            raise RecordingError(f"{backup} exists: a backup of an earlier --in-place; move it")
+            raise RecordingError(
+                f"{backup} exists: a backup of an earlier recovery in place; move it"
+            )
         dst = src
     elif dst is None:
-        raise RecordingError(f"{src}: name the output with --out, or pass --in-place")
+        raise ConfigError(
+            "out", f"is missing: name the recovered copy of {src}, or recover it in place"
+        )
     elif Path(dst).exists():
         raise RecordingError(f"{dst} exists; recover never overwrites: name a new file")
     try:
@@ -266,3 +273,52 @@ def recover_file(src: Path, dst: Path | None, in_place: bool = False) -> Salvage
         os.link(src, backup)
     write_salvage(salvage, Path(dst), f"grasplog {version('grasplog')} recover", src.name)
     return salvage
+
+
+def recover_session(
+    session_dir: Path, out: Path | None, in_place: bool = False
+) -> Iterator[tuple[Path, Salvage]]:
+    """Recover every damaged grasp file of a session: into a copy at ``out`` (the session
+    without its damaged files, then each salvaged into it), or in place keeping backups.
+
+    Everything is checked (and the copy made) before the first file is recovered; the
+    damaged files are then recovered one by one as the returned iterator is walked, each
+    given with what was salvaged of it, in grasp order.
+
+    Raises
+    ------
+    SessionError
+        ``session_dir`` is not a session, or ``out`` exists.
+    ConfigError
+        ``out`` lies inside the session, or neither ``out`` nor ``in_place``.
+    """
+    import shutil
+
+    from schemas.recording.layout import GRASP_DIR, grasp_files, load_session
+    from schemas.recording.reader import read_usable
+
+    session_dir = Path(session_dir)
+    session_id = load_session(session_dir).get("session_id")
+    damaged = [
+        p
+        for p in grasp_files(session_dir)
+        if read_usable(p, images=False, session_id=session_id)[0] is None
+    ]
+    if out is not None:
+        out = Path(out)
+        if out.exists():
+            raise SessionError(f"{out} exists; recover never overwrites: name a new directory")
+        if not in_place and out.resolve().is_relative_to(session_dir.resolve()):
+            raise ConfigError("out", f"{out} is inside {session_dir}; name a directory outside it")
+        skip = {p.name for p in damaged}
+        shutil.copytree(session_dir, out, ignore=lambda d, names: [n for n in names if n in skip])
+    elif not in_place:
+        raise ConfigError(
+            "out",
+            f"is missing: name a new session directory for the recovered copy of "
+            f"{session_dir}, or recover it in place",
+        )
+    return (
+        (p, recover_file(p, None if in_place else out / GRASP_DIR / p.name, in_place))
+        for p in damaged
+    )

@@ -22,7 +22,7 @@ from analytics.postgrasp.files import (
 from analytics.postgrasp.report import render_report
 from analytics.postgrasp.states import GraspStates, grasp_states
 from analytics.postgrasp.trials import run_task_trials
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 from schemas.ground.inhand import action_error, wrap_axis
 from schemas.recording.reader import read_session
 from schemas.recording.trials import read_trials
@@ -155,7 +155,7 @@ def test_evaluate_states_end_to_end_on_the_drop_task(tmp_path):
 def test_evaluate_one_outcome_class_is_a_clear_error():
     cfg = EvalConfig(tasks=("drop",), n_trials=8, n_validation=4,
                      eps_half_width={"drop": (0, 0, 0)}, grid_shape=(4, 4, 4))  # fmt: skip
-    with pytest.raises(DataError, match="all 8 trials of drop succeeded; widen --eps"):
+    with pytest.raises(ConfigError, match="all 8 trials of drop succeeded; widen it"):
         evaluate_states(_synthetic(n=20), cfg)
 
 
@@ -169,11 +169,18 @@ def test_load_models_missing_is_a_clear_error(tmp_path):
         load_models(tmp_path)
 
 
-def test_cli_bad_tasks_is_a_one_line_error(tiny_session):
-    out = run_cli("postgrasp", "run", str(tiny_session), "--tasks", "place,juggle")
+@pytest.mark.parametrize(
+    ("option", "value", "needle"),
+    [
+        ("--tasks", "place,juggle", "--tasks: unknown task 'juggle'"),
+        ("--eps", "juggle=1,2,3", "--eps: unknown task 'juggle'"),
+    ],
+)
+def test_cli_bad_tasks_or_eps_is_a_one_line_error(tiny_session, option, value, needle):
+    out = run_cli("postgrasp", "run", str(tiny_session), option, value)
     assert out.returncode != 0
     lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--tasks: unknown task 'juggle'" in lines[0]
+    assert len(lines) == 1 and needle in lines[0]
 
 
 def test_cli_session_without_single_marker_grasps(tiny_session, tmp_path):
@@ -189,13 +196,6 @@ def test_cli_session_without_single_marker_grasps(tiny_session, tmp_path):
     assert out.returncode != 0
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "no single-marker grasps: record more grasps" in lines[0]
-
-
-def test_cli_bad_eps_is_a_one_line_error(tiny_session):
-    out = run_cli("postgrasp", "run", str(tiny_session), "--eps", "juggle=1,2,3")
-    assert out.returncode != 0
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--eps: unknown task 'juggle'" in lines[0]
 
 
 def test_cli_decide_prints_best_action_per_task(tiny_session, tmp_path):

@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from derived_results import write_postgrasp_results
+from derived_results import replay_probability_rows, write_postgrasp_results
 from helpers import run_cli
 from PIL import Image
 
 from analytics.report.figures import fmt, tau_panel
 from analytics.report.settled import held_count, read_held_trace
-from schemas.recording.layout import grasp_files, load_session
+from schemas.recording.layout import grasp_files
 from schemas.recording.reader import read_grasp
 
 SECTIONS = ("summary", "outcomes", "information", "fans", "table1", "vision", "postgrasp")
@@ -72,9 +72,7 @@ class Page(HTMLParser):
 
 def write_replay_artefacts(session: Path) -> None:
     """table.json (one infinite held-out tau, stored as null), information.json, p_i."""
-    sid = load_session(session)["session_id"]
-    recs = [read_grasp(p, images=False) for p in grasp_files(session)]
-    T = recs[0].grasp_duration
+    T = read_grasp(grasp_files(session)[0], images=False).grasp_duration
     out = session / "derived" / "replay"
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -117,25 +115,13 @@ def write_replay_artefacts(session: Path) -> None:
         for n in (1, 2, 4)
     }
     (out / "information.json").write_text(json.dumps({"curves": curves, "compare_curves": {}}))
-    prob = []
-    for r in recs:
-        for n in (1, 2, 4):
-            for i in range(1, n + 1):
-                prob.append(
-                    dict(
-                        session_id=sid,
-                        grasp_id=r.grasp_id,
-                        split="holdout",
-                        n=n,
-                        abort_point=i,
-                        t=i * T / n,
-                        p=float(rng.uniform()),
-                        cutoff=0.1 * i if n == 2 else 0.0,
-                        aborted=n == 2 and i == 1 and r.grasp_id % 2 == 0,
-                        rejected=False,
-                        success=r.success,
-                    )
-                )
+
+    def values(r, n, i) -> dict:
+        return dict(t=i * T / n, p=float(rng.uniform()), cutoff=0.1 * i if n == 2 else 0.0,
+                    aborted=n == 2 and i == 1 and r.grasp_id % 2 == 0, rejected=False,
+                    success=r.success)  # fmt: skip
+
+    prob = replay_probability_rows(session, (1, 2, 4), values)
     pl.DataFrame(prob).write_parquet(out / "probabilities.parquet")
 
 

@@ -22,7 +22,7 @@ import polars as pl
 import pyarrow as pa
 import pytest
 import rerun as rr
-from derived_results import write_postgrasp_results
+from derived_results import replay_probability_rows, write_postgrasp_results
 from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
@@ -98,28 +98,14 @@ def session_copy(tiny_session, tmp_path) -> Path:
 
 def write_replay_results(session: Path, ns=(2, 4)) -> dict[int, bool]:
     """Synthetic replay results; even grasp ids abort at their first abort point."""
-    sid = load_session(session)["session_id"]
-    rows, aborted = [], {}
-    for path in grasp_files(session):
-        r = read_grasp(path, images=False)
-        aborted[r.grasp_id] = r.grasp_id % 2 == 0
-        for n in ns:
-            for i in range(1, n + 1):
-                p = 0.1 if aborted[r.grasp_id] else 0.8
-                rows.append(
-                    dict(
-                        session_id=sid,
-                        grasp_id=r.grasp_id,
-                        split="holdout",
-                        n=n,
-                        abort_point=i,
-                        t=i * r.grasp_duration / n,
-                        p=p,
-                        cutoff=0.3,
-                        aborted=aborted[r.grasp_id] and i == 1,
-                        success=r.success,
-                    )
-                )
+
+    def values(r, n, i) -> dict:
+        even = r.grasp_id % 2 == 0
+        return dict(t=i * r.grasp_duration / n, p=0.1 if even else 0.8, cutoff=0.3,
+                    aborted=even and i == 1, success=r.success)  # fmt: skip
+
+    rows = replay_probability_rows(session, ns, values)
+    aborted = {row["grasp_id"]: row["grasp_id"] % 2 == 0 for row in rows}
     out = session / "derived" / "replay"
     out.mkdir(parents=True, exist_ok=True)
     pl.DataFrame(rows).write_parquet(out / "probabilities.parquet")
@@ -540,7 +526,7 @@ def test_view_of_one_grasp_of_a_thousand_reads_only_its_file(tiny_session, tmp_p
     import builtins
     import io
 
-    from grasplog.commands.view import ViewConfig, run_view
+    from analytics.view.run import ViewConfig, run_view
 
     session = tmp_path / "big"
     shutil.copytree(tiny_session, session)
