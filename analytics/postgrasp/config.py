@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analytics.postgrasp.grid import MIN_SAMPLES
 from schemas.ground.errors import ConfigError, DataError
 
 DEFAULT_EPS = {
@@ -51,8 +52,9 @@ class EvalConfig:
     max_gp_samples: int = 1000
 
     def __post_init__(self) -> None:
-        for name in ("n_trials", "n_validation", "n_sensing"):
-            check_at_least(name, getattr(self, name), 1)
+        check_at_least("n_trials", self.n_trials, 1)
+        check_at_least("n_validation", self.n_validation, 1)
+        check_at_least("n_sensing", self.n_sensing, MIN_SAMPLES)
         check_at_least("max_gp_samples", self.max_gp_samples, MIN_GP_SAMPLES)
         check_probability("threshold", self.threshold)
         for task in self.tasks:
