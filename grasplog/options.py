@@ -1,7 +1,8 @@
 """What several commands share: their click options (one definition each), the parsing
 of list-valued options, the progress bar, and the defaults read from config dataclasses.
 
-Importing this module imports click only: ``grasplog --help`` stays light.
+Importing this module imports click and the light config modules only (no numpy):
+``grasplog --help`` stays light.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from replay.config import BACKENDS, ReplayConfig
 from schemas.ground.errors import GrasplogError
 
 #: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
@@ -42,6 +44,16 @@ def default_of(config: type, name: str):
                 return f.default_factory()
             raise TypeError(f"{config.__name__}.{name} has no default")
     raise TypeError(f"{config.__name__} has no field {name!r}")
+
+
+def config_option(flag: str, config: type, name: str, help: str, *, dest: str = "", **kw):
+    """A click option whose default is field ``name`` of the dataclass ``config``, shown in
+    ``--help`` (``dest``: the parameter's name when not the flag's; ``kw``: click's, such
+    as ``type``)."""
+    names = (flag, dest) if dest else (flag,)
+    return click.option(
+        *names, default=default_of(config, name), show_default=True, help=help, **kw
+    )
 
 
 # -- parsing ------------------------------------------------------------------------------
@@ -104,14 +116,14 @@ def backend_options(f):
         help="--backend ray: the Ray cluster to join (host:port or 'auto') "
         "[default: a Ray instance on this machine].",
     )(f)
-    return click.option(
-        "--backend",
-        type=click.Choice(["local", "ray"]),
-        default="local",
-        show_default=True,
-        help="Where worker tasks run: a local process pool, or a Ray cluster "
-        "(pip install 'grasplog[ray]').",
-    )(f)
+    where = (
+        "Where worker tasks run: a local process pool, or a Ray cluster "
+        "(pip install 'grasplog[ray]')."
+    )
+    backend = config_option(
+        "--backend", ReplayConfig, "backend", where, type=click.Choice(BACKENDS)
+    )
+    return backend(f)
 
 
 def ray_pool(backend: str, workers: int, address: str | None):
@@ -152,20 +164,20 @@ def grasp_ids_option(dest: str, help: str, *, short: bool = False, required: boo
 def abort_points_option(help: str, *, many: bool = False):
     """``--abort-points``: the n of the abort models -- one n, or (``many``) a list of n."""
     if many:
-        return click.option(
-            "--abort-points", default="1,2,4,8,16,32,64", show_default=True, help=help
-        )
+        default = ",".join(map(str, default_of(ReplayConfig, "abort_points")))
+        return click.option("--abort-points", default=default, show_default=True, help=help)
     return click.option("--abort-points", type=int, default=None, metavar="N", help=help)
 
 
 def bootstrap_option(help: str):
     """``--bootstrap``: resamples of the bootstrap confidence intervals."""
-    return click.option("--bootstrap", type=int, default=1000, show_default=True, help=help)
+    return config_option("--bootstrap", ReplayConfig, "bootstrap", help, type=int)
 
 
-def threshold_option(help: str = "Abort below."):
-    """``--threshold``: abort the task below this Eq. 3 success probability."""
-    return click.option("--threshold", type=float, default=0.5, show_default=True, help=help)
+def threshold_option(help: str = "Abort below.", flag: str = "--threshold"):
+    """``--threshold``: abort the task below this Eq. 3 success probability (post-grasp
+    paper); ``flag``: another name for it."""
+    return click.option(flag, type=float, default=0.5, show_default=True, help=help)
 
 
 class _LabelChoice(click.Choice):

@@ -1,4 +1,6 @@
-"""The simulated world: scene parameters, model building and the settled bin pool.
+"""The simulated world: model building and the settled bin pool.
+
+The scene parameters (:class:`~recorder.config.SceneParams`) live in :mod:`recorder.config`.
 
 The MJCF assets in ``recorder/assets`` describe the hand (``p2_hand.xml``) and the bin
 scene (``scene.xml``).  Markers are added here because their number is a parameter.
@@ -12,13 +14,15 @@ approach (:mod:`recorder.grasp`).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from dataclasses import dataclass
 
 import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 import numpy as np
 
+from recorder.config import SCENE_VERSION as SCENE_VERSION  # re-exported: its old home
+from recorder.config import SceneParams
+from recorder.config import session_scene_version as session_scene_version
 from schemas.ground.errors import SessionError
 from schemas.ground.geometry import SCENE_XML, bin_geometry
 
@@ -34,86 +38,6 @@ BIN_FLOOR_TOP = bin_geometry().floor_top
 BIN_WALL_TOP = bin_geometry().wall_top
 _MAX_DROPS = 20  # re-drops allowed when a marker spills out of the bin
 HAND_HOME = np.array([0.0, 0.0, 0.30])  # metres, wrist position at zero arm joints
-
-#: Version of the scene's recorded meaning, written into every grasp file and session.json.
-#: 1: the signature spanned descend + close + lift (T = 2.5 s), although the outcome is
-#: counted 0.9 s later, after presenting the hand to the camera.  2: the signature spans
-#: the whole motion up to the imaging instant, when the outcome is counted (T = 3.4 s).
-#: Files without the key are version 1 and keep their recorded T.
-SCENE_VERSION = 2
-
-
-@dataclass(frozen=True)
-class SceneParams:
-    """Everything that defines the simulated world and the blind grasp path.
-
-    Every field is recorded in each grasp file's metadata, so a file stands alone.
-    """
-
-    n_markers: int = 30  # markers in the bin
-    bin_pool: int = 16  # settled bin states per session (times 8 symmetries)
-    settle_time: float = 1.5  # seconds of simulated settling per pooled bin
-    approach_noise: float = 0.03  # metres, half-width of the uniform xy approach noise
-    depth_noise: float = 0.012  # metres, half-width of the uniform descent-depth noise
-    palm_depth: float = 0.12  # metres, nominal palm height above the floor at the bottom
-    close_angle: float = 1.85  # radians, final motor angle
-    t_descend: float = 0.7  # seconds, above the bin -> into the markers
-    t_close: float = 1.0  # seconds, motor ramp
-    t_lift: float = 0.8  # seconds, out of the bin
-    t_present: float = 0.6  # seconds, move over the palm camera
-    t_still: float = 0.3  # seconds, hold still before counting and imaging
-    encoder_rate: float = 100.0  # Hz, encoder sampling = control rate
-    encoder_resolution_bits: int = 14  # absolute encoder resolution per turn
-    encoder_noise: float = 0.0005  # radians, std of encoder noise
-    image_width: int = 320  # pixels
-    image_height: int = 240  # pixels
-    image_noise: float = 4.0  # grey levels, std of sensor noise
-    light_variation: float = 0.35  # relative, half-width of key-light intensity variation
-    jpeg_quality: int = 90
-
-    @property
-    def grasp_duration(self) -> float:
-        """T: the span of the grasp signature, seconds.
-
-        "The entire grasp motion" (Sec. III-A): descend, close, lift, present and hold
-        still, up to the imaging instant at which the outcome is counted (scene version 2).
-        """
-        return self.total_duration
-
-    @property
-    def total_duration(self) -> float:
-        """Simulated seconds per grasp, up to counting and imaging the held markers."""
-        return self.t_descend + self.t_close + self.t_lift + self.t_present + self.t_still
-
-    def signature_duration(self, scene_version: int = SCENE_VERSION) -> float:
-        """T as recorded by a session of ``scene_version`` (version 1 stopped at the lift)."""
-        if scene_version >= 2:
-            return self.total_duration
-        return self.t_descend + self.t_close + self.t_lift
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SceneParams:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown scene parameters: {sorted(unknown)}")
-        return cls(**d)
-
-    def __post_init__(self) -> None:
-        if self.n_markers < 1:
-            raise ValueError("n_markers must be at least 1")
-        if self.bin_pool < 1:
-            raise ValueError("bin_pool must be at least 1")
-        if self.encoder_rate <= 0:
-            raise ValueError("encoder_rate must be positive")
-
-
-def session_scene_version(session: dict) -> int:
-    """The scene version a ``session.json`` was recorded with (absent: version 1)."""
-    return int(session.get("scene_version", 1))
 
 
 def build_spec(params: SceneParams) -> mujoco.MjSpec:

@@ -14,20 +14,19 @@ number of workers, and ``--resume`` just records the grasps whose file is missin
 from __future__ import annotations
 
 import hashlib
-import os
 import platform
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from recorder.config import SCENE_VERSION, RecordConfig, SceneParams
 from recorder.pool import Backend, LocalBackend, WorkerJob
-from recorder.scene import SCENE_VERSION, SceneParams, settle_bin_pool
+from recorder.scene import settle_bin_pool
 from schemas import SCHEMA_VERSION
-from schemas.ground.errors import ConfigError, SessionError
+from schemas.ground.errors import SessionError
 from schemas.ground.files import atomic_json, atomic_write
 from schemas.ground.geometry import HAND_XML, SCENE_XML
 from schemas.ground.progress import Progress
@@ -56,35 +55,14 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-@dataclass(frozen=True)
-class RecordConfig:
-    """What ``grasplog record`` was asked to do."""
-
-    out: Path  # session directory
-    grasps: int = 200  # number of grasps in the session
-    seed: int = 0  # session seed; grasp i is a function of (seed, i) only
-    workers: int = 0  # worker processes; 0 means one per core
-    scene: SceneParams = SceneParams()
-
-    def __post_init__(self) -> None:
-        if self.grasps < 1:
-            raise ConfigError("grasps", f"must be at least 1 (got {self.grasps})")
-        if self.workers < 0:
-            raise ConfigError("workers", f"must be 0 (all cores) or more (got {self.workers})")
-        if self.seed < 0:
-            raise ConfigError("seed", f"must be a non-negative integer (got {self.seed})")
-
-    @property
-    def n_workers(self) -> int:
-        return self.workers or os.cpu_count() or 1
-
-
-def new_session(cfg: RecordConfig) -> dict:
+def session_header(seed: int, grasps: int, scene: SceneParams, kind: str | None = None) -> dict:
+    """What every ``session.json`` begins with (a live run's adds ``kind`` and ``live``)."""
     return {
         "session_id": uuid.uuid4().hex[:16],
-        "seed": cfg.seed,
-        "grasps": cfg.grasps,
-        "scene": cfg.scene.to_dict(),
+        **({"kind": kind} if kind is not None else {}),
+        "seed": seed,
+        "grasps": grasps,
+        "scene": scene.to_dict(),
         "schema_version": SCHEMA_VERSION,
         "scene_version": SCENE_VERSION,
         "versions": package_versions(),
@@ -92,26 +70,73 @@ def new_session(cfg: RecordConfig) -> dict:
     }
 
 
+def new_session(cfg: RecordConfig) -> dict:
+    """The ``session.json`` of a new recording."""
+    return session_header(cfg.seed, cfg.grasps, cfg.scene)
+
+
+def record_config(
+    out: Path,
+    *,
+    grasps: int | None = None,
+    seed: int | None = None,
+    workers: int = 0,
+    n_markers: int | None = None,
+    resume: bool = False,
+) -> RecordConfig:
+    """The :class:`RecordConfig` of ``grasplog record``: what is given, else (resuming a
+    session) what the session was recorded with, else the defaults.
+
+    A resumed session keeps its scene: a different ``n_markers`` is a :class:`SessionError`.
+    """
+    if resume and (Path(out) / SESSION_FILE).exists():
+        session = load_session(out)
+        scene = SceneParams.from_dict(session["scene"])
+        if n_markers is not None and n_markers != scene.n_markers:
+            raise SessionError(
+                "--resume continues a session as it was recorded; leave out --markers"
+            )
+        seed = session["seed"] if seed is None else seed
+        grasps = session["grasps"] if grasps is None else grasps
+    else:
+        scene = SceneParams.for_recording(n_markers)
+    given = {"grasps": grasps, "seed": seed}
+    return RecordConfig(
+        out=out,
+        workers=workers,
+        scene=scene,
+        **{k: v for k, v in given.items() if v is not None},  # else RecordConfig's defaults
+    )
+
+
+def session_to_resume(out: Path) -> dict:
+    """The ``session.json`` of ``out`` (a session or a run) that ``--resume`` continues."""
+    if not (Path(out) / SESSION_FILE).exists():
+        raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
+    return load_session(out)
+
+
+def start_session(out: Path, session: dict) -> dict:
+    """Create the directory ``out`` of a new session (or run) and write its ``session.json``."""
+    create_session_dir(Path(out))
+    atomic_json(Path(out) / SESSION_FILE, session)
+    return session
+
+
 def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
     """Create the session directory (or check the existing one when resuming)."""
     out = Path(cfg.out)
-    existing = out / SESSION_FILE
-    if resume:
-        if not existing.exists():
-            raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
-        session = load_session(out)
-        if session["seed"] != cfg.seed or session["scene"] != cfg.scene.to_dict():
-            raise SessionError(
-                f"{out} was recorded with seed {session['seed']} and its own scene; "
-                "--resume continues it as it was, so leave out --seed and scene options"
-            )
-        if cfg.grasps > session["grasps"]:
-            session["grasps"] = cfg.grasps  # resuming may extend a session
-            atomic_json(existing, session)
-        return session
-    create_session_dir(out)
-    session = new_session(cfg)
-    atomic_json(existing, session)
+    if not resume:
+        return start_session(out, new_session(cfg))
+    session = session_to_resume(out)
+    if session["seed"] != cfg.seed or session["scene"] != cfg.scene.to_dict():
+        raise SessionError(
+            f"{out} was recorded with seed {session['seed']} and its own scene; "
+            "--resume continues it as it was, so leave out --seed and scene options"
+        )
+    if cfg.grasps > session["grasps"]:
+        session["grasps"] = cfg.grasps  # resuming may extend a session
+        atomic_json(out / SESSION_FILE, session)
     return session
 
 

@@ -19,21 +19,19 @@ from pathlib import Path
 
 import numpy as np
 
+from recorder.config import SCENE_VERSION, SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from recorder.scene import SCENE_VERSION, SceneParams
-from recorder.session import bin_pool_for, package_versions
-from schemas import SCHEMA_VERSION
+from recorder.session import bin_pool_for, session_header, session_to_resume, start_session
+from replay.config import BIN_MODES as BIN_MODES  # re-exported: their old home
+from replay.config import RunConfig
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_json
 from schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
-    create_session_dir,
     grasp_path,
-    load_session,
 )
 
-BIN_MODES = ("fresh", "sequential")
 REFILL_BELOW = 0.6  # share of the bin's markers below which a sequential bin is refilled
 ABORT_COST = T_ABORT_BACK + T_ABORT_OPEN  # seconds
 
@@ -90,6 +88,43 @@ def live_policy(policy, abort_points: int | None):
     return live, desc, scene, int(n)
 
 
+def load_run_policy(policy: str | Path, abort_points: int | None):
+    """What ``grasplog run --policy`` runs: ``"never"`` or a replay run (its directory or
+    its cutoffs.json), with ``abort_points`` (None: the n the replay recommends).
+
+    Returns ``(ModelPolicy or None, description for session.json, scene, n, Policy or
+    None)`` (see :func:`live_policy`; the last is the loaded
+    :class:`replay.artifacts.Policy`).
+    """
+    from replay.artifacts import load_policy
+
+    if str(policy) == "never":
+        if abort_points not in (None, 1):
+            raise ConfigError("policy", "never has no abort points; leave out --abort-points")
+        return None, {"kind": "never"}, SceneParams(), 1, None
+    loaded = load_policy(Path(policy))
+    return (*live_policy(loaded, abort_points), loaded)
+
+
+def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
+    """Where the attempts of a run go (:mod:`recorder.pool`): None for a sequential bin
+    (:func:`run_live` runs it here), this process for one local worker, else a pool of
+    ``workers`` (None or 0: one per core) on ``backend`` (``"local"`` or ``"ray"``)."""
+    from recorder.pool import InProcessBackend, make_backend
+
+    if bin_mode == "sequential":
+        if (workers not in (None, 1)) or backend != "local":
+            raise ConfigError(
+                "bin",
+                "sequential runs one attempt after the other (each starts from the bin "
+                "the last one left); leave out --workers and --backend",
+            )
+        return None
+    if backend == "local" and workers == 1 and not address:
+        return InProcessBackend()
+    return make_backend(backend, workers or 0, address)
+
+
 def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     """The replay's held-out ``(p (K, n), success (K,))`` for ``n`` abort points, or None."""
     import polars as pl
@@ -116,32 +151,6 @@ def predicted_tau(policy, n: int, R: float, bootstrap: int):
     if got is None:
         return None
     return evaluate_cutoffs(*got, policy.cutoffs[n], R, bootstrap)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Options of ``grasplog run``."""
-
-    out: Path
-    successes: int
-    seed: int
-    scene: SceneParams
-    policy: dict  # what session.json records of the policy ({"kind": "never"} or models)
-    bin: str = "fresh"
-    max_attempts: int | None = None  # default: 20 per success + 100
-    task: dict | None = None  # what session.json records of the post-grasp stage (--task)
-
-    def __post_init__(self) -> None:
-        if self.successes < 1:
-            raise ConfigError("successes", "must be at least 1")
-        if self.bin not in BIN_MODES:
-            raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
-        if self.max_attempts is not None and self.max_attempts < 1:
-            raise ConfigError("max_attempts", "must be at least 1")
-
-    @property
-    def attempt_limit(self) -> int:
-        return self.max_attempts or 20 * self.successes + 100
 
 
 @dataclass
@@ -188,18 +197,8 @@ class RunSummary:
 
 
 def _new_run(cfg: RunConfig) -> dict:
-    import uuid
-
     return {
-        "session_id": uuid.uuid4().hex[:16],
-        "kind": "run",
-        "seed": cfg.seed,
-        "grasps": 0,  # attempts recorded so far
-        "scene": cfg.scene.to_dict(),
-        "schema_version": SCHEMA_VERSION,
-        "scene_version": SCENE_VERSION,
-        "versions": package_versions(),
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **session_header(cfg.seed, 0, cfg.scene, kind="run"),  # "grasps": attempts so far
         "live": {
             "policy": cfg.policy,
             "bin": cfg.bin,
@@ -213,36 +212,30 @@ def _new_run(cfg: RunConfig) -> dict:
 def prepare_run(cfg: RunConfig, resume: bool) -> dict:
     """Create the run directory, or check that ``--resume`` continues the same run."""
     out = Path(cfg.out)
-    path = out / SESSION_FILE
-    if resume:
-        if not path.exists():
-            raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
-        run = load_session(out)
-        live = run.get("live")
-        if run.get("kind") != "run" or not live:
-            raise SessionError(f"{out} is a recorded session, not a run; use 'grasplog record'")
-        differs = [
-            name
-            for name, was, now in (
-                ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
-                ("--bin", live["bin"], cfg.bin),
-                ("--seed", run["seed"], cfg.seed),
-                ("--task, --task-threshold or post-grasp models", live.get("task"), cfg.task),
-            )
-            if was != now
-        ]
-        if differs:
-            raise SessionError(
-                f"{out} was run with another {', '.join(differs)}; --resume continues it as "
-                "it was, so pass the same options"
-            )
-        if cfg.successes != live["successes"]:
-            live["successes"] = cfg.successes
-            atomic_json(path, run)
-        return run
-    create_session_dir(out)
-    run = _new_run(cfg)
-    atomic_json(path, run)
+    if not resume:
+        return start_session(out, _new_run(cfg))
+    run = session_to_resume(out)
+    live = run.get("live")
+    if run.get("kind") != "run" or not live:
+        raise SessionError(f"{out} is a recorded session, not a run; use 'grasplog record'")
+    differs = [
+        name
+        for name, was, now in (
+            ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
+            ("--bin", live["bin"], cfg.bin),
+            ("--seed", run["seed"], cfg.seed),
+            ("--task, --task-threshold or post-grasp models", live.get("task"), cfg.task),
+        )
+        if was != now
+    ]
+    if differs:
+        raise SessionError(
+            f"{out} was run with another {', '.join(differs)}; --resume continues it as "
+            "it was, so pass the same options"
+        )
+    if cfg.successes != live["successes"]:
+        live["successes"] = cfg.successes
+        atomic_json(out / SESSION_FILE, run)
     return run
 
 
@@ -506,9 +499,11 @@ __all__ = [
     "ModelPolicy",
     "RunConfig",
     "RunSummary",
+    "attempt_backend",
     "describe",
     "holdout_probabilities",
     "live_policy",
+    "load_run_policy",
     "measured_tau",
     "predicted_tau",
     "prepare_run",

@@ -24,105 +24,19 @@ from replay.chain import (
     simulate_chain,
     transition_from_reach,
 )
+from replay.config import PROTOCOLS as PROTOCOLS  # re-exported: their old home
+from replay.config import ReplayConfig
+from replay.config import check_abort_cost as check_abort_cost
+from replay.config import check_bootstrap as check_bootstrap
 from replay.information import information_curve
 from replay.models import AbortPointModels
 from replay.policy import choose
 from replay.thresholds import search
-from schemas.ground.errors import ConfigError, DataError
+from schemas.ground.errors import DataError
 from schemas.ground.progress import Progress
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
-
-
-PROTOCOLS = ("crossfit", "paper")
-
-
-def check_abort_cost(R: float) -> None:
-    """R must be a finite number >= 0 (the abort cost, in units of T)."""
-    if not np.isfinite(R) or R < 0:
-        raise ConfigError(
-            "abort_cost", "must be a finite number >= 0 (in units of the grasp duration T)"
-        )
-
-
-def check_bootstrap(resamples: int) -> None:
-    """The bootstrap resamples must be >= 0."""
-    if resamples < 0:
-        raise ConfigError("bootstrap", "must be >= 0 (0 turns the confidence intervals off)")
-
-
-@dataclass(frozen=True)
-class ReplayConfig:
-    """Options of ``grasplog replay``.
-
-    ``protocol="crossfit"`` (default): a held-out share of the grasps is set aside; every
-    other grasp is cross-fitted (``folds`` models per abort point) and gets p_i from a
-    model that did not train on it; the policy and its cut-offs are chosen by
-    cross-validation on those grasps (:mod:`replay.policy`).  ``protocol="paper"``:
-    Section V as the paper did it -- ``split`` into train / tune / held-out, one model per
-    abort point on the raw prefix, cut-offs searched by ``search`` on the tuning grasps.
-    """
-
-    abort_points: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)  # the n of Table I
-    abort_cost: float = 0.0  # R, in units of the grasp duration T
-    split: tuple[float, float, float] = (0.5, 0.25, 0.25)  # paper: train, tune, held-out
-    search: str = "exact"  # paper: "exact" | "evolutionary" | "stopping"
-    classifier: str = "rvm"  # "rvm" | "logistic" | "hgb"
-    variance: float | None = None  # PCA retained variance (None: 0.99 state, 0.95 prefix)
-    seed: int = 0  # split, folds and evolutionary-search seed
-    bootstrap: int = 1000  # bootstrap resamples for confidence intervals
-    protocol: str = "crossfit"
-    features: str | None = None  # None: "state" for crossfit, "prefix" for paper
-    holdout: float = 0.25  # crossfit: share of grasps that neither train, tune nor choose
-    folds: int = 5  # crossfit: cross-fitting folds
-    compare: str | None = None  # crossfit: also fit this classifier for the information curve
-    calibration: str = "platt"  # crossfit: "platt" (inner out-of-fold Platt scaling) | "none"
-    workers: int = 0  # processes fitting models (0 = one per core)
-    backend: str = "local"  # "local" (joblib processes) | "ray" (tasks on a Ray cluster)
-    address: str | None = None  # ray: the cluster to join (None: a local Ray instance)
-
-    def __post_init__(self) -> None:
-        if self.protocol not in PROTOCOLS:
-            raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}")
-        if not self.abort_points or any(int(n) != n or n < 1 for n in self.abort_points):
-            raise ConfigError("abort_points", "must be positive integers, e.g. 1,2,4,8")
-        check_abort_cost(self.abort_cost)
-        if (
-            len(self.split) != 3
-            or any(not np.isfinite(f) or f < 0 for f in self.split)
-            or abs(sum(self.split) - 1) > 1e-6
-        ):
-            raise ConfigError(
-                "split", "needs three non-negative fractions summing to 1, e.g. 0.5,0.25,0.25"
-            )
-        if self.split[0] <= 0 or self.split[1] <= 0:
-            raise ConfigError("split", "needs training and tuning grasps (first two fractions > 0)")
-        if self.variance is not None and not 0 < self.variance <= 1:
-            raise ConfigError("variance", "must be in (0, 1]")
-        check_bootstrap(self.bootstrap)
-        if not 0 <= self.holdout < 1:
-            raise ConfigError("holdout", "must be in [0, 1), e.g. 0.25")
-        if not 2 <= self.folds <= 20:
-            raise ConfigError("folds", "must be between 2 and 20")
-        if self.calibration not in ("platt", "none"):
-            raise ConfigError("calibration", "must be 'platt' or 'none'")
-        if self.workers < 0:
-            raise ConfigError("workers", "must be >= 0 (0 = one per core)")
-        if self.backend not in ("local", "ray"):
-            raise ConfigError("backend", "must be 'local' or 'ray'")
-        if self.address and self.backend != "ray":
-            raise ConfigError("address", "names a Ray cluster; add --backend ray")
-
-    @property
-    def feature_set(self) -> str:
-        return self.features or ("state" if self.protocol == "crossfit" else "prefix")
-
-    @property
-    def pca_variance(self) -> float:
-        if self.variance is not None:
-            return self.variance
-        return 0.99 if self.feature_set == "state" else 0.95
 
 
 @dataclass
@@ -230,16 +144,10 @@ class Evaluation:
         return asdict(self)
 
 
-def tau_bootstrap(
-    p: np.ndarray,
-    success: np.ndarray,
-    cutoffs: np.ndarray,
-    abort_cost: float,
-    bootstrap: int = 1000,
-    seed: int = 0,
-) -> np.ndarray:
+def tau_bootstrap(p, success, cutoffs, abort_cost: float, bootstrap=1000, seed=0) -> np.ndarray:
     """``bootstrap`` values of Prop. 1 (abort paper) for fixed cut-offs, each on grasps
-    resampled with replacement (the resamples behind :func:`evaluate_cutoffs`'s CI)."""
+    resampled with replacement (the resamples behind :func:`evaluate_cutoffs`'s CI; the
+    arguments are its)."""
     return _bootstrap_first(
         abort_indices(p, cutoffs), success, p.shape[1], abort_cost, bootstrap, seed
     )
@@ -406,6 +314,27 @@ def _backend(cfg: ReplayConfig):
     return make_backend("ray", cfg.workers, cfg.address)
 
 
+def _never_tau(success, split: Split, R: float) -> tuple[float, float]:
+    """tau of never aborting, (1 + R (1 - f)) / f, on the tuning grasps (the cross-fitted
+    ones in crossfit) and on the held-out ones (nan without any)."""
+    hold = split.holdout
+    base = baseline_expected_time(success[split.tune], 1.0, R)
+    base_hold = baseline_expected_time(success[hold], 1.0, R) if len(hold) else float("nan")
+    return float(base), float(base_hold)
+
+
+def _measure(p, success, tuned_on, hold, cutoffs, cfg: ReplayConfig, n: int):
+    """``(tuned, held-out, tau MC)`` of cut-offs: Prop. 1 (abort paper) on the grasps they
+    were tuned on and on the held-out ones (None without any), and the Monte Carlo mean of
+    the Fig. 5 chain with the tuned P_i."""
+    R, boot, seed = cfg.abort_cost, cfg.bootstrap, cfg.seed
+    tuned = evaluate_cutoffs(p[tuned_on], success[tuned_on], cutoffs, R, boot, seed)
+    held = evaluate_cutoffs(p[hold], success[hold], cutoffs, R, boot, seed) if len(hold) else None
+    rng = np.random.default_rng([seed, n])
+    mc = simulate_chain(np.asarray(tuned.P), 1.0 / n, R, n_trials=20000, rng=rng)
+    return tuned, held, float(mc.mean)
+
+
 def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
     split = split_crossfit(success, cfg.holdout, cfg.folds, cfg.seed)
     dev, hold = split.train, split.holdout
@@ -436,8 +365,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
     probabilities = {n: _cross_fitted(models, signature, split, n) for n in cfg.abort_points}
     seconds["predict"] = time.perf_counter() - t0
     R = cfg.abort_cost
-    base = baseline_expected_time(success[dev], 1.0, R)
-    base_hold = baseline_expected_time(success[hold], 1.0, R) if len(hold) else float("nan")
+    never = _never_tau(success, split, R)
     rows = []
     t0 = time.perf_counter()
     for k, n in enumerate(sorted(cfg.abort_points)):
@@ -445,34 +373,22 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
         started = time.perf_counter()
         choice = choose(p[dev], success[dev], split.folds, 1.0 / n, R, seed=cfg.seed)
         searched = time.perf_counter() - started
-        tuned = evaluate_cutoffs(p[dev], success[dev], choice.cutoffs, R, cfg.bootstrap, cfg.seed)
-        held = (
-            evaluate_cutoffs(p[hold], success[hold], choice.cutoffs, R, cfg.bootstrap, cfg.seed)
-            if len(hold)
-            else None
-        )
-        mc = simulate_chain(
-            np.asarray(tuned.P),
-            1.0 / n,
-            R,
-            n_trials=20000,
-            rng=np.random.default_rng([cfg.seed, n]),
-        )
+        tuned, held, mc = _measure(p, success, dev, hold, choice.cutoffs, cfg, n)
         row = TableRow(
             n=n,
             cutoffs=[float(c) for c in choice.cutoffs],
             search_seconds=searched,
             tuned=tuned,
             holdout=held,
-            tau_monte_carlo=float(mc.mean),
+            tau_monte_carlo=mc,
             stopping_tuned=float(choice.cv.get("stopping", np.nan)),
             policy=choice.policy,
             cv=choice.cv,
             confidence=choice.confidence,
         )
-        row.improvement_tuned = float(improvement(base, row.tau_cv))
+        row.improvement_tuned = float(improvement(never[0], row.tau_cv))
         if held is not None:
-            row.improvement_holdout = float(improvement(base_hold, held.tau))
+            row.improvement_holdout = float(improvement(never[1], held.tau))
         rows.append(row)
         if progress:
             progress(k + 1, len(cfg.abort_points), "search")
@@ -486,18 +402,9 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
         information["compare"] = {n_info: _information(p_ref, success, split)}
     seconds["information"] = time.perf_counter() - t0
     best = min(rows, key=lambda r: (r.tau_cv, r.n))
-    return ReplayResult(
-        config=cfg,
-        split=split,
-        models=models,
-        rows=rows,
-        probabilities=probabilities,
-        baseline_tau=float(base),
-        baseline_tau_holdout=float(base_hold),
-        seconds=seconds,
-        information=information,
-        recommended=best.n,
-    )
+    result = ReplayResult(cfg, split, models, rows, probabilities, *never, seconds)
+    result.information, result.recommended = information, best.n
+    return result
 
 
 def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayResult:
@@ -531,24 +438,12 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
     for k, n in enumerate(sorted(cfg.abort_points)):
         p = probabilities[n]
         res = search(p[tune], success[tune], 1.0 / n, R, method=cfg.search, seed=cfg.seed)
-        tuned = evaluate_cutoffs(p[tune], success[tune], res.cutoffs, R, cfg.bootstrap, cfg.seed)
-        held = (
-            evaluate_cutoffs(p[hold], success[hold], res.cutoffs, R, cfg.bootstrap, cfg.seed)
-            if len(hold)
-            else None
-        )
+        tuned, held, mc = _measure(p, success, tune, hold, res.cutoffs, cfg, n)
         stop = search(p[tune], success[tune], 1.0 / n, R, method="stopping")
         stop_hold = (
             evaluate_cutoffs(p[hold], success[hold], stop.cutoffs, R, 0).tau
             if len(hold)
             else np.nan
-        )
-        mc = simulate_chain(
-            np.asarray(tuned.P),
-            1.0 / n,
-            R,
-            n_trials=20000,
-            rng=np.random.default_rng([cfg.seed, n]),
         )
         rows.append(
             TableRow(
@@ -557,7 +452,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
                 search_seconds=res.seconds,
                 tuned=tuned,
                 holdout=held,
-                tau_monte_carlo=float(mc.mean),
+                tau_monte_carlo=mc,
                 stopping_tuned=float(stop.tau),
                 stopping_holdout=float(stop_hold),
             )
@@ -565,19 +460,55 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         if progress:
             progress(k + 1, len(cfg.abort_points), "search")
     seconds["search"] = time.perf_counter() - t0
-    base = baseline_expected_time(success[tune], 1.0, R)
-    base_hold = baseline_expected_time(success[hold], 1.0, R) if len(hold) else float("nan")
+    never = _never_tau(success, split, R)
     for row in rows:
-        row.improvement_tuned = float(improvement(base, row.tuned.tau))
+        row.improvement_tuned = float(improvement(never[0], row.tuned.tau))
         if row.holdout is not None:
-            row.improvement_holdout = float(improvement(base_hold, row.holdout.tau))
-    return ReplayResult(
-        config=cfg,
-        split=split,
-        models=models,
-        rows=rows,
-        probabilities=probabilities,
-        baseline_tau=float(base),
-        baseline_tau_holdout=float(base_hold),
-        seconds=seconds,
-    )
+            row.improvement_holdout = float(improvement(never[1], row.holdout.tau))
+    return ReplayResult(cfg, split, models, rows, probabilities, *never, seconds)
+
+
+@dataclass
+class Reapplied:
+    """A saved policy evaluated on new grasps (``grasplog replay --thresholds``)."""
+
+    abort_cost: float  # R, units of T
+    success: np.ndarray  # outcome of every evaluated grasp
+    never: float  # tau of never aborting on them: (1 + R (1 - f)) / f
+    evaluations: list[tuple[int, str, Evaluation]]  # (n, policy name, its evaluation), by n
+
+
+def reapply_policy(data, success: np.ndarray, policy, abort_cost: float, bootstrap: int):
+    """Rule (1) of a replay run's ``policy`` (:class:`replay.artifacts.Policy`) re-applied
+    to the recorded grasps of ``data`` that did not train its models, measured by Prop. 1
+    (abort paper) with a bootstrap CI: a :class:`Reapplied`.
+
+    Raises :class:`DataError` when the grasps are of another layout than the policy's,
+    when every grasp trained the models, or when none of the others succeeded.
+    """
+    from replay.artifacts import layout_of
+
+    here = layout_of(data)
+    if here != policy.layout:
+        raise DataError(
+            f"{policy.path} was tuned on {policy.layout.describe()}; these grasps are "
+            f"{here.describe()}: record with the same scene, or re-run 'grasplog replay' on them"
+        )
+    trained = {tuple(k) for k in policy.saved["split"]["train"]}
+    keys = [(str(s), int(g)) for s, g in zip(data.session_ids, data.grasp_ids, strict=True)]
+    evaluate = np.array([k not in trained for k in keys])
+    if evaluate.sum() == 0:
+        raise DataError("every grasp trained the models; record new grasps to evaluate on")
+    succ = success[evaluate]
+    if not succ.any():
+        raise DataError("no grasp to evaluate on succeeded: tau is infinite for every policy")
+    models = policy.saved["models"]
+    for n in policy.cutoffs:
+        models.check(n)  # every n has its models: fail before evaluating any
+    sig = data.signature[evaluate]
+    evaluations = []
+    for n, pi in sorted(policy.cutoffs.items()):
+        ev = evaluate_cutoffs(models.predict(sig, n), succ, pi, abort_cost, bootstrap)
+        evaluations.append((n, policy.policies.get(n, ""), ev))
+    never = baseline_expected_time(succ, 1.0, abort_cost)
+    return Reapplied(abort_cost, succ, float(never), evaluations)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 import polars as pl
 
 from schemas.ground.errors import DataError
@@ -111,3 +112,24 @@ def load_vision_labels(
         )
     columns = ["session_id", "grasp_id", "count", "confidence", *(POSE_COLUMNS if poses else ())]
     return frame.select(columns).sort("grasp_id")
+
+
+def vision_success(sessions, session_ids, grasp_ids) -> np.ndarray:
+    """Success of every grasp as the vision system sees it: exactly one marker counted.
+
+    ``session_ids`` and ``grasp_ids`` name the grasps (one entry each, in the caller's
+    order) of the recorded ``sessions``, whose vision tables are read with
+    :func:`load_vision_labels`.  Raises :class:`DataError` when a grasp has no vision label.
+    """
+    counts = {}
+    for s in sessions:
+        table = load_vision_labels(s)
+        rows = table.select("session_id", "grasp_id", "count").iter_rows()
+        counts.update({(sid, int(g)): int(c) for sid, g, c in rows})
+    keys = [(str(s), int(g)) for s, g in zip(session_ids, grasp_ids, strict=True)]
+    missing = [k for k in keys if k not in counts]
+    if missing:
+        raise DataError(
+            f"{len(missing)} grasps have no vision label; re-run 'grasplog vision SESSION'"
+        )
+    return np.array([counts[k] == 1 for k in keys])

@@ -9,16 +9,14 @@ import click
 
 from grasplog.options import (
     backend_options,
+    default_of,
     out_option,
     progress_bar,
     quiet_option,
     seed_option,
     workers_option,
 )
-from schemas.ground.errors import GrasplogError
-
-MAX_GRASPS = 1_000_000  # per session
-MAX_MARKERS = 60  # 100 no longer settle in the 20 cm bin
+from recorder.config import RecordConfig, SceneParams
 
 
 def took_over(stale: dict) -> None:
@@ -32,51 +30,30 @@ def took_over(stale: dict) -> None:
 
 @click.command("record")
 @click.option(
-    "--grasps", "-n", type=int, default=None, help="Grasps in the session [default: 200]."
+    "--grasps",
+    "-n",
+    type=int,
+    help=f"Grasps in the session [default: {default_of(RecordConfig, 'grasps')}].",
 )
-@seed_option("Session seed [default: 0].", default=None)
+@seed_option(f"Session seed [default: {default_of(RecordConfig, 'seed')}].", default=None)
 @out_option("Session directory.", required=True)
-@workers_option
+@workers_option(default=default_of(RecordConfig, "workers"))
 @backend_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted session in --out.")
-@click.option("--markers", type=int, default=None, help="Markers in the bin [default: 30].")
+@click.option(
+    "--markers",
+    type=int,
+    help=f"Markers in the bin [default: {default_of(SceneParams, 'n_markers')}].",
+)
 @quiet_option
 def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
     from recorder.pool import make_backend
-    from recorder.scene import SceneParams
-    from recorder.session import RecordConfig, prepare_session, record_session
-    from schemas.recording.layout import load_session
+    from recorder.session import prepare_session, record_config, record_session
     from schemas.recording.lock import writer_lock
 
-    if resume and (out / "session.json").exists():
-        session = load_session(out)
-        scene = SceneParams.from_dict(session["scene"])
-        if markers is not None and markers != scene.n_markers:
-            raise GrasplogError(
-                "--resume continues a session as it was recorded; leave out --markers"
-            )
-        seed = session["seed"] if seed is None else seed
-        grasps = session["grasps"] if grasps is None else grasps
-    else:
-        if markers is not None and markers > MAX_MARKERS:
-            raise GrasplogError(
-                f"--markers: the bin holds at most {MAX_MARKERS} markers (got {markers})"
-            )
-        try:
-            scene = SceneParams() if markers is None else SceneParams(n_markers=markers)
-        except ValueError as e:
-            raise GrasplogError(f"--markers: {e}") from None
-    if grasps is not None and grasps > MAX_GRASPS:
-        raise GrasplogError(
-            f"--grasps: at most {MAX_GRASPS} per session (got {grasps}); record several"
-        )
-    given = {"grasps": grasps, "seed": seed}
-    cfg = RecordConfig(
-        out=out,
-        workers=workers,
-        scene=scene,
-        **{k: v for k, v in given.items() if v is not None},  # else RecordConfig's defaults
+    cfg = record_config(
+        out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume
     )
     pool = make_backend(backend, cfg.n_workers if backend == "local" else workers, address)
     with writer_lock(out, "record") as stale:

@@ -7,12 +7,15 @@ import math
 from pathlib import Path
 
 import click
+from click import Choice
 
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     abort_points_option,
     backend_options,
     bootstrap_option,
+    config_option,
+    default_of,
     labels_option,
     out_option,
     parse_numbers,
@@ -20,36 +23,20 @@ from grasplog.options import (
     seed_option,
     workers_option,
 )
+from replay.config import (
+    CALIBRATIONS,
+    CLASSIFIERS,
+    FEATURE_SETS,
+    PAPER_SEARCH,
+    PAPER_SPLIT,
+    PROTOCOLS,
+    SEARCHES,
+    ReplayConfig,
+)
 from schemas.ground.errors import DataError
 
 #: how the tables name the --labels (the simulator's truth was "sim" when they were drawn)
 LABELS_SHOWN = {"truth": "sim", "vision": "vision"}
-
-
-def _labels(data, sessions, labels: str):
-    """Success of every grasp: the simulator's truth, or exactly one marker by vision."""
-    import numpy as np
-
-    if labels in ("truth", "sim"):
-        return data.success
-    from analytics.vision.files import load_vision_labels
-
-    counts = {}
-    for s in sessions:
-        table = load_vision_labels(s)
-        counts.update(
-            {
-                (sid, int(g)): int(c)
-                for sid, g, c in table.select("session_id", "grasp_id", "count").iter_rows()
-            }
-        )
-    keys = list(zip(data.session_ids, data.grasp_ids, strict=True))
-    missing = [k for k in keys if (str(k[0]), int(k[1])) not in counts]
-    if missing:
-        raise DataError(
-            f"{len(missing)} grasps have no vision label; re-run 'grasplog vision SESSION'"
-        )
-    return np.array([counts[(str(s), int(g))] == 1 for s, g in keys])
 
 
 def _pct(x: float) -> str:
@@ -75,6 +62,22 @@ def _never_line(tau: float, success, R: float) -> str:
     if R:
         return f"tau = {_tau(tau)} (= (1 + R(1 - f))/f; {inv})"
     return f"tau = 1/f = {_tau(tau)}"
+
+
+def _cells(row, first: list[str], stopping: str) -> list[str]:
+    """A row of Table I: ``first``, the improvement, the held-out tau and its improvement,
+    ``stopping`` (the optimal-stopping family), tau MC and the held-out aborts."""
+    h = row.holdout
+    held = [_fmt_ci(h), _pct(row.improvement_holdout)] if h else ["-", "-"]
+    aborted = f"{h.aborted}/{h.grasps}" if h else "-"
+    return [
+        *first,
+        _pct(row.improvement_tuned),
+        *held,
+        stopping,
+        _tau(row.tau_monte_carlo),
+        aborted,
+    ]
 
 
 def _console():
@@ -106,17 +109,8 @@ def _print_paper_table(result, labels: str, success) -> None:
     for col in columns:
         table.add_column(col, justify="right")
     for row in result.rows:
-        h = row.holdout
-        table.add_row(
-            str(row.n),
-            _fmt_ci(row.tuned),
-            _pct(row.improvement_tuned),
-            _fmt_ci(h) if h else "-",
-            _pct(row.improvement_holdout) if h else "-",
-            f"{_tau(row.stopping_tuned)} / {_tau(row.stopping_holdout)}",
-            _tau(row.tau_monte_carlo),
-            f"{h.aborted}/{h.grasps}" if h else "-",
-        )
+        stopping = f"{_tau(row.stopping_tuned)} / {_tau(row.stopping_holdout)}"
+        table.add_row(*_cells(row, [str(row.n), _fmt_ci(row.tuned)], stopping))
     console = _console()
     console.print(table)
     R = result.config.abort_cost
@@ -157,19 +151,9 @@ def _print_crossfit_table(result, labels: str, success) -> None:
     ):
         table.add_column(col, justify="right")
     for row in result.rows:
-        h = row.holdout
         mark = " *" if row.n == result.recommended else ""
-        table.add_row(
-            f"{row.n}{mark}",
-            row.policy,
-            _tau(row.tau_cv),
-            _pct(row.improvement_tuned),
-            _fmt_ci(h) if h else "-",
-            _pct(row.improvement_holdout) if h else "-",
-            f"{_tau(row.cv.get('stopping', math.nan))} / {_tau(row.cv.get('exact', math.nan))}",
-            _tau(row.tau_monte_carlo),
-            f"{h.aborted}/{h.grasps}" if h else "-",
-        )
+        cv = f"{_tau(row.cv.get('stopping', math.nan))} / {_tau(row.cv.get('exact', math.nan))}"
+        table.add_row(*_cells(row, [f"{row.n}{mark}", row.policy, _tau(row.tau_cv)], cv))
     console = _console()
     console.print(table)
     console.print(
@@ -241,94 +225,57 @@ def _print_information(result, console) -> None:
     console.print(table)
 
 
+#: the help of the options of ``grasplog replay`` that take more than a few words
+HELP = {
+    "abort_cost": "Abort cost R in units of the grasp duration T.",
+    "thresholds": "Evaluate a replay run's policy (its cutoffs.json or its directory, models "
+    "included) on these sessions instead of tuning.",
+    "protocol": "crossfit: cross-fitted p_i, policy chosen by cross-validation, held-out grasps "
+    "apart; paper: Section V as the paper did it (train / tune / held-out split).",
+    "holdout": "crossfit: share of grasps held out of everything.",
+    "split": f"paper: train, tune, held-out fractions [default: {','.join(map(str, PAPER_SPLIT))}].",
+    "search": f"paper: cut-off search [default: {PAPER_SEARCH}].",
+    "classifier": "Probabilistic classifier of M_i (rvm: the paper's; hgb: gradient boosting, a "
+    "non-paper reference).",
+    "features": "What M_i sees: the hand's state at t_i (default for crossfit) or the raw "
+    "prefix (default for paper).",
+    "compare": "crossfit: also fit the reference classifier (hgb; rvm if --classifier hgb) "
+    "and show its information curve.",
+    "calibration": "crossfit: Platt scaling of each model, fitted on out-of-fold scores of its "
+    "own training grasps.",
+    "variance": "PCA retained variance [default: 0.99 state, 0.95 prefix].",
+}
+
+
 @click.command("replay", epilog=LEFT_OUT_HELP)
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @abort_points_option("Numbers of abort points n to evaluate (comma-separated).", many=True)
-@click.option(
-    "--abort-cost",
-    type=float,
-    default=0.0,
-    show_default=True,
-    help="Abort cost R in units of the grasp duration T.",
+@config_option("--abort-cost", ReplayConfig, "abort_cost", HELP["abort_cost"])
+@click.option("--thresholds", type=click.Path(path_type=Path), help=HELP["thresholds"])
+@config_option("--protocol", ReplayConfig, "protocol", HELP["protocol"], type=Choice(PROTOCOLS))
+@config_option("--holdout", ReplayConfig, "holdout", HELP["holdout"])
+@config_option("--folds", ReplayConfig, "folds", "crossfit: folds.")
+@click.option("--split", "split_text", help=HELP["split"])
+@click.option("--search", "search_method", type=Choice(SEARCHES), help=HELP["search"])
+@config_option(
+    "--classifier", ReplayConfig, "classifier", HELP["classifier"], type=Choice(CLASSIFIERS)
 )
-@click.option(
-    "--thresholds",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="Evaluate a replay run's policy (its cutoffs.json or its directory, models "
-    "included) on these sessions instead of tuning.",
+@click.option("--features", type=Choice(FEATURE_SETS), help=HELP["features"])
+@click.option("--compare", is_flag=True, help=HELP["compare"])
+@config_option(
+    "--calibration", ReplayConfig, "calibration", HELP["calibration"], type=Choice(CALIBRATIONS)
 )
-@click.option(
-    "--protocol",
-    type=click.Choice(["crossfit", "paper"]),
-    default="crossfit",
-    show_default=True,
-    help="crossfit: cross-fitted p_i, policy chosen by cross-validation, held-out grasps "
-    "apart; paper: Section V as the paper did it (train / tune / held-out split).",
-)
-@click.option(
-    "--holdout",
-    type=float,
-    default=0.25,
-    show_default=True,
-    help="crossfit: share of grasps held out of everything.",
-)
-@click.option("--folds", type=int, default=5, show_default=True, help="crossfit: folds.")
-@click.option(
-    "--split",
-    "split_text",
-    default=None,
-    help="paper: train, tune, held-out fractions [default: 0.5,0.25,0.25].",
-)
-@click.option(
-    "--search",
-    "search_method",
-    type=click.Choice(["exact", "evolutionary", "stopping"]),
-    default=None,
-    help="paper: cut-off search [default: exact].",
-)
-@click.option(
-    "--classifier",
-    type=click.Choice(["rvm", "logistic", "hgb"]),
-    default="rvm",
-    show_default=True,
-    help="Probabilistic classifier of M_i (rvm: the paper's; hgb: gradient boosting, a "
-    "non-paper reference).",
-)
-@click.option(
-    "--features",
-    type=click.Choice(["state", "prefix"]),
-    default=None,
-    help="What M_i sees: the hand's state at t_i (default for crossfit) or the raw "
-    "prefix (default for paper).",
-)
-@click.option(
-    "--compare",
-    is_flag=True,
-    help="crossfit: also fit the reference classifier (hgb; rvm if --classifier hgb) "
-    "and show its information curve.",
-)
-@click.option(
-    "--calibration",
-    type=click.Choice(["platt", "none"]),
-    default="platt",
-    show_default=True,
-    help="crossfit: Platt scaling of each model, fitted on out-of-fold scores of its own "
-    "training grasps.",
-)
-@click.option(
-    "--variance",
-    type=float,
-    default=None,
-    help="PCA retained variance [default: 0.99 state, 0.95 prefix].",
-)
-@seed_option("Split and folds seed.")
+@click.option("--variance", type=float, help=HELP["variance"])
+@seed_option("Split and folds seed.", default=default_of(ReplayConfig, "seed"))
 @bootstrap_option("Bootstrap resamples for the confidence intervals (0: none).")
 @labels_option(
     "Ground truth from the simulator (truth; 'sim' is accepted too) or from the vision system.",
     aliases={"sim": "truth"},
 )
-@workers_option(help="Processes fitting the models; 0 = one per core.")
+@workers_option(
+    default=default_of(ReplayConfig, "workers"),
+    help="Processes fitting the models; 0 = one per core.",
+)
 @backend_options
 @out_option("Where artefacts go [default: FIRST_SESSION/derived/replay].", short=False)
 def command(
@@ -359,7 +306,8 @@ def command(
     With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
     from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
-    from replay.protocol import ReplayConfig, check_abort_cost, check_bootstrap, run_protocol
+    from replay.config import check_abort_cost, check_bootstrap
+    from replay.protocol import reapply_policy, run_protocol
     from schemas.recording.reader import read_session
 
     out = out or derived_dir(sessions[0])
@@ -370,23 +318,15 @@ def command(
         policy = load_policy(thresholds)
         R = abort_cost if abort_cost or policy.abort_cost is None else float(policy.abort_cost)
     else:
-        if protocol == "crossfit" and (split_text or search_method):
-            raise DataError(
-                "--split and --search belong to --protocol paper; the cross-fitted protocol "
-                "takes --holdout and --folds and chooses the cut-off policy by cross-validation"
-            )
         if out.exists() and not out.is_dir():
             raise DataError(f"--out {out} exists and is not a directory")
         reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
         points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
-        paper = {  # given or ReplayConfig's defaults
-            **({"split": parse_numbers(split_text, "--split")} if split_text else {}),
-            **({"search": search_method} if search_method else {}),
-        }
         cfg = ReplayConfig(
             abort_points=tuple(sorted(set(points))),
             abort_cost=abort_cost,
-            **paper,
+            split=parse_numbers(split_text, "--split") if split_text else None,
+            search=search_method,
             classifier=classifier,
             variance=variance,
             seed=seed,
@@ -411,10 +351,15 @@ def command(
                 "a random sample of grasps",
                 err=True,
             )
-        success = _labels(data, sessions, labels)
+        success = data.success
+        if labels == "vision":
+            from analytics.vision.files import vision_success
+
+            success = vision_success(sessions, data.session_ids, data.grasp_ids)
         if thresholds is not None:
+            reapplied = reapply_policy(data, success, policy, R, bootstrap)
             bars.stop()
-            _reapply(data, success, policy, R, bootstrap)
+            _print_reapplied(policy, reapplied)
             left_out(data.damaged, "the replay")
             return
         result = run_protocol(data.signature, success, cfg, progress=bars, rate=data.rate)
@@ -438,42 +383,16 @@ def command(
     left_out(data.damaged, "the replay")
 
 
-def _reapply(data, success, policy, R, bootstrap) -> None:
-    import numpy as np
-
-    from replay.artifacts import layout_of
-    from replay.chain import baseline_expected_time
-    from replay.protocol import evaluate_cutoffs
-
-    here = layout_of(data)
-    if here != policy.layout:
-        raise DataError(
-            f"{policy.path} was tuned on {policy.layout.describe()}; these grasps are "
-            f"{here.describe()}: record with the same scene, or re-run 'grasplog replay' on them"
-        )
-    trained = {tuple(k) for k in policy.saved["split"]["train"]}
-    keys = [(str(s), int(g)) for s, g in zip(data.session_ids, data.grasp_ids, strict=True)]
-    evaluate = np.array([k not in trained for k in keys])
-    if evaluate.sum() == 0:
-        raise DataError("every grasp trained the models; record new grasps to evaluate on")
-    succ = success[evaluate]
-    if not succ.any():
-        raise DataError("no grasp to evaluate on succeeded: tau is infinite for every policy")
-    models = policy.saved["models"]
-    for n in policy.cutoffs:
-        models.check(n)  # every n has its models: fail before printing anything
-    sig = data.signature[evaluate]
-    never = baseline_expected_time(succ, 1.0, R)
+def _print_reapplied(policy, reapplied) -> None:
+    """The lines of ``--thresholds``: the saved policy on the grasps it did not train on."""
+    succ, R = reapplied.success, reapplied.abort_cost
     click.echo(
-        f"evaluating {policy.path} ({len(policy.cutoffs)} policies) on {int(evaluate.sum())} "
+        f"evaluating {policy.path} ({len(policy.cutoffs)} policies) on {len(succ)} "
         f"grasps that did not train its models (R = {R} T); never aborting: "
-        f"{_never_line(never, succ, R)}"
+        f"{_never_line(reapplied.never, succ, R)}"
     )
-    for n, pi in sorted(policy.cutoffs.items()):
-        p = models.predict(sig, n)
-        ev = evaluate_cutoffs(p, succ, pi, R, bootstrap)
+    for n, name, ev in reapplied.evaluations:
         lo, hi = ev.tau_ci
-        name = policy.policies.get(n, "")
         click.echo(
             f"n = {n:>3} {name:>8}: tau = {_tau(ev.tau)} [95% CI {_tau(lo)}, {_tau(hi)}]  "
             f"aborted early {ev.aborted}/{ev.grasps}, successes wrongly aborted "

@@ -12,43 +12,17 @@ from grasplog.options import (
     abort_points_option,
     backend_options,
     bootstrap_option,
+    config_option,
+    default_of,
     out_option,
     progress_bar,
     quiet_option,
     seed_option,
+    threshold_option,
     workers_option,
 )
+from replay.config import BIN_MODES, RunConfig
 from schemas.ground.errors import DataError
-
-
-def _load(policy_arg: str, abort_points: int | None):
-    """``(ModelPolicy or None, description for session.json, scene, n, Policy or None)``."""
-    from recorder.scene import SceneParams
-    from replay.artifacts import load_policy
-    from replay.live import live_policy
-
-    if policy_arg == "never":
-        if abort_points not in (None, 1):
-            raise DataError("--policy never has no abort points; leave out --abort-points")
-        return None, {"kind": "never"}, SceneParams(), 1, None
-    policy = load_policy(Path(policy_arg))
-    return (*live_policy(policy, abort_points), policy)
-
-
-def _backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
-    """Where attempts run: this process for a sequential bin (or one worker), else a pool."""
-    from recorder.pool import InProcessBackend, make_backend
-
-    if bin_mode == "sequential":
-        if (workers not in (None, 1)) or backend != "local":
-            raise DataError(
-                "--bin sequential runs one attempt after the other (each starts from the bin "
-                "the last one left); leave out --workers and --backend"
-            )
-        return None
-    if backend == "local" and workers == 1 and not address:
-        return InProcessBackend()
-    return make_backend(backend, workers or 0, address)
 
 
 def _stage(task: str, threshold: float, directory: Path | None, policy):
@@ -123,32 +97,23 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     help="A replay run's directory (or its cutoffs.json), or 'never' (never abort).",
 )
 @abort_points_option("Which n of the policy to run [default: the one it recommends].")
-@click.option("--successes", type=int, default=100, show_default=True, help="Stop after these.")
-@seed_option("Run seed.")
+@config_option("--successes", RunConfig, "successes", "Stop after these.")
+@seed_option("Run seed.", default=default_of(RunConfig, "seed"))
 @out_option("Run directory.", required=True)
-@click.option(
-    "--bin",
-    "bin_mode",
-    type=click.Choice(["fresh", "sequential"]),
-    default="fresh",
-    show_default=True,
+@config_option(
+    "--bin", RunConfig, "bin", dest="bin_mode", type=click.Choice(BIN_MODES),
     help="fresh: every attempt from a settled bin; sequential: the bin as the last attempt "
     "left it (refilled when low).",
-)
+)  # fmt: skip
 @click.option(
-    "--task",
-    type=click.Choice(TASKS),
-    default=None,
+    "--task", type=click.Choice(TASKS),
     help="After each successful grasp, choose the action by Eq. 3 of the post-grasp "
     "models and execute it; --successes then counts finished tasks.",
-)
-@click.option(
-    "--task-threshold",
-    type=float,
-    default=0.5,
-    show_default=True,
-    help="Abort the task when its best action's success probability is below this "
+)  # fmt: skip
+@threshold_option(
+    "Abort the task when its best action's success probability is below this "
     "(0: never abort the task).",
+    flag="--task-threshold",
 )
 @click.option(
     "--postgrasp",
@@ -180,32 +145,27 @@ def command(
     successful grasp is followed by the post-grasp decision (execute the Eq. 3 action or
     abort the task) and the loop counts finished tasks.
     """
+    from replay.config import check_bootstrap
     from replay.live import (
         ABORT_COST,
-        RunConfig,
+        attempt_backend,
         describe,
+        load_run_policy,
         measured_tau,
         predicted_tau,
         prepare_run,
         run_live,
     )
-    from replay.protocol import check_bootstrap
     from schemas.recording.lock import writer_lock
 
     check_bootstrap(bootstrap)
-    live, desc, scene, n, policy = _load(policy_arg, abort_points)
+    live, desc, scene, n, policy = load_run_policy(policy_arg, abort_points)
     stage = _stage(task, task_threshold, postgrasp_dir, policy) if task else None
     cfg = RunConfig(
-        out=out,
-        successes=successes,
-        seed=seed,
-        scene=scene,
-        policy=desc,
-        bin=bin_mode,
-        max_attempts=max_attempts,
-        task=stage.describe() if stage is not None else None,
-    )
-    pool = _backend(bin_mode, workers, backend, address)
+        out=out, successes=successes, seed=seed, scene=scene, policy=desc, bin=bin_mode,
+        max_attempts=max_attempts, task=stage.describe() if stage is not None else None,
+    )  # fmt: skip
+    pool = attempt_backend(bin_mode, workers, backend, address)
     lock = ExitStack()  # one writer per run directory, held until the run is written
     lock.enter_context(writer_lock(out, "run"))
     run = prepare_run(cfg, resume)

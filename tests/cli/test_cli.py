@@ -52,5 +52,5 @@ def test_info_reports_outcomes_and_topics(tiny_session):
 def test_record_with_no_markers_is_a_one_line_error(tmp_path):
     out = run_cli("record", "--markers", "0", "--grasps", "2", "--out", str(tmp_path / "x"))
     assert out.returncode != 0
-    assert out.stderr.strip() == "grasplog: error: --markers: n_markers must be at least 1"
+    assert out.stderr.strip() == "grasplog: error: --markers must be at least 1"
     assert not (tmp_path / "x").exists()

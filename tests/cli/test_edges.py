@@ -25,7 +25,7 @@ from schemas.recording.writer import remove_empty_partial, write_mcap_atomic
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["record", "--grasps", "2000000", "--out", "{t}/a"], "--grasps: at most"),
+        (["record", "--grasps", "2000000", "--out", "{t}/a"], "--grasps at most"),
         (["record", "--grasps", "x", "--out", "{t}/a"], "'x' is not a valid integer"),
         (["record", "--markers", "500", "--out", "{t}/a"], "the bin holds at most"),
         (["record", "--grasps", "1", "--out", "{t}/file"], "exists and is not a directory"),

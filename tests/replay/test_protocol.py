@@ -224,7 +224,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
 
     import polars as pl
 
-    from grasplog.commands.replay import _labels
+    from analytics.vision.files import vision_success
     from schemas.recording.reader import read_session
 
     out = run_cli("replay", str(tiny_session), "--labels", "vision")
@@ -237,7 +237,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
     data = read_session(copy)
     table = pl.read_parquet(copy / "derived" / "vision" / "grasps.parquet")
     counts = dict(zip(table["grasp_id"].to_list(), table["count"].to_list(), strict=True))
-    labels = _labels(data, [copy], "vision")
+    labels = vision_success([copy], data.session_ids, data.grasp_ids)
     assert labels.tolist() == [counts[int(g)] == 1 for g in data.grasp_ids]
 
 
@@ -247,7 +247,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
         (["--abort-cost", "nan"], "--abort-cost must be a finite number"),
         (["--abort-cost", "inf"], "--abort-cost must be a finite number"),
         (["--bootstrap", "-5"], "--bootstrap must be >= 0"),
-        (["--split", "0.5,0.5,0"], "belong to --protocol paper"),
+        (["--split", "0.5,0.5,0"], "--split belongs to --protocol paper"),
         (["--thresholds", "nowhere.json"], "no such replay run"),
     ],
 )
