@@ -129,3 +129,14 @@ def test_help_imports_no_heavy_library(heavy):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("module", ["recorder.config", "replay.config"])
+def test_config_modules_are_light(module):
+    """The config dataclasses whose defaults ``--help`` shows import no numpy (nor worse)."""
+    heavy = ("numpy", "mujoco", "polars", "sklearn", "rerun", "cv2")
+    code = f"import sys, {module}\nprint([m for m in {heavy!r} if m in sys.modules])\n"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -54,3 +54,20 @@ def test_record_with_no_markers_is_a_one_line_error(tmp_path):
     assert out.returncode != 0
     assert out.stderr.strip() == "grasplog: error: --markers must be at least 1"
     assert not (tmp_path / "x").exists()
+
+
+def test_record_resume_keeps_the_recorded_scene(tiny_session, tmp_path):
+    """--resume with other --markers is refused before anything is written."""
+    import json
+    import shutil
+
+    copy = tmp_path / "s"
+    shutil.copytree(tiny_session, copy)
+    before = sorted(p.name for p in copy.rglob("*"))
+    markers = json.loads((copy / "session.json").read_text())["scene"]["n_markers"] + 1
+    out = run_cli("record", "--out", str(copy), "--resume", "--markers", str(markers))
+    assert out.returncode == 1
+    assert out.stderr.strip() == (
+        "grasplog: error: --resume continues a session as it was recorded; leave out --markers"
+    )
+    assert sorted(p.name for p in copy.rglob("*")) == before

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_grasp_files
 
+from recorder.config import SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from replay.live import ABORT_COST, RunConfig, measured_tau, run_live
-from schemas.ground.errors import DataError
+from schemas.ground.errors import ConfigError, DataError
 from schemas.recording.reader import read_grasp, read_session
 
 
@@ -160,3 +161,19 @@ def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
             assert abort == (p_live < cutoff)
             compared += 1
     assert compared >= len(files)
+
+
+def test_a_run_refuses_options_that_do_not_go_together():
+    """--policy never takes no abort points; a sequential bin runs in this process only."""
+    from recorder.pool import InProcessBackend
+    from replay.live import attempt_backend, load_run_policy
+
+    with pytest.raises(ConfigError, match="^policy never has no abort points") as e:
+        load_run_policy("never", 4)
+    assert e.value.option == "policy"
+    assert load_run_policy("never", None)[1:4] == ({"kind": "never"}, SceneParams(), 1)
+    for workers, backend in ((2, "local"), (None, "ray")):
+        with pytest.raises(ConfigError, match="^bin sequential runs one attempt"):
+            attempt_backend("sequential", workers, backend, None)
+    assert attempt_backend("sequential", None, "local", None) is None
+    assert isinstance(attempt_backend("fresh", 1, "local", None), InProcessBackend)

@@ -286,3 +286,18 @@ def test_paper_protocol_is_the_papers_procedure(replayed):
         res = search(p[s.tune], success[s.tune], 1.0 / row.n, 0.0, method="exact")
         assert row.cutoffs == [float(c) for c in res.cutoffs]
         assert row.tuned.tau == pytest.approx(res.tau)
+
+
+def test_split_and_search_belong_to_the_paper_protocol():
+    """Not given, they are the paper's; given with crossfit, a ConfigError names the first."""
+    from replay.config import PAPER_SEARCH, PAPER_SPLIT
+
+    for protocol in ("crossfit", "paper"):
+        cfg = ReplayConfig(protocol=protocol)
+        assert (cfg.split, cfg.search) == (PAPER_SPLIT, PAPER_SEARCH)
+    assert ReplayConfig(protocol="paper", split=(0.6, 0.2, 0.2)).split == (0.6, 0.2, 0.2)
+    with pytest.raises(ConfigError, match="^search belongs to --protocol paper") as e:
+        ReplayConfig(search="stopping")
+    assert e.value.option == "search"
+    with pytest.raises(ConfigError, match="^split belongs"):
+        ReplayConfig(split=(0.5, 0.25, 0.25), search="exact")
