@@ -53,7 +53,8 @@ class ReplayConfig:
     abort point on the raw prefix, cut-offs searched by ``search`` on the tuning grasps.
     ``split`` and ``search`` belong to the paper protocol: given with ``crossfit`` they
     are a :class:`ConfigError`; not given, they are :data:`PAPER_SPLIT` and
-    :data:`PAPER_SEARCH`.
+    :data:`PAPER_SEARCH` (filled in, so ``dataclasses.replace`` of a paper config to
+    ``crossfit`` passes ``split=None, search=None``).
     """
 
     abort_points: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)  # the n of Table I
