@@ -224,7 +224,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
 
     import polars as pl
 
-    from grasplog.commands.replay import _labels
+    from analytics.vision.files import vision_success
     from schemas.recording.reader import read_session
 
     out = run_cli("replay", str(tiny_session), "--labels", "vision")
@@ -237,7 +237,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
     data = read_session(copy)
     table = pl.read_parquet(copy / "derived" / "vision" / "grasps.parquet")
     counts = dict(zip(table["grasp_id"].to_list(), table["count"].to_list(), strict=True))
-    labels = _labels(data, [copy], "vision")
+    labels = vision_success([copy], data.session_ids, data.grasp_ids)
     assert labels.tolist() == [counts[int(g)] == 1 for g in data.grasp_ids]
 
 
@@ -247,7 +247,7 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
         (["--abort-cost", "nan"], "--abort-cost must be a finite number"),
         (["--abort-cost", "inf"], "--abort-cost must be a finite number"),
         (["--bootstrap", "-5"], "--bootstrap must be >= 0"),
-        (["--split", "0.5,0.5,0"], "belong to --protocol paper"),
+        (["--split", "0.5,0.5,0"], "--split belongs to --protocol paper"),
         (["--thresholds", "nowhere.json"], "no such replay run"),
     ],
 )
@@ -286,3 +286,18 @@ def test_paper_protocol_is_the_papers_procedure(replayed):
         res = search(p[s.tune], success[s.tune], 1.0 / row.n, 0.0, method="exact")
         assert row.cutoffs == [float(c) for c in res.cutoffs]
         assert row.tuned.tau == pytest.approx(res.tau)
+
+
+def test_split_and_search_belong_to_the_paper_protocol():
+    """Not given, they are the paper's; given with crossfit, a ConfigError names the first."""
+    from replay.config import PAPER_SEARCH, PAPER_SPLIT
+
+    for protocol in ("crossfit", "paper"):
+        cfg = ReplayConfig(protocol=protocol)
+        assert (cfg.split, cfg.search) == (PAPER_SPLIT, PAPER_SEARCH)
+    assert ReplayConfig(protocol="paper", split=(0.6, 0.2, 0.2)).split == (0.6, 0.2, 0.2)
+    with pytest.raises(ConfigError, match="^search belongs to --protocol paper") as e:
+        ReplayConfig(search="stopping")
+    assert e.value.option == "search"
+    with pytest.raises(ConfigError, match="^split belongs"):
+        ReplayConfig(split=(0.5, 0.25, 0.25), search="exact")
