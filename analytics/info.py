@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from analytics.stats import wilson_interval
-from recorder.scene import SceneParams, session_scene_version
+from recorder.config import SceneParams, session_scene_version
 from schemas.ground.progress import Progress
 from schemas.recording.layout import (
     GRASP_DIR,

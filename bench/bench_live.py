@@ -34,11 +34,12 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1, help="also on a pool of this many")
     args = ap.parse_args()
 
+    from recorder.config import RecordConfig, SceneParams
     from recorder.pool import LocalBackend
-    from recorder.scene import SceneParams
-    from recorder.session import RecordConfig, record_session
+    from recorder.session import record_session
     from replay.artifacts import load_policy
-    from replay.live import ModelPolicy, RunConfig, run_live
+    from replay.config import RunConfig
+    from replay.live import ModelPolicy, run_live
 
     policy = load_policy(args.policy)
     models = policy.saved["models"]

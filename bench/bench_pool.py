@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from recorder.config import RecordConfig, SceneParams
 from recorder.pool import LocalBackend, RayBackend, import_ray
-from recorder.scene import SceneParams, settle_bin_pool
-from recorder.session import RecordConfig, record_session
+from recorder.scene import settle_bin_pool
+from recorder.session import record_session
 
 
 def record_with(backend, params: SceneParams, pool: np.ndarray, grasps: int, seed: int) -> float:

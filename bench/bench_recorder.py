@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from recorder.config import RecordConfig, SceneParams
 from recorder.grasp import GraspSimulator, mujoco
 from recorder.grasp_file import write_grasp
-from recorder.scene import SceneParams, settle_bin_pool
-from recorder.session import RecordConfig, new_session, record_session
+from recorder.scene import settle_bin_pool
+from recorder.session import new_session, record_session
 from schemas.recording.layout import grasp_path
 from schemas.recording.writer import encode_jpeg
 

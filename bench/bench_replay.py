@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_thresholds import format_table, run  # noqa: E402
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
 
-from replay.protocol import ReplayConfig, run_protocol
+from replay.config import ReplayConfig
+from replay.protocol import run_protocol
 
 TARGET_S = 120.0
 

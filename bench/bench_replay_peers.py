@@ -64,8 +64,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
 
 from replay.chain import improvement
+from replay.config import ReplayConfig
 from replay.models import prefix_length
-from replay.protocol import Evaluation, ReplayConfig, evaluate_cutoffs, run_protocol
+from replay.protocol import Evaluation, evaluate_cutoffs, run_protocol
 
 PEERS = ("threshold", "teaser", "teaser-prefix")
 DEFAULT_PEERS = "threshold,teaser"

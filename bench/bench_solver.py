@@ -19,8 +19,9 @@ import time
 
 import numpy as np
 
+from recorder.config import SceneParams
 from recorder.grasp import GraspSimulator, mujoco
-from recorder.scene import SceneParams, settle_bin_pool
+from recorder.scene import settle_bin_pool
 
 #: (label, solver, iteration cap): the scene's Newton, and CG at the same and a higher cap
 VARIANTS = (

@@ -13,18 +13,12 @@ from pathlib import Path
 
 import click
 
+from analytics.postgrasp.config import LABELS, EvalConfig
 from replay.config import BACKENDS, ReplayConfig
 from schemas.ground.errors import GrasplogError
 
 #: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
 MAX_GRASP_IDS = 10_000_000
-
-#: the words ``--labels`` takes: ground truth from the simulator, or the vision system's count
-LABELS = ("truth", "vision")
-
-#: the post-grasp tasks: :data:`recorder.tasks.TASKS` without importing MuJoCo for
-#: ``--help`` (tests/cli/test_options.py keeps the two equal)
-TASKS = ("place", "drop", "insert")
 
 
 # -- defaults of the config dataclasses ---------------------------------------------------
@@ -177,7 +171,9 @@ def bootstrap_option(help: str):
 def threshold_option(help: str = "Abort below.", flag: str = "--threshold"):
     """``--threshold``: abort the task below this Eq. 3 success probability (post-grasp
     paper); ``flag``: another name for it."""
-    return click.option(flag, type=float, default=0.5, show_default=True, help=help)
+    return click.option(
+        flag, type=float, default=default_of(EvalConfig, "threshold"), show_default=True, help=help
+    )
 
 
 class _LabelChoice(click.Choice):
@@ -196,7 +192,7 @@ def labels_option(help: str, aliases: dict[str, str] | None = None):
     return click.option(
         "--labels",
         type=_LabelChoice(aliases or {}),
-        default="truth",
+        default=default_of(EvalConfig, "labels"),
         show_default=True,
         help=help,
     )

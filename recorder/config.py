@@ -14,6 +14,9 @@ from pathlib import Path
 
 from schemas.ground.errors import ConfigError
 
+#: the post-grasp tasks the simulator has stations for (recorder/assets/tasks.xml)
+TASKS = ("place", "drop", "insert")
+
 #: Version of the scene's recorded meaning, written into every grasp file and session.json.
 #: 1: the signature spanned descend + close + lift (T = 2.5 s), although the outcome is
 #: counted 0.9 s later, after presenting the hand to the camera.  2: the signature spans

@@ -18,14 +18,8 @@ from dataclasses import dataclass, field
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
-from recorder.scene import (
-    BIN_HALF_INNER,
-    BIN_WALL_TOP,
-    HAND_HOME,
-    ModelIndex,
-    SceneParams,
-    build_model,
-)
+from recorder.config import SceneParams
+from recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
 
 STATION_X = 0.38  # metres, x of the palm camera station
 STATION_Z = 0.33  # metres, wrist height over the camera

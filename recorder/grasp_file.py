@@ -24,8 +24,9 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from google.protobuf.message import Message
 
+from recorder.config import SceneParams, session_scene_version
 from recorder.grasp import GraspTrace
-from recorder.scene import SIGNATURE_JOINTS, SceneParams, session_scene_version
+from recorder.scene import SIGNATURE_JOINTS
 from schemas import SCHEMA_VERSION, topics
 from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker, TaskDecision
 from schemas.recording.writer import (

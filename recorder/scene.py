@@ -20,9 +20,7 @@ from dataclasses import dataclass
 import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
 import numpy as np
 
-from recorder.config import SCENE_VERSION as SCENE_VERSION  # re-exported: its old home
 from recorder.config import SceneParams
-from recorder.config import session_scene_version as session_scene_version
 from schemas.ground.errors import SessionError
 from schemas.ground.geometry import SCENE_XML, bin_geometry
 

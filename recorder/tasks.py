@@ -14,11 +14,10 @@ from dataclasses import dataclass, field
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
+from recorder.config import TASKS
 from schemas.ground.errors import DataError
 from schemas.ground.geometry import TASKS_XML, task_marker_geometry
 from schemas.ground.inhand import action_error, wrap_axis
-
-TASKS = ("place", "drop", "insert")
 
 #: the task marker of tasks.xml (metres): cylinder radius and half its length
 MARKER_RADIUS = task_marker_geometry().radius

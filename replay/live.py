@@ -22,8 +22,7 @@ import numpy as np
 from recorder.config import SCENE_VERSION, SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from recorder.session import bin_pool_for, session_header, session_to_resume, start_session
-from replay.config import BIN_MODES as BIN_MODES  # re-exported: their old home
-from replay.config import RunConfig
+from replay.config import BIN_MODES, RunConfig
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_json
 from schemas.recording.layout import (

@@ -24,10 +24,7 @@ from replay.chain import (
     simulate_chain,
     transition_from_reach,
 )
-from replay.config import PROTOCOLS as PROTOCOLS  # re-exported: their old home
 from replay.config import ReplayConfig
-from replay.config import check_abort_cost as check_abort_cost
-from replay.config import check_bootstrap as check_bootstrap
 from replay.information import information_curve
 from replay.models import AbortPointModels
 from replay.policy import choose

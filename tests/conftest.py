@@ -11,7 +11,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from helpers import QUICK_SCENE  # noqa: E402
 
-from recorder.session import RecordConfig, record_session
+from recorder.config import RecordConfig
+from recorder.session import record_session
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from recorder.scene import SceneParams
+from recorder.config import SceneParams
 from schemas.ground.errors import RecordingError
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.

@@ -1,5 +1,7 @@
 """Settings of a post-grasp evaluation: :class:`EvalConfig` holds every default.
 
+Light on purpose (standard library only at import): the CLI reads its defaults.
+
 Post-grasp paper, Sec. II-B (the perturbation ``eps`` of the task trials) and Sec. III
 (sizes of the sensing, trial and validation sets); the choices are in docs/postgrasp.md.
 """
@@ -10,9 +12,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from analytics.postgrasp.grid import MIN_SAMPLES
 from schemas.ground.errors import ConfigError, DataError
 
 DEFAULT_EPS = {
@@ -27,6 +26,9 @@ LABELS = ("truth", "vision")
 
 QUICK = {"n_trials": 200, "n_validation": 60, "n_sensing": 200}
 """The sizes of a quick run (``grasplog postgrasp run --quick``)."""
+
+MIN_SAMPLES = 5
+"""The fewest samples any model of the framework is fitted to."""
 
 MIN_GP_SAMPLES = 5
 """The fewest samples a Gaussian-process fit of the sensing model may be given."""
@@ -85,8 +87,10 @@ def check_probability(option: str, value: float) -> float:
     return float(value)
 
 
-def check_eps(eps_half_width: Sequence[float]) -> np.ndarray:
+def check_eps(eps_half_width: Sequence[float]):
     """Three non-negative half widths (axial m, lateral m, tilt rad) as an array."""
+    import numpy as np
+
     eps = np.asarray(eps_half_width, dtype=float).reshape(-1)
     if eps.shape != (3,) or not np.all(np.isfinite(eps)) or np.any(eps < 0):
         raise ConfigError(

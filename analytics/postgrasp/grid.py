@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from analytics.postgrasp.config import MIN_SAMPLES
 from schemas.ground.errors import DataError
 
-MIN_SAMPLES = 5
 """Fewest training samples any model here accepts."""
 
 

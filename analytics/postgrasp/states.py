@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from analytics.postgrasp.config import LABELS, EvalConfig, check_at_least
-from analytics.postgrasp.grid import MIN_SAMPLES, StateGrid
+from analytics.postgrasp.config import LABELS, MIN_SAMPLES, EvalConfig, check_at_least
+from analytics.postgrasp.grid import StateGrid
 from schemas.ground.errors import ConfigError, DataError
 
 MIN_SINGLE_GRASPS = 2 * MIN_SAMPLES

@@ -113,7 +113,7 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
     if not traces:
         raise SessionError(f"{session_dir}: every attempt was aborted; no outcome to report")
     scene = session.get("scene", {})
-    from recorder.scene import SceneParams, session_scene_version
+    from recorder.config import SceneParams, session_scene_version
 
     T = SceneParams.from_dict(scene).signature_duration(session_scene_version(session))
     data = ReportData(

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import click
 
+from analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
-    TASKS,
     backend_options,
     grasp_ids_option,
     labels_option,
@@ -27,19 +27,21 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
+from recorder.config import TASKS
 from schemas.ground.errors import DataError
 
-TASK_NAMES = TASKS
+_DEFAULTS = EvalConfig()  # the defaults shown in --help; EvalConfig is the one place of them
+_EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEFAULT_EPS.items())
 
 
 def parse_tasks(text: str) -> tuple[str, ...]:
     """``place,drop`` -> ``("place", "drop")``; a one-line error for unknown names."""
     names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in names if t not in TASK_NAMES]
+    bad = [t for t in names if t not in TASKS]
     if bad or not names:
         raise DataError(
             f"--tasks: unknown task {', '.join(map(repr, bad)) or '(none given)'}; "
-            f"choose from {','.join(TASK_NAMES)}"
+            f"choose from {','.join(TASKS)}"
         )
     return tuple(dict.fromkeys(names))
 
@@ -56,7 +58,7 @@ def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
     for text in values:
         name, sep, rest = text.partition("=")
         targets = [name.strip()] if sep else list(tasks)
-        if sep and name.strip() not in TASK_NAMES:
+        if sep and name.strip() not in TASKS:
             raise DataError(f"--eps: unknown task {name.strip()!r} in {text!r}")
         try:
             triple = tuple(float(v) for v in (rest if sep else text).split(","))
@@ -95,26 +97,44 @@ def command() -> None:
     epilog=LEFT_OUT_HELP,
 )
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--tasks", default="place,drop,insert", show_default=True, help="Tasks to run.")
-@click.option("--trials", type=int, default=None, help="Perturbed trials per task [1000].")
-@click.option("--validation", type=int, default=None, help="Validation grasps [500].")
-@click.option("--sensing", type=int, default=None, help="Most sensing-model grasps [2000].")
+@click.option("--tasks", default=",".join(_DEFAULTS.tasks), show_default=True, help="Tasks to run.")
+@click.option(
+    "--trials", type=int, default=None, help=f"Perturbed trials per task [{_DEFAULTS.n_trials}]."
+)
+@click.option(
+    "--validation", type=int, default=None, help=f"Validation grasps [{_DEFAULTS.n_validation}]."
+)
+@click.option(
+    "--sensing", type=int, default=None, help=f"Most sensing-model grasps [{_DEFAULTS.n_sensing}]."
+)
 @threshold_option()
-@seed_option()
+@seed_option(default=_DEFAULTS.seed)
 @click.option(
     "--eps",
     multiple=True,
     help="Perturbation half widths (axial m, lateral m, tilt rad): 0.02,0.02,0.35 for "
-    "all tasks or TASK=... for one [place, drop 0.02,0.02,0.35; insert 0.02,0.005,0.07].",
+    f"all tasks or TASK=... for one [{_EPS_SHOWN}].",
 )
 @click.option(
-    "--grid", default="16,16,24", show_default=True, help="State grid cells (x, y, axis)."
+    "--grid",
+    default=",".join(map(str, _DEFAULTS.grid_shape)),
+    show_default=True,
+    help="State grid cells (x, y, axis).",
 )
 @labels_option("Label x by the simulator, or by the vision system (run 'grasplog vision' first).")
 @click.option(
-    "--gp-samples", type=int, default=1000, show_default=True, help="Most samples per GP fit."
+    "--gp-samples",
+    type=int,
+    default=_DEFAULTS.max_gp_samples,
+    show_default=True,
+    help="Most samples per GP fit.",
 )
-@click.option("--quick", is_flag=True, help="Small run: 200 trials, 60 validation, 200 sensing.")
+@click.option(
+    "--quick",
+    is_flag=True,
+    help=f"Small run: {QUICK['n_trials']} trials, {QUICK['n_validation']} validation, "
+    f"{QUICK['n_sensing']} sensing.",
+)
 @out_option("Output directory [first SESSION/derived/postgrasp].", short=False)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @workers_option

@@ -8,7 +8,6 @@ from pathlib import Path
 import click
 
 from grasplog.options import (
-    TASKS,
     abort_points_option,
     backend_options,
     bootstrap_option,
@@ -21,6 +20,7 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
+from recorder.config import TASKS
 from replay.config import BIN_MODES, RunConfig
 from schemas.ground.errors import DataError
 

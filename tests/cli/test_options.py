@@ -106,12 +106,6 @@ def test_defaults_come_from_the_config_dataclass():
         options.default_of(Config, "missing")
 
 
-def test_the_task_names_are_the_simulators():
-    from recorder.tasks import TASKS
-
-    assert options.TASKS == TASKS
-
-
 def test_list_options_parse_with_one_line_errors():
     from schemas.ground.errors import GrasplogError
 

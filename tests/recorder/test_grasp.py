@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from recorder.config import SceneParams
 from recorder.grasp import GraspSimulator
-from recorder.scene import SceneParams, settle_bin_pool
+from recorder.scene import settle_bin_pool
 
 PARAMS = SceneParams(bin_pool=2)
 

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from helpers import QUICK_SCENE, run_cli
 
-from recorder.session import RecordConfig, record_session
+from recorder.config import RecordConfig
+from recorder.session import record_session
 from schemas.ground.errors import GrasplogError
 from schemas.recording.layout import pending_grasps
 from schemas.recording.reader import read_grasp, read_session

@@ -23,10 +23,11 @@ from helpers import (
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from recorder.config import RecordConfig
 from recorder.grasp import GraspSimulator
 from recorder.grasp_file import write_grasp
 from recorder.scene import settle_bin_pool
-from recorder.session import RecordConfig, prepare_session, record_session
+from recorder.session import prepare_session, record_session
 from schemas import SCHEMA_VERSION, SchemaMinorWarning, parse_schema_version, topics
 from schemas.ground.errors import SchemaVersionError, SessionError
 from schemas.recording.layout import grasp_path, load_session, pending_grasps

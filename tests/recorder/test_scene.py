@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from recorder.scene import ModelIndex, SceneParams, build_model, settle_bin_pool
+from recorder.config import SceneParams
+from recorder.scene import ModelIndex, build_model, settle_bin_pool
 from schemas.ground.geometry import HAND_XML, SCENE_XML
 
 
@@ -69,8 +70,8 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     import json
     from types import SimpleNamespace
 
+    from recorder.config import SCENE_VERSION, SceneParams, session_scene_version
     from recorder.grasp_file import grasp_metadata
-    from recorder.scene import SCENE_VERSION, SceneParams, session_scene_version
 
     p = SceneParams()
     assert SCENE_VERSION == 2

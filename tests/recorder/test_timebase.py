@@ -9,10 +9,11 @@ import pytest
 from helpers import QUICK_SCENE, rerun_mcap_check
 from mcap.reader import make_reader
 
+from recorder.config import RecordConfig
 from recorder.grasp import GraspSimulator
 from recorder.grasp_file import write_grasp
 from recorder.scene import settle_bin_pool
-from recorder.session import RecordConfig, prepare_session
+from recorder.session import prepare_session
 from schemas import topics
 from schemas.recording.layout import grasp_files, grasp_path, load_session
 from schemas.recording.reader import read_grasp

@@ -9,8 +9,9 @@ import pytest
 
 from replay.artifacts import Layout, load_policy, save_replay
 from replay.chain import baseline_expected_time
+from replay.config import ReplayConfig
 from replay.policy import attempt_outcomes, choose, cross_validate, pooled_tau
-from replay.protocol import ReplayConfig, evaluate_cutoffs, run_protocol
+from replay.protocol import evaluate_cutoffs, run_protocol
 from schemas.ground.errors import DataError
 
 LAYOUT = Layout(

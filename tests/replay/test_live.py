@@ -12,7 +12,8 @@ from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_
 
 from recorder.config import SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from replay.live import ABORT_COST, RunConfig, measured_tau, run_live
+from replay.config import RunConfig
+from replay.live import ABORT_COST, measured_tau, run_live
 from schemas.ground.errors import ConfigError, DataError
 from schemas.recording.reader import read_grasp, read_session
 
@@ -120,7 +121,8 @@ def test_kill_9_and_resume_lose_and_double_nothing(tmp_path):
 
 def test_a_policy_of_another_scene_version_is_refused(tmp_path):
     from replay.artifacts import Layout, save_replay
-    from replay.protocol import ReplayConfig, run_protocol
+    from replay.config import ReplayConfig
+    from replay.protocol import run_protocol
 
     rng = np.random.default_rng(0)
     success = rng.random(120) < 0.4

@@ -17,7 +17,8 @@ from analytics.postgrasp.task_stage import (
     predicted_task_tau,
     task_duration,
 )
-from replay.live import ABORT_COST, RunConfig, _recorded_attempts, measured_tau, run_live
+from replay.config import RunConfig
+from replay.live import ABORT_COST, _recorded_attempts, measured_tau, run_live
 from schemas.ground.errors import DataError
 from schemas.recording.reader import read_grasp
 from schemas.recording.trials import read_trials, trial_path

@@ -10,14 +10,9 @@ from helpers import run_cli
 
 from replay.artifacts import Layout, load_models, load_thresholds, save_replay
 from replay.chain import abort_indices, baseline_expected_time
+from replay.config import ReplayConfig
 from replay.models import AbortPointModels, prefix_features, prefix_length
-from replay.protocol import (
-    ReplayConfig,
-    evaluate_cutoffs,
-    run_protocol,
-    split_crossfit,
-    split_grasps,
-)
+from replay.protocol import evaluate_cutoffs, run_protocol, split_crossfit, split_grasps
 from schemas.ground.errors import ConfigError, DataError
 
 LAYOUT = Layout(
