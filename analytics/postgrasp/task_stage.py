@@ -215,3 +215,78 @@ __all__ = [
     "task_duration",
     "validation_outcomes",
 ]
+
+
+def stage_for_run(task: str, threshold: float, directory: Path | None, policy) -> TaskStage:
+    """The task stage of a live run: its models from ``directory``, or from the
+    ``postgrasp`` folder beside the replay run of ``policy`` (a :class:`replay.artifacts.Policy`).
+
+    Raises
+    ------
+    ConfigError
+        No ``directory`` and no replay run to find the models beside.
+    """
+    if directory is None:
+        if policy is None:
+            raise ConfigError(
+                "postgrasp",
+                "DIR (post-grasp models) is needed with a task when the policy is never",
+            )
+        directory = policy.path.parent.parent / "postgrasp"
+    return load_task_stage(directory, task, threshold)
+
+
+@dataclass(frozen=True)
+class TaskRunReport:
+    """A live run with a task, measured, and predicted where its policy allows."""
+
+    attempts: int
+    aborted_grasps: int  # rule (1) stopped the grasp
+    succeeded_grasps: int  # one marker held: the task stage decided
+    executed: int  # tasks executed (the others aborted below the threshold)
+    tau: float  # measured tau/T and its 95% CI
+    tau_ci: tuple[float, float]
+    won: int  # executed tasks that succeeded, with the Wilson 95% CI of the rate
+    won_ci: tuple[float, float]
+    claimed: float  # mean Eq. 3 probability of the executed actions (NaN if none)
+    tau_g: float | None  # Prop. 1 (abort paper) on the replay's held-out grasps
+    prediction: TaskPrediction | None
+
+
+def task_run_report(attempts, stage: TaskStage, policy, n: int, T: float, R: float,
+                    bootstrap: int, seed: int) -> TaskRunReport:  # fmt: skip
+    """Measured and predicted time to a finished task of a live run's ``attempts``.
+
+    ``policy`` (the replay run, or None for never aborting) and ``n`` give the held-out
+    grasps of the prediction; ``T`` the grasp duration, ``R`` the abort cost in units of T.
+    """
+    from analytics.stats import wilson_interval
+    from replay.live import ABORT_COST, holdout_probabilities, measured_tau
+    from replay.protocol import evaluate_cutoffs, tau_bootstrap
+
+    tasks = [a.task for a in attempts if a.task is not None]
+    executed = [t for t in tasks if t["execute"]]
+    tau, tau_ci = measured_tau(attempts, T, ABORT_COST, bootstrap, seed)
+    won = sum(t["success"] for t in executed)
+    won_ci = wilson_interval(won, len(executed)) if executed else (float("nan"),) * 2
+    claimed = float(np.mean([t["probability"] for t in executed])) if executed else float("nan")
+    got = holdout_probabilities(policy, n) if policy is not None else None
+    tau_g = prediction = None
+    if got is not None:
+        cutoffs = policy.cutoffs[n]
+        tau_g = evaluate_cutoffs(*got, cutoffs, R, bootstrap=0).tau
+        boot = tau_bootstrap(*got, cutoffs, R, bootstrap, seed) if bootstrap else np.zeros(0)
+        prediction = predicted_task_tau(stage, tau_g, boot, T, R, seed)
+    return TaskRunReport(
+        attempts=len(attempts),
+        aborted_grasps=sum(a.aborted_at is not None for a in attempts),
+        succeeded_grasps=len(tasks),
+        executed=len(executed),
+        tau=tau,
+        tau_ci=tuple(tau_ci),
+        won=won,
+        won_ci=tuple(won_ci),
+        claimed=claimed,
+        tau_g=tau_g,
+        prediction=prediction,
+    )

@@ -22,69 +22,42 @@ from grasplog.options import (
 )
 from recorder.config import TASKS
 from replay.config import BIN_MODES, RunConfig
-from schemas.ground.errors import DataError
-
-
-def _stage(task: str, threshold: float, directory: Path | None, policy):
-    """The post-grasp stage of ``--task`` (its models from ``directory`` or beside the policy)."""
-    from analytics.postgrasp.task_stage import load_task_stage
-
-    if directory is None:
-        if policy is None:
-            raise DataError("--task with --policy never needs --postgrasp DIR (post-grasp models)")
-        directory = policy.path.parent.parent / "postgrasp"
-    return load_task_stage(directory, task, threshold)
 
 
 def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) -> None:
     """The closing lines of a run with a post-grasp task: measured against predicted."""
-    import numpy as np
+    from analytics.postgrasp.task_stage import task_run_report
 
-    from analytics.postgrasp.task_stage import predicted_task_tau
-    from analytics.stats import wilson_interval
-    from replay.live import ABORT_COST, holdout_probabilities, measured_tau
-    from replay.protocol import tau_bootstrap
-
-    attempts = summary.attempts
-    tasks = [a.task for a in attempts if a.task is not None]
-    executed = [t for t in tasks if t["execute"]]
-    aborted = sum(a.aborted_at is not None for a in attempts)
+    r = task_run_report(summary.attempts, stage, policy, n, T, R, bootstrap, seed)
     click.echo(
-        f"{out}: {summary.successes} finished {stage.task} tasks in {len(attempts)} attempts "
-        f"({aborted} grasps aborted, {len(tasks)} succeeded; {len(executed)} tasks executed, "
-        f"{len(tasks) - len(executed)} aborted below P = {stage.threshold:g}), policy: {name}"
+        f"{out}: {summary.successes} finished {stage.task} tasks in {r.attempts} attempts "
+        f"({r.aborted_grasps} grasps aborted, {r.succeeded_grasps} succeeded; {r.executed} "
+        f"tasks executed, {r.succeeded_grasps - r.executed} aborted below P = "
+        f"{stage.threshold:g}), policy: {name}"
         + (f", {summary.resumed} attempts resumed" if summary.resumed else "")
     )
-    tau, (lo, hi) = measured_tau(attempts, T, ABORT_COST, bootstrap, seed)
+    lo, hi = r.tau_ci
     click.echo(
-        f"measured   tau/T = {tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / finished tasks)"
+        f"measured   tau/T = {r.tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / finished tasks)"
     )
-    if executed:
-        won = sum(t["success"] for t in executed)
-        wlo, whi = wilson_interval(won, len(executed))
-        claimed = float(np.mean([t["probability"] for t in tasks if t["execute"]]))
+    if r.executed:
+        wlo, whi = r.won_ci
         click.echo(
-            f"executed   {won}/{len(executed)} succeeded = {won / len(executed):.3f} "
-            f"[95% CI {wlo:.3f}, {whi:.3f}]; predicted {claimed:.3f} (mean Eq. 3 probability "
+            f"executed   {r.won}/{r.executed} succeeded = {r.won / r.executed:.3f} "
+            f"[95% CI {wlo:.3f}, {whi:.3f}]; predicted {r.claimed:.3f} (mean Eq. 3 probability "
             "of the executed actions)"
         )
-    got = holdout_probabilities(policy, n) if policy is not None else None
-    if got is None:
+    if r.tau_g is None:
         click.echo("predicted  - (pass a replay run as --policy, with --abort-points 1 for never)")
         return
-    from replay.protocol import evaluate_cutoffs
-
-    cutoffs = policy.cutoffs[n]
-    tau_g = evaluate_cutoffs(*got, cutoffs, R, bootstrap=0).tau
-    boot = tau_bootstrap(*got, cutoffs, R, bootstrap, seed) if bootstrap else np.zeros(0)
-    pred = predicted_task_tau(stage, tau_g, boot, T, R, seed)
+    pred = r.prediction
     if pred is None:
         click.echo(f"predicted  - ({stage.directory} has no postgrasp.json validation results)")
         return
     plo, phi = pred.tau_ci
     click.echo(
         f"predicted  tau/T = {pred.tau:.3f} [95% CI {plo:.3f}, {phi:.3f}] (grasps: "
-        f"Proposition 1, held-out tau_g = {tau_g:.3f}; task: executed a = {pred.accept:.3f}, "
+        f"Proposition 1, held-out tau_g = {r.tau_g:.3f}; task: executed a = {pred.accept:.3f}, "
         f"success s = {pred.success:.3f} on {pred.n_validation} validation grasps)"
     )
 
@@ -160,7 +133,12 @@ def command(
 
     check_bootstrap(bootstrap)
     live, desc, scene, n, policy = load_run_policy(policy_arg, abort_points)
-    stage = _stage(task, task_threshold, postgrasp_dir, policy) if task else None
+    if task:
+        from analytics.postgrasp.task_stage import stage_for_run
+
+        stage = stage_for_run(task, task_threshold, postgrasp_dir, policy)
+    else:
+        stage = None
     cfg = RunConfig(
         out=out, successes=successes, seed=seed, scene=scene, policy=desc, bin=bin_mode,
         max_attempts=max_attempts, task=stage.describe() if stage is not None else None,
