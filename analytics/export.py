@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from replay.artifacts import PROBABILITIES_FILE, derived_dir
+from replay.artifacts import replay_splits
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_write
 from schemas.ground.progress import Progress
@@ -46,24 +46,6 @@ class ExportSummary:
     grasps: int
     rows: int
     skipped: list[tuple[str, str]]  # (file, why)
-
-
-def _splits(session_dir: Path, session_id: str) -> dict[int, str]:
-    """grasp id -> replay split (``train`` / ``tune`` / ``holdout`` ..), if replay ran."""
-    path = derived_dir(session_dir) / PROBABILITIES_FILE
-    if not path.is_file():
-        return {}
-    try:
-        frame = (
-            pl.scan_parquet(path)
-            .filter(pl.col("session_id") == session_id)
-            .select("grasp_id", "split")
-            .unique("grasp_id")
-            .collect()
-        )
-    except (OSError, pl.exceptions.PolarsError):
-        return {}
-    return dict(zip(frame["grasp_id"].to_list(), frame["split"].to_list(), strict=True))
 
 
 def _frames(record, session_id: str, name: str, split: str | None):
@@ -114,7 +96,7 @@ def _write_parts(sessions, parts: Path, progress) -> tuple[int, list[tuple[str, 
     done, part, skipped = 0, 0, []
     sig_batch, out_batch = [], []
     meta = {s: load_session(s) for s in sessions}
-    splits = {s: _splits(s, str(meta[s]["session_id"])) for s in sessions}
+    splits = {s: replay_splits(s, str(meta[s]["session_id"])) for s in sessions}
 
     def flush() -> None:
         nonlocal part, sig_batch, out_batch

@@ -39,6 +39,7 @@ from schemas.ground.files import (
     load_versioned_pickle,
     missing_columns,
     of_session,
+    read_json,
     read_parquet,
     save_versioned_pickle,
 )
@@ -420,3 +421,56 @@ def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
                 rows[i][key] = float("inf")
     table["rows"] = sorted(rows, key=lambda r: r["n"])
     return table, ""
+
+
+def read_table(out: Path) -> dict:
+    """``table.json`` of the replay run in ``out`` (FileNotFoundError if absent)."""
+    return read_json(Path(out) / TABLE_FILE)
+
+
+def read_information(out: Path) -> dict:
+    """``information.json`` of the replay run in ``out`` (FileNotFoundError if absent)."""
+    return read_json(Path(out) / INFORMATION_FILE)
+
+
+def read_probabilities(
+    out: Path, session_id: str | None = None, n: int | None = None, split: str | None = None
+) -> pl.DataFrame:
+    """``probabilities.parquet`` of the replay run in ``out``: the rows of ``session_id``
+    (where the table names sessions), ``n`` abort points and ``split``, each if given.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file: replay has not run.
+    """
+    path = Path(out) / PROBABILITIES_FILE
+    if not path.is_file():
+        raise FileNotFoundError(2, "not found", str(path))
+    frame = pl.read_parquet(path)
+    if session_id is not None and "session_id" in frame.columns:
+        frame = frame.filter(pl.col("session_id") == session_id)
+    if n is not None:
+        frame = frame.filter(pl.col("n") == n)
+    if split is not None:
+        frame = frame.filter(pl.col("split") == split)
+    return frame
+
+
+def replay_splits(session_dir: Path, session_id: str) -> dict[int, str]:
+    """grasp id -> its replay split (``train`` / ``tune`` / ``holdout``...), {} if replay has
+    not run (or its table is unreadable)."""
+    path = derived_dir(session_dir) / PROBABILITIES_FILE
+    if not path.is_file():
+        return {}
+    try:
+        frame = (
+            pl.scan_parquet(path)
+            .filter(pl.col("session_id") == session_id)
+            .select("grasp_id", "split")
+            .unique("grasp_id")
+            .collect()
+        )
+    except (OSError, pl.exceptions.PolarsError):
+        return {}
+    return dict(zip(frame["grasp_id"].to_list(), frame["split"].to_list(), strict=True))

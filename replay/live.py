@@ -126,14 +126,12 @@ def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: s
 
 def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     """The replay's held-out ``(p (K, n), success (K,))`` for ``n`` abort points, or None."""
-    import polars as pl
+    from replay.artifacts import read_probabilities
 
-    from replay.artifacts import PROBABILITIES_FILE
-
-    path = policy.path.parent / PROBABILITIES_FILE
-    if not path.exists():
+    try:
+        frame = read_probabilities(policy.path.parent, n=n, split="holdout")
+    except FileNotFoundError:
         return None
-    frame = pl.read_parquet(path).filter((pl.col("n") == n) & (pl.col("split") == "holdout"))
     if frame.is_empty():
         return None
     frame = frame.sort("session_id", "grasp_id", "abort_point")

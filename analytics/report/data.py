@@ -6,7 +6,6 @@ Reads, without fitting anything; a derived result that is absent or unreadable b
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,8 +15,8 @@ import polars as pl
 
 from analytics.postgrasp.files import POSTGRASP_DIR, PostgraspResults, load_postgrasp
 from analytics.report.settled import HeldTrace, read_held_trace
-from analytics.vision.files import REPORT_FILE, vision_dir
-from replay.artifacts import INFORMATION_FILE, PROBABILITIES_FILE, TABLE_FILE, derived_dir
+from analytics.vision.files import read_vision_report
+from replay.artifacts import derived_dir, read_information, read_probabilities, read_table
 from schemas.ground.errors import GrasplogError, SessionError
 from schemas.ground.progress import Progress
 from schemas.recording.layout import grasp_files, load_session
@@ -54,13 +53,6 @@ class ReportData:
     @property
     def success_count(self) -> int:
         return int(np.count_nonzero(self.outcomes == 1))
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise SessionError(f"{path}: unreadable ({type(e).__name__})") from e
 
 
 def _outcomes(session_dir: Path, progress: Progress | None):
@@ -130,27 +122,20 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
     cmd = f"grasplog replay {session_dir}"
 
     def table() -> None:
-        data.table = _read_json_required(replay / TABLE_FILE)
+        data.table = read_table(replay)
 
     def information() -> None:
-        data.information = _read_json_required(replay / INFORMATION_FILE)
+        data.information = read_information(replay)
 
     def probabilities() -> None:
-        path = replay / PROBABILITIES_FILE
-        if not path.is_file():
-            raise FileNotFoundError(2, "not found", str(path))
-        frame = pl.read_parquet(path)
-        sid = session.get("session_id")
-        if "session_id" in frame.columns and sid is not None:
-            frame = frame.filter(pl.col("session_id") == sid)
-        data.probabilities = frame
+        data.probabilities = read_probabilities(replay, session.get("session_id"))
 
     _load(data, "Table I: expected time to success vs n", cmd, table)
     _load(data, "Information curve", cmd, information)
     _load(data, "p(t) of successes and failures (Fig. 4)", cmd, probabilities)
 
     def vision() -> None:
-        data.vision = _read_json_required(vision_dir(session_dir) / REPORT_FILE)
+        data.vision = read_vision_report(session_dir)
 
     _load(data, "Vision confusion matrices", f"grasplog vision {session_dir}", vision)
     post, note = load_postgrasp(session_dir)
@@ -164,9 +149,3 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
         )
     data.postgrasp = post
     return data
-
-
-def _read_json_required(path: Path) -> dict:
-    if not path.is_file():
-        raise FileNotFoundError(2, "not found", str(path))
-    return _read_json(path)

@@ -14,6 +14,7 @@ from schemas.ground.files import (
     atomic_write,
     missing_columns,
     of_session,
+    read_json,
     read_parquet,
 )
 from schemas.recording.layout import DERIVED, load_session
@@ -133,3 +134,8 @@ def vision_success(sessions, session_ids, grasp_ids) -> np.ndarray:
             f"{len(missing)} grasps have no vision label; re-run 'grasplog vision SESSION'"
         )
     return np.array([counts[k] == 1 for k in keys])
+
+
+def read_vision_report(session_dir: Path) -> dict:
+    """``report.json`` of the vision run of a session (FileNotFoundError if absent)."""
+    return read_json(vision_dir(session_dir) / REPORT_FILE)

@@ -88,6 +88,28 @@ def load_versioned_pickle(path: Path, version: int, what: str, remedy: str) -> d
     return payload
 
 
+def read_json(path: Path) -> dict:
+    """The JSON object in ``path``.
+
+    Raises
+    ------
+    FileNotFoundError
+        There is no file at ``path``.
+    DataError
+        The file is not a JSON object (damaged, or being written by an old version).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(2, "not found", str(path))
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DataError(f"{path}: unreadable ({type(e).__name__})") from e
+    if not isinstance(doc, dict):
+        raise DataError(f"{path}: unreadable (not a JSON object)")
+    return doc
+
+
 def read_parquet(path: Path) -> tuple[pl.DataFrame | None, str]:
     """A derived-results table, or None with the reason (being written, damaged)."""
     import polars as pl
