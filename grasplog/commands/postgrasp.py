@@ -16,6 +16,7 @@ from analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     backend_options,
+    default_of,
     grasp_ids_option,
     labels_option,
     out_option,
@@ -30,7 +31,6 @@ from grasplog.options import (
 from recorder.config import TASKS
 from schemas.ground.errors import DataError
 
-_DEFAULTS = EvalConfig()  # the defaults shown in --help; EvalConfig is the one place of them
 _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEFAULT_EPS.items())
 
 
@@ -97,18 +97,32 @@ def command() -> None:
     epilog=LEFT_OUT_HELP,
 )
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--tasks", default=",".join(_DEFAULTS.tasks), show_default=True, help="Tasks to run.")
 @click.option(
-    "--trials", type=int, default=None, help=f"Perturbed trials per task [{_DEFAULTS.n_trials}]."
+    "--tasks",
+    default=",".join(default_of(EvalConfig, "tasks")),
+    show_default=True,
+    help="Tasks to run.",
 )
 @click.option(
-    "--validation", type=int, default=None, help=f"Validation grasps [{_DEFAULTS.n_validation}]."
+    "--trials",
+    type=int,
+    default=None,
+    help=f"Perturbed trials per task [{default_of(EvalConfig, 'n_trials')}].",
 )
 @click.option(
-    "--sensing", type=int, default=None, help=f"Most sensing-model grasps [{_DEFAULTS.n_sensing}]."
+    "--validation",
+    type=int,
+    default=None,
+    help=f"Validation grasps [{default_of(EvalConfig, 'n_validation')}].",
+)
+@click.option(
+    "--sensing",
+    type=int,
+    default=None,
+    help=f"Most sensing-model grasps [{default_of(EvalConfig, 'n_sensing')}].",
 )
 @threshold_option()
-@seed_option(default=_DEFAULTS.seed)
+@seed_option(default=default_of(EvalConfig, "seed"))
 @click.option(
     "--eps",
     multiple=True,
@@ -117,7 +131,7 @@ def command() -> None:
 )
 @click.option(
     "--grid",
-    default=",".join(map(str, _DEFAULTS.grid_shape)),
+    default=",".join(map(str, default_of(EvalConfig, "grid_shape"))),
     show_default=True,
     help="State grid cells (x, y, axis).",
 )
@@ -125,7 +139,7 @@ def command() -> None:
 @click.option(
     "--gp-samples",
     type=int,
-    default=_DEFAULTS.max_gp_samples,
+    default=default_of(EvalConfig, "max_gp_samples"),
     show_default=True,
     help="Most samples per GP fit.",
 )

@@ -112,7 +112,7 @@ HELPS = [
 ]
 
 
-@pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun", "polars", "cv2"])
+@pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun", "polars", "cv2", "numpy"])
 def test_help_imports_no_heavy_library(heavy):
     """``grasplog --help`` (and every command's --help) stays light."""
     code = (
