@@ -92,10 +92,19 @@ def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
     return save_versioned_pickle(Path(out) / MODELS_FILE, payload, MODELS_FORMAT)
 
 
+#: classes of models.pkl that lived in the single module analytics/postgrasp.py before
+#: the package was split: files fitted then still load
+MOVED_CLASSES = {
+    ("analytics.postgrasp", "StateGrid"): "analytics.postgrasp.grid",
+    ("analytics.postgrasp", "SensingModel"): "analytics.postgrasp.sensing",
+    ("analytics.postgrasp", "TaskRequirement"): "analytics.postgrasp.requirement",
+}
+
+
 def load_models(out: Path) -> dict:
     """Read ``models.pkl`` written by :func:`save_models`; clear errors otherwise."""
     return load_versioned_pickle(
-        Path(out) / MODELS_FILE, MODELS_FORMAT, "post-grasp models", RERUN_HINT
+        Path(out) / MODELS_FILE, MODELS_FORMAT, "post-grasp models", RERUN_HINT, MOVED_CLASSES
     )
 
 

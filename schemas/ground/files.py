@@ -65,11 +65,30 @@ def save_versioned_pickle(path: Path, payload: dict, version: int) -> Path:
     return atomic_bytes(path, data)
 
 
-def load_versioned_pickle(path: Path, version: int, what: str, remedy: str) -> dict:
+class _Unpickler(pickle.Unpickler):
+    """Finds classes that moved to another module since the file was written."""
+
+    def __init__(self, file, moved: dict[tuple[str, str], str]):
+        super().__init__(file)
+        self.moved = moved
+
+    def find_class(self, module, name):
+        return super().find_class(self.moved.get((module, name), module), name)
+
+
+def load_versioned_pickle(
+    path: Path,
+    version: int,
+    what: str,
+    remedy: str,
+    moved: dict[tuple[str, str], str] | None = None,
+) -> dict:
     """The dict pickled at ``path`` by :func:`save_versioned_pickle` with ``version``.
 
     ``what`` names the file for the messages ("fitted replay models") and ``remedy`` says
-    how to make a new one ("run 'grasplog replay SESSION'").
+    how to make a new one ("run 'grasplog replay SESSION'"). ``moved`` maps the
+    ``(module, class)`` of a class that has moved since to its module now, so files
+    written before the move still load.
 
     Raises
     ------
@@ -80,7 +99,8 @@ def load_versioned_pickle(path: Path, version: int, what: str, remedy: str) -> d
     if not path.is_file():
         raise DataError(f"no {what} at {path}; {remedy}")
     try:
-        payload = pickle.loads(path.read_bytes())
+        with open(path, "rb") as f:
+            payload = _Unpickler(f, moved or {}).load()
     except Exception as e:  # a damaged or foreign pickle is a data problem
         raise DataError(f"{path}: unreadable {what} ({type(e).__name__}); {remedy}") from e
     if not isinstance(payload, dict) or payload.get("format") != version:
