@@ -16,6 +16,7 @@ from analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     backend_options,
+    config_option,
     default_of,
     grasp_ids_option,
     labels_option,
@@ -136,13 +137,7 @@ def command() -> None:
     help="State grid cells (x, y, axis).",
 )
 @labels_option("Label x by the simulator, or by the vision system (run 'grasplog vision' first).")
-@click.option(
-    "--gp-samples",
-    type=int,
-    default=default_of(EvalConfig, "max_gp_samples"),
-    show_default=True,
-    help="Most samples per GP fit.",
-)
+@config_option("--gp-samples", EvalConfig, "max_gp_samples", "Most samples per GP fit.", type=int)
 @click.option(
     "--quick",
     is_flag=True,

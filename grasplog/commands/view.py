@@ -15,6 +15,7 @@ from analytics.view.run import ViewConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     abort_points_option,
+    config_option,
     default_of,
     grasp_ids_option,
     parse_grasp_ids,
@@ -68,12 +69,12 @@ def _serve_forever() -> None:
     metavar="DIR",
     help="Write the session as several recordings into DIR (grasps_000000-000049.rrd ...).",
 )
-@click.option(
+@config_option(
     "--part-size",
+    ViewConfig,
+    "part_size",
+    "Grasps per recording with --parts (1: one per grasp, on its own grasp_time).",
     type=int,
-    default=default_of(ViewConfig, "part_size"),
-    show_default=True,
-    help="Grasps per recording with --parts (1: one per grasp, on its own grasp_time).",
 )
 @abort_points_option("Show p(t) of the replay models with N abort points [default: the largest N].")
 @click.option(
