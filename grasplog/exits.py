@@ -37,3 +37,12 @@ def left_out(damaged: list, where: str) -> None:
         err=True,
     )
     sys.exit(EXIT_LEFT_OUT)
+
+
+def took_over(stale: dict) -> None:
+    """The note of a writer lock taken over from a process that is gone."""
+    click.echo(
+        f"note: took over the writer lock of pid {stale.get('pid')} on {stale.get('host')} "
+        "(that process is gone)",
+        err=True,
+    )

@@ -7,25 +7,18 @@ from __future__ import annotations
 
 import click
 
+from grasplog.exits import took_over
 from grasplog.options import (
     backend_options,
     default_of,
     out_option,
     progress_bar,
     quiet_option,
+    ray_pool,
     seed_option,
     workers_option,
 )
 from recorder.config import RecordConfig, SceneParams
-
-
-def took_over(stale: dict) -> None:
-    """The note of a writer lock taken over from a process that is gone."""
-    click.echo(
-        f"note: took over the writer lock of pid {stale.get('pid')} on {stale.get('host')} "
-        "(that process is gone)",
-        err=True,
-    )
 
 
 @click.command("record")
@@ -48,14 +41,13 @@ def took_over(stale: dict) -> None:
 @quiet_option
 def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
-    from recorder.pool import make_backend
     from recorder.session import prepare_session, record_config, record_session
     from schemas.recording.lock import writer_lock
 
     cfg = record_config(
         out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume
     )
-    pool = make_backend(backend, cfg.n_workers if backend == "local" else workers, address)
+    pool = ray_pool(backend, workers, address)  # None: record_session's own local pool
     with writer_lock(out, "record") as stale:
         if stale:
             took_over(stale)

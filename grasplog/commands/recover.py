@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from grasplog.options import out_option
 from schemas.ground.errors import GrasplogError
 
 
@@ -21,14 +22,12 @@ def _line(src: Path, salvage) -> str:
 
 @click.command("recover")
 @click.argument("target", type=click.Path(path_type=Path))
-@click.option(
-    "--out", "-o", type=click.Path(path_type=Path), help="New file (or session directory)."
-)
+@out_option("New file (or session directory).")
 @click.option(
     "--in-place", is_flag=True, help="Replace the damaged files, keeping each in .damaged/."
 )
 def command(target, out, in_place) -> None:
-    """Write a valid MCAP file holding every record of FILE that can still be read.
+    """Write a valid MCAP file holding every record of TARGET that can still be read.
 
     TARGET is a grasp or trial file, or a session: then every damaged grasp file is
     recovered (into a copy of the session at --out, or in place).  The original is never

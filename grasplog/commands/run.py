@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from contextlib import ExitStack
 from pathlib import Path
 
 import click
 
+from grasplog.exits import took_over
 from grasplog.options import (
     abort_points_option,
     backend_options,
@@ -144,22 +144,22 @@ def command(
         max_attempts=max_attempts, task=stage.describe() if stage is not None else None,
     )  # fmt: skip
     pool = attempt_backend(bin_mode, workers, backend, address)
-    lock = ExitStack()  # one writer per run directory, held until the run is written
-    lock.enter_context(writer_lock(out, "run"))
-    run = prepare_run(cfg, resume)
-    T = scene.grasp_duration
-    label = "finished tasks" if stage else "successes"
-    with progress_bar(label, quiet=quiet, keep=True) as bars:
-        bars(0, successes)
+    with writer_lock(out, "run") as stale:  # one writer per run directory
+        if stale:
+            took_over(stale)
+        run = prepare_run(cfg, resume)
+        T = scene.grasp_duration
+        label = "finished tasks" if stage else "successes"
+        with progress_bar(label, quiet=quiet, keep=True) as bars:
+            bars(0, successes)
 
-        def on_attempt(summary) -> None:  # run_live reports its RunSummary
-            bars(summary.successes, successes)
-            bars.note(describe(summary, T, ABORT_COST))
+            def on_attempt(summary) -> None:  # run_live reports its RunSummary
+                bars(summary.successes, successes)
+                bars.note(describe(summary, T, ABORT_COST))
 
-        summary = run_live(
-            cfg, live, resume=resume, on_attempt=on_attempt, run=run, stage=stage, backend=pool
-        )
-    lock.close()
+            summary = run_live(
+                cfg, live, resume=resume, on_attempt=on_attempt, run=run, stage=stage, backend=pool
+            )
     R = ABORT_COST / T
     name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     if stage is not None:

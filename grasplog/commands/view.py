@@ -16,11 +16,12 @@ from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     abort_points_option,
     config_option,
-    default_of,
     grasp_ids_option,
     parse_grasp_ids,
     progress_bar,
 )
+
+PORT = click.IntRange(1, 65535)
 
 
 def _summary_line(cfg: ViewConfig, run) -> str:
@@ -77,21 +78,15 @@ def _serve_forever() -> None:
     type=int,
 )
 @abort_points_option("Show p(t) of the replay models with N abort points [default: the largest N].")
-@click.option(
+@config_option(
     "--vision-steps/--no-vision-steps",
-    default=default_of(ViewConfig, "vision_steps"),
-    show_default=True,
-    help="Run the vision pipeline on the frames to show its step images.",
+    ViewConfig,
+    "vision_steps",
+    "Run the vision pipeline on the frames to show its step images.",
 )
 @click.option("--no-3d", "no_world", is_flag=True, help="Leave out the 3D hand and markers.")
-@click.option(
-    "--web-port", type=click.IntRange(1, 65535), default=default_of(ViewConfig, "web_port"),
-    show_default=True, help="Web viewer port.",
-)  # fmt: skip
-@click.option(
-    "--grpc-port", type=click.IntRange(1, 65535), default=default_of(ViewConfig, "grpc_port"),
-    show_default=True, help="gRPC port.",
-)  # fmt: skip
+@config_option("--web-port", ViewConfig, "web_port", "Web viewer port.", type=PORT)
+@config_option("--grpc-port", ViewConfig, "grpc_port", "gRPC port.", type=PORT)
 def command(
     session,
     more_grasps,
