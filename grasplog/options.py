@@ -171,9 +171,7 @@ def bootstrap_option(help: str):
 def threshold_option(help: str = "Abort below.", flag: str = "--threshold"):
     """``--threshold``: abort the task below this Eq. 3 success probability (post-grasp
     paper); ``flag``: another name for it."""
-    return click.option(
-        flag, type=float, default=default_of(EvalConfig, "threshold"), show_default=True, help=help
-    )
+    return config_option(flag, EvalConfig, "threshold", help, type=float)
 
 
 class _LabelChoice(click.Choice):
@@ -189,13 +187,7 @@ class _LabelChoice(click.Choice):
 
 def labels_option(help: str, aliases: dict[str, str] | None = None):
     """``--labels truth|vision``: where a grasp's label comes from (``aliases``: old words)."""
-    return click.option(
-        "--labels",
-        type=_LabelChoice(aliases or {}),
-        default=default_of(EvalConfig, "labels"),
-        show_default=True,
-        help=help,
-    )
+    return config_option("--labels", EvalConfig, "labels", help, type=_LabelChoice(aliases or {}))
 
 
 # -- the progress bar ---------------------------------------------------------------------

@@ -53,8 +53,6 @@ def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
     ``0.02,0.02,0.35`` sets every task; ``insert=0.005,0.005,0.07`` one task; tasks not
     named keep their defaults.
     """
-    from analytics.postgrasp.config import DEFAULT_EPS
-
     eps = {t: DEFAULT_EPS[t] for t in tasks}
     for text in values:
         name, sep, rest = text.partition("=")
@@ -155,7 +153,7 @@ def run(
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
-    from analytics.postgrasp.config import EvalConfig, session_directories
+    from analytics.postgrasp.config import session_directories
     from analytics.postgrasp.evaluation import evaluate
     from analytics.postgrasp.files import POSTGRASP_DIR, save_evaluation, save_grids, save_models
     from analytics.postgrasp.report import render_report

@@ -88,7 +88,7 @@ def test_every_import_runs_down_a_layer():
     assert upward_imports() == []
 
 
-def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
+def test_the_check_sees_an_upward_import():
     """The walk is not vacuous: a ground module importing the CLI is reported."""
     fake = ROOT / "schemas" / "ground" / "_layer_probe.py"
     fake.write_text("from grasplog import cli\n")
@@ -98,40 +98,43 @@ def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
         fake.unlink()
 
 
-#: every ``--help`` the test asks for: the group's and each command's
-HELPS = [
-    ["--help"],
-    *(
-        [name, "--help"]
-        for name in ("record", "info", "replay", "run", "vision", "view", "export", "report")
-    ),
-    ["recover", "--help"],
-    ["postgrasp", "--help"],
-    ["postgrasp", "run", "--help"],
-    ["postgrasp", "decide", "--help"],
-]
+#: runs ``--help`` of the group and of every command registered in it, groups included
+HELPS = """
+import click
+
+from grasplog.cli import cli, main
+
+
+def helps(group, path=()):
+    yield [*path, "--help"]
+    for name, command in group.commands.items():
+        if isinstance(command, click.Group):
+            yield from helps(command, (*path, name))
+        else:
+            yield [*path, name, "--help"]
+
+
+for argv in helps(cli):
+    try:
+        main(argv)
+    except SystemExit:
+        pass
+"""
 
 
 @pytest.mark.parametrize("heavy", ["sklearn", "mujoco", "rerun", "polars", "cv2", "numpy"])
 def test_help_imports_no_heavy_library(heavy):
     """``grasplog --help`` (and every command's --help) stays light."""
-    code = (
-        "import sys\n"
-        "from grasplog.cli import main\n"
-        f"for argv in {HELPS!r}:\n"
-        "    try:\n"
-        "        main(argv)\n"
-        "    except SystemExit:\n"
-        "        pass\n"
-        f"print({heavy!r} in sys.modules)\n"
-    )
+    code = f"import sys\n{HELPS}\nprint({heavy!r} in sys.modules)\n"
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
     )
     assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr
 
 
-@pytest.mark.parametrize("module", ["recorder.config", "replay.config"])
+@pytest.mark.parametrize(
+    "module", ["recorder.config", "replay.config", "analytics.postgrasp.config"]
+)
 def test_config_modules_are_light(module):
     """The config dataclasses whose defaults ``--help`` shows import no numpy (nor worse)."""
     heavy = ("numpy", "mujoco", "polars", "sklearn", "rerun", "cv2")
