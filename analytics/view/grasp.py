@@ -127,21 +127,28 @@ def _live_rows(view: GraspView) -> pl.DataFrame:
     )
 
 
-def log_probability(views: list[GraspView], plan: ViewPlan, rec) -> dict[int, pl.DataFrame]:
+def replay_rows(views: list[GraspView], plan: ViewPlan) -> dict[int, pl.DataFrame]:
+    """replay's offline p(t) rows of these grasps (``probabilities.parquet``), per grasp id."""
+    if plan.probabilities is None:
+        return {}
+    ids = [v.grasp_id for v in views]
+    rows = plan.probabilities.filter(pl.col("grasp_id").is_in(ids))
+    parts = rows.partition_by("grasp_id", as_dict=True, maintain_order=True)
+    return {int(k[0]): df for k, df in parts.items()}
+
+
+def log_probability(
+    views: list[GraspView], replay: dict[int, pl.DataFrame], rec
+) -> dict[int, pl.DataFrame]:
     """p(t) at the abort points, the cut-off pi(t), and the abort decision (abort paper, Fig. 4).
 
     A live attempt shows the p_i it saw and where it was aborted (its own decisions);
-    a recorded grasp shows replay's offline p_i.  Returns the rows per grasp id."""
+    a recorded grasp shows replay's offline p_i (``replay``, from :func:`replay_rows`).
+    Returns the rows per grasp id."""
     live = {v.grasp_id: _live_rows(v) for v in views if v.record.decisions}
-    if plan.probabilities is None and not live:
+    if not replay and not live:
         return {}
-    by_id = {}
-    if plan.probabilities is not None:
-        ids = [v.grasp_id for v in views]
-        rows = plan.probabilities.filter(pl.col("grasp_id").is_in(ids))
-        parts = rows.partition_by("grasp_id", as_dict=True, maintain_order=True)
-        by_id = {int(k[0]): df for k, df in parts.items()}
-    by_id.update(live)
+    by_id = {**replay, **live}
     have = [(v, by_id[v.grasp_id]) for v in views if v.grasp_id in by_id]
     _series(paths.P_SERIES, [(v, d["t"].to_numpy(), d["p"].to_numpy()) for v, d in have], rec)
     _series(

@@ -63,7 +63,8 @@ def _log_batch(
     """Everything per grasp for one batch of grasps."""
     single = plan.single
     grasp.log_signature(views, rec)
-    prob_rows = grasp.log_probability(views, plan, rec)
+    replay = grasp.replay_rows(views, plan)
+    prob_rows = grasp.log_probability(views, replay, rec)
     grasp.log_frames(views, rec, single)
     runs = vision.run([v.record for v in views])
     if vision.pipeline is not None:
@@ -81,9 +82,7 @@ def _log_batch(
         else:
             drawn = [] if plan.pipeline is not None else None
         grasp.log_overlays(truth_segments(v.record, marker), drawn, rec)
-        prob = None
-        if plan.probabilities is not None:
-            prob = plan.probabilities.filter(pl.col("grasp_id") == v.grasp_id)
+        prob = replay.get(v.grasp_id)
         text = annotation(v, prob, plan.abort_points, vision_rows.get(v.grasp_id), run)
         grasp.log_annotation(text, rec)
     vision_counts = {g: int(r["count"]) for g, r in vision_rows.items()}
