@@ -91,11 +91,16 @@ OUTCOME_SCHEMA = {
 }
 
 
-def _write_parts(sessions, parts: Path, progress) -> tuple[int, list[tuple[str, str]]]:
+def _write_parts(
+    meta: dict[Path, dict], parts: Path, progress
+) -> tuple[int, int, int, list[tuple[str, str]]]:
+    """Parquet parts of the sessions (``meta``: each one's session.json) under ``parts``.
+
+    Returns (parts written, grasps exported, signature rows, skipped files)."""
+    sessions = list(meta)
     files = [(s, p) for s in sessions for p in grasp_files(s)]
-    done, part, skipped = 0, 0, []
+    done, part, grasps, rows, skipped = 0, 0, 0, 0, []
     sig_batch, out_batch = [], []
-    meta = {s: load_session(s) for s in sessions}
     splits = {s: replay_splits(s, str(meta[s]["session_id"])) for s in sessions}
 
     def flush() -> None:
@@ -125,13 +130,14 @@ def _write_parts(sessions, parts: Path, progress) -> tuple[int, list[tuple[str, 
             sig, out = _frames(record, sid, session.name, splits[session].get(record.grasp_id))
             sig_batch.append(sig)
             out_batch.append(out)
+            grasps, rows = grasps + 1, rows + sig.height
             if len(out_batch) == BATCH:
                 flush()
         done += 1
         if progress:
             progress(done, len(files))
     flush()
-    return part, skipped
+    return part, grasps, rows, skipped
 
 
 def _sink(frame: pl.LazyFrame, path: Path, fmt: str) -> None:
@@ -158,22 +164,20 @@ def export_sessions(
     if fmt not in FORMATS:
         raise ConfigError("format", f"must be one of {', '.join(FORMATS)} (got {fmt!r})")
     sessions = [Path(s) for s in sessions]
-    ids = [load_session(s)["session_id"] for s in sessions]  # one-line error if not a session
+    meta = {s: load_session(s) for s in sessions}  # one-line error if not a session
+    ids = [meta[s]["session_id"] for s in sessions]
     if len(set(ids)) != len(ids):
         raise SessionError("the same session is named twice: its grasps would be exported twice")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     parts = Path(tempfile.mkdtemp(prefix=".export-", dir=out_dir))
     try:
-        n_parts, skipped = _write_parts(sessions, parts, progress)
+        n_parts, outcomes, rows, skipped = _write_parts(meta, parts, progress)
         if n_parts == 0:
             raise SessionError("no readable grasp in " + ", ".join(map(str, sessions)))
         sig_path, out_path = out_dir / f"signatures.{fmt}", out_dir / f"outcomes.{fmt}"
-        signatures = pl.scan_parquet(parts / "sig_*.parquet")
-        _sink(signatures, sig_path, fmt)
+        _sink(pl.scan_parquet(parts / "sig_*.parquet"), sig_path, fmt)
         _sink(pl.scan_parquet(parts / "out_*.parquet"), out_path, fmt)
-        outcomes = pl.scan_parquet(parts / "out_*.parquet").select(pl.len()).collect().item()
-        rows = signatures.select(pl.len()).collect().item()
     finally:
         shutil.rmtree(parts, ignore_errors=True)
-    return ExportSummary(sig_path, out_path, int(outcomes), int(rows), skipped)
+    return ExportSummary(sig_path, out_path, outcomes, rows, skipped)
