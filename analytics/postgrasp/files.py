@@ -24,6 +24,7 @@ from schemas.ground.files import (
     atomic_text,
     atomic_write,
     load_versioned_pickle,
+    read_json,
     save_versioned_pickle,
 )
 from schemas.ground.inhand import ERROR_NAMES
@@ -177,28 +178,29 @@ def config_dict(cfg: EvalConfig) -> dict:
 
 def saved_config(out: Path) -> dict:
     """The ``config`` of an earlier run's ``out/postgrasp.json``; ``{}`` if none is readable."""
-    path = Path(out) / RESULT_FILE
-    if not path.is_file():
-        return {}
     try:
-        summary = json.loads(path.read_text())
-    except (OSError, ValueError):
+        return read_json(Path(out) / RESULT_FILE).get("config", {})
+    except (FileNotFoundError, DataError):
         return {}
-    return summary.get("config", {}) if isinstance(summary, dict) else {}
 
 
 def read_validation(out: Path, task: str) -> tuple[np.ndarray, np.ndarray] | None:
     """The belief rule's predicted probabilities and outcomes on the validation grasps of
     ``task`` in ``out/postgrasp.json``, or None when that file is missing."""
     path = Path(out) / RESULT_FILE
-    if not path.is_file():
-        return None
+    wrong = f"{path}: not a post-grasp result with the task {task}"
     try:
-        belief = json.loads(path.read_text())["tasks"][task][RULE_KEY[BELIEF]]
+        summary = read_json(path)
+    except FileNotFoundError:
+        return None
+    except DataError as e:
+        raise DataError(wrong) from e
+    try:
+        belief = summary["tasks"][task][RULE_KEY[BELIEF]]
         predicted = np.array(belief["predicted"], dtype=float)
         outcomes = np.array(belief["outcomes"], dtype=bool)
     except (KeyError, TypeError, ValueError) as e:
-        raise DataError(f"{path}: not a post-grasp result with the task {task}") from e
+        raise DataError(wrong) from e
     return predicted, outcomes
 
 
@@ -462,10 +464,18 @@ def _rule_problems(task: str, rule: str, result) -> list[str]:
 
 def _read_summary(path: Path) -> dict:
     """``postgrasp.json``, with the keys the views read checked."""
-    if not path.exists():
-        raise DataError(f"{path} not found: {_rerun_hint(path)}")
     try:
-        summary = json.loads(path.read_text())
+        summary = read_json(path)
+    except FileNotFoundError:
+        raise DataError(f"{path} not found: {_rerun_hint(path)}") from None
+    except DataError as e:
+        why = e.__cause__  # None: JSON, but not an object
+        if why is None:
+            raise DataError(f"{path} lacks key 'tasks' (a mapping); {_rerun_hint(path)}") from None
+        raise DataError(
+            f"{path} is unreadable ({type(why).__name__}: {why}); {_rerun_hint(path)}"
+        ) from why
+    try:
         tasks = summary["tasks"]
         problems = [
             p
@@ -475,10 +485,6 @@ def _read_summary(path: Path) -> dict:
                 task, rule, result.get(rule) if isinstance(result, dict) else None
             )
         ]
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DataError(
-            f"{path} is unreadable ({type(e).__name__}: {e}); {_rerun_hint(path)}"
-        ) from e
     except (KeyError, TypeError, AttributeError):
         raise DataError(f"{path} lacks key 'tasks' (a mapping); {_rerun_hint(path)}") from None
     if not tasks:

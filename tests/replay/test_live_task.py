@@ -9,7 +9,7 @@ from helpers import QUICK_SCENE, rerun_mcap_check, run_cli
 from analytics.postgrasp.config import EvalConfig
 from analytics.postgrasp.decision import decide_grasp
 from analytics.postgrasp.evaluation import evaluate_states
-from analytics.postgrasp.files import save_evaluation, save_models
+from analytics.postgrasp.files import read_validation, save_evaluation, save_models
 from analytics.postgrasp.states import GraspStates, inhand_state
 from analytics.postgrasp.task_stage import (
     expected_task_time,
@@ -180,11 +180,8 @@ def test_measured_tau_counts_finished_tasks():
 
 
 def test_prediction_uses_the_validation_grasps_at_the_threshold(drop_models):
-    import json
-
     stage = load_task_stage(drop_models, "drop", 0.5)
-    belief = json.loads((drop_models / "postgrasp.json").read_text())["tasks"]["drop"]["belief"]
-    p, o = np.array(belief["predicted"]), np.array(belief["outcomes"])
+    p, o = read_validation(drop_models, "drop")
     keep = p >= 0.5
     pred = predicted_task_tau(stage, 3.0, np.full(50, 3.0), 3.4, 0.2)
     assert pred.accept == pytest.approx(keep.mean())
