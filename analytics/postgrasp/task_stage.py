@@ -61,9 +61,9 @@ class TaskStage:
         """
         from analytics.postgrasp.decision import BELIEF
         from analytics.postgrasp.states import inhand_state
+        from analytics.postgrasp.trials import trial_spec
         from recorder.grasp import LiveTaskDecision
         from recorder.trials import execute
-        from schemas.recording.trials import TrialSpec
 
         d = self.decide(trace.position[-1])
         action = tuple(float(v) for v in d.p_best)
@@ -75,15 +75,14 @@ class TaskStage:
                 self.task, action, d.probability, self.threshold, False, False, trial_seed, 0.0
             )
             return decision, None
-        spec = TrialSpec(
-            trial_id=attempt,
-            task=self.task,
-            kind=BELIEF,
-            state=tuple(float(v) for v in inhand_state(trace.held[0])),
-            action=action,
-            seed=trial_seed,
-            source_session=session_id,
-            source_grasp=attempt,
+        spec = trial_spec(
+            attempt,
+            self.task,
+            BELIEF,
+            inhand_state(trace.held[0]),
+            action,
+            trial_seed,
+            (session_id, attempt),
             predicted=d.probability,
             belief_probability=d.probability,
         )
@@ -161,14 +160,6 @@ class TaskPrediction:
     n_validation: int
 
 
-def validation_outcomes(stage: TaskStage) -> tuple[np.ndarray, np.ndarray] | None:
-    """The belief rule's predicted probabilities and outcomes on the post-grasp run's
-    validation grasps (``postgrasp.json``), or None when it is missing."""
-    from analytics.postgrasp.files import read_validation
-
-    return read_validation(stage.directory, stage.task)
-
-
 def predicted_task_tau(
     stage: TaskStage,
     tau_g: float,
@@ -180,7 +171,10 @@ def predicted_task_tau(
     """:func:`expected_task_time` with ``a`` and ``s`` from the validation grasps at the
     stage's threshold and ``tau_g`` from the replay's held-out grasps; a 95% CI from
     resampling both sets of grasps (``tau_g_boot``: the replay's bootstrap of ``tau_g``)."""
-    got = validation_outcomes(stage)
+    from analytics.postgrasp.files import read_validation
+
+    # the belief rule's predicted probabilities and outcomes on the validation grasps
+    got = read_validation(stage.directory, stage.task)
     if got is None or not len(got[0]):
         return None
     predicted, outcomes = got
@@ -206,17 +200,6 @@ def predicted_task_tau(
     return TaskPrediction(float(tau), (lo, hi), float(a), float(s), len(keep))
 
 
-__all__ = [
-    "TaskPrediction",
-    "TaskStage",
-    "expected_task_time",
-    "load_task_stage",
-    "predicted_task_tau",
-    "task_duration",
-    "validation_outcomes",
-]
-
-
 def stage_for_run(task: str, threshold: float, directory: Path | None, policy) -> TaskStage:
     """The task stage of a live run: its models from ``directory``, or from the
     ``postgrasp`` folder beside the replay run of ``policy`` (a :class:`replay.artifacts.Policy`).
@@ -226,13 +209,15 @@ def stage_for_run(task: str, threshold: float, directory: Path | None, policy) -
     ConfigError
         No ``directory`` and no replay run to find the models beside.
     """
+    from analytics.postgrasp.files import POSTGRASP_DIR
+
     if directory is None:
         if policy is None:
             raise ConfigError(
                 "postgrasp",
                 "DIR (post-grasp models) is needed with a task when the policy is never",
             )
-        directory = policy.path.parent.parent / "postgrasp"
+        directory = policy.path.parent.parent / POSTGRASP_DIR.name
     return load_task_stage(directory, task, threshold)
 
 
