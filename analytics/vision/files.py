@@ -22,7 +22,11 @@ from schemas.recording.layout import DERIVED, load_session
 if TYPE_CHECKING:
     from analytics.vision.evaluation import SessionVision, VisionReport
 
-VISION_GRASPS = Path(DERIVED, "vision", "grasps.parquet")
+VISION_DIR = Path(DERIVED, "vision")
+TABLE_FILE = "grasps.parquet"
+REPORT_FILE = "report.json"
+STEPS_DIR = "steps"
+VISION_GRASPS = VISION_DIR / TABLE_FILE
 VISION_COLUMNS = ("grasp_id", "count", "confidence", "marker_x", "marker_y", "marker_axis_angle")
 
 
@@ -42,10 +46,6 @@ def load_vision_table(
     return of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
 
 
-VISION_DIR = Path("derived") / "vision"
-TABLE_FILE = "grasps.parquet"
-REPORT_FILE = "report.json"
-STEPS_DIR = "steps"
 #: Columns of the derived table, in order, with their polars types.
 TABLE_SCHEMA = {
     "session_id": pl.String,
@@ -96,12 +96,11 @@ def load_vision_labels(
     hint = f"run 'grasplog vision {session_dir}'"
     if not path.is_file():
         raise DataError(f"{session_dir}: no vision labels ({path} not found); {hint} first")
-    try:
-        frame = pl.read_parquet(path)
-    except Exception as e:  # any unreadable parquet is a data problem, not a bug
-        raise DataError(f"{path}: unreadable vision table ({e}); {hint} again") from e
+    frame, why = read_parquet(path)
+    if frame is None:
+        raise DataError(f"{path}: unreadable vision table ({why}); {hint} again")
     wanted = ("session_id", "grasp_id", "count") + (POSE_COLUMNS if poses else ())
-    missing = [c for c in wanted if c not in frame.columns]
+    missing = missing_columns(frame, wanted)
     if missing:
         raise DataError(f"{path}: not a vision table (no {', '.join(missing)}); {hint} again")
     session = load_session(session_dir)
