@@ -31,7 +31,7 @@ import polars as pl
 from replay.artifacts import replay_splits
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_write
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.layout import grasp_files, load_session
 from schemas.recording.reader import read_usable
 
@@ -134,8 +134,7 @@ def _write_parts(
             if len(out_batch) == BATCH:
                 flush()
         done += 1
-        if progress:
-            progress(done, len(files))
+        report(progress, done, len(files))
     flush()
     return part, grasps, rows, skipped
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from analytics.stats import wilson_interval
 from recorder.config import SceneParams, session_scene_version
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.layout import (
     GRASP_DIR,
     PARTIAL_DIR,
@@ -56,8 +56,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     files = grasp_files(session_dir)
     size = 0
     for done, path in enumerate(files, start=1):
-        if progress:
-            progress(done, len(files))
+        report(progress, done, len(files))
         size += path.stat().st_size
         rec, problem = read_usable(path, images=False, session_id=session.get("session_id"))
         if rec is None:

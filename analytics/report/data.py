@@ -18,7 +18,7 @@ from analytics.report.settled import HeldTrace, read_held_trace
 from analytics.vision.files import read_vision_report
 from replay.artifacts import derived_dir, read_information, read_probabilities, read_table
 from schemas.ground.errors import GrasplogError, SessionError
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.layout import grasp_files, load_session
 
 
@@ -71,8 +71,7 @@ def _outcomes(session_dir: Path, progress: Progress | None):
             unreadable.append(path.name)
         else:
             traces.append(trace)
-        if progress:
-            progress(done, len(files))
+        report(progress, done, len(files))
     if not traces:
         raise SessionError(f"{session_dir}: none of its {len(files)} grasp files is readable")
     return traces, unreadable

@@ -35,7 +35,7 @@ from analytics.view.world import log_world, log_world_static
 from schemas.ground.errors import ConfigError, SessionError
 from schemas.ground.files import atomic_write
 from schemas.ground.geometry import marker_geometry
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 
 APP_ID = "grasplog"
 
@@ -149,8 +149,7 @@ def log_session(
             frames = grasp.log_plot_axes(plan, views[0].record, rec)
         _log_batch(views, plan, vision, vision_rows, counts, shape, rec, frames)
         summary.grasps += [v.grasp_id for v in views]
-        if progress:
-            progress(len(summary.grasps) + len(summary.skipped), len(plan.files))
+        report(progress, len(summary.grasps) + len(summary.skipped), len(plan.files))
     rr.reset_time(recording=rec)
     if not summary.grasps:
         raise SessionError(f"{plan.session_dir}: none of the selected grasp files is readable")
@@ -240,6 +239,5 @@ def log_parts(
             total.grasps += done.grasps
             total.skipped += done.skipped
             total.notes += [n for n in done.notes if n not in total.notes]
-        if progress:
-            progress(len(total.grasps) + len(total.skipped), len(plan.files))
+        report(progress, len(total.grasps) + len(total.skipped), len(plan.files))
     return total, written

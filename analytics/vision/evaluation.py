@@ -31,7 +31,7 @@ from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
 from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
 from schemas.ground.files import atomic_bytes
 from schemas.ground.geometry import bin_geometry, quat_to_matrix
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.layout import grasp_files, grasp_path, load_session
 from schemas.recording.reader import GraspRecord, marker_array, read_usable
 
@@ -437,8 +437,7 @@ def _collect(results, rows, damaged, progress, total) -> None:
             damaged.append((Path(path).name, problem))
         else:
             rows.append(row)
-        if progress:
-            progress(done, total)
+        report(progress, done, total)
 
 
 # -- the report ---------------------------------------------------------------------------------
