@@ -164,14 +164,11 @@ def _every(t: np.ndarray, rate: float) -> np.ndarray:
     return idx if idx[-1] == len(t) - 1 else np.append(idx, len(t) - 1)
 
 
-#: topics :func:`read_world` needs kept raw by the reader
-WORLD_TOPICS = POSE_TOPICS
-
-
 def read_world(record: GraspRecord) -> WorldTrace | None:
     """Wrist and marker poses of one grasp (``/tf/wrist``, ``/bin/markers``), or None.
 
-    ``record`` was read with ``keep=WORLD_TOPICS``, so its file is read once."""
+    ``record`` was read with ``keep=POSE_TOPICS`` (the topics it needs kept raw), so its
+    file is read once."""
     try:
         wrist_t, wrist = wrist_poses(record)
         mark_t, marks = marker_poses(record)
@@ -211,7 +208,7 @@ def read_views(plan: ViewPlan, skipped: list[tuple[int, str]]) -> Iterator[list[
         record, problem = read_usable(
             path,
             images=True,
-            keep=WORLD_TOPICS if plan.world else (),
+            keep=POSE_TOPICS if plan.world else (),
             session_id=plan.session.get("session_id"),
         )
         if record is None:
