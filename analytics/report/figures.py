@@ -460,8 +460,8 @@ def vision_panel(report: dict) -> Panel:
 
 def postgrasp_panel(res) -> Panel:
     """Calibration and success-vs-rejection per task and rule (post-grasp paper, Fig. 4)."""
-    from analytics.postgrasp.files import POSTGRASP_RULES, rejection_points
-    from analytics.postgrasp.plots import RULE_LABELS, calibration_figure
+    from analytics.postgrasp.files import POSTGRASP_RULES, RULE_LABELS, rejection_points
+    from analytics.postgrasp.plots import calibration_figure
 
     fig = calibration_figure(res)
     rows = []
