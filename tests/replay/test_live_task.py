@@ -57,13 +57,31 @@ def _cfg(out, stage, **kw):
     return RunConfig(**{**base, "task": stage.describe(), **kw})
 
 
-def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_path):
+@pytest.fixture(scope="module")
+def never_abort_run(drop_models, tmp_path_factory):
+    """One live run that never aborts the task (threshold 0, seed 3, 6 attempts), read by
+    the tests below: (stage, run directory, the error run_live raised or None)."""
+    stage = load_task_stage(drop_models, "drop", 0.0)  # never abort the task
+    out = tmp_path_factory.mktemp("never_abort") / "run"
+    try:
+        run_live(_cfg(out, stage, max_attempts=6), None, stage=stage)
+    except DataError as e:
+        return stage, out, e
+    return stage, out, None
+
+
+def _raise(error: Exception | None) -> None:
+    """Raise what the shared run raised (so ``pytest.raises`` checks it)."""
+    if error is not None:
+        raise error
+
+
+def test_every_successful_grasp_is_followed_by_its_eq3_action(never_abort_run):
     """The executed action is Eq. 3's for the attempt file's own encoders; it acts on the
     file's true state; the trial and the decision are recorded; time adds D."""
-    stage = load_task_stage(drop_models, "drop", 0.0)  # never abort the task
+    stage, out, error = never_abort_run
     with pytest.raises(DataError, match="6 attempts gave"):
-        run_live(_cfg(tmp_path / "run", stage, max_attempts=6), None, stage=stage)
-    out = tmp_path / "run"
+        _raise(error)
     wins = 0
     for a in range(6):
         rec = read_grasp(out / "grasps" / f"grasp_{a:06d}.mcap", images=False)
@@ -84,14 +102,14 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(drop_models, tmp_p
         pytest.skip("no successful grasp in 6 attempts")
 
 
-def test_the_rerun_annotation_tells_the_task_decision(drop_models, tmp_path):
+def test_the_rerun_annotation_tells_the_task_decision(never_abort_run):
     from analytics.view.annotations import annotation
     from analytics.view.sources import GraspView
 
-    stage = load_task_stage(drop_models, "drop", 0.0)
+    _, out, error = never_abort_run
     with pytest.raises(DataError):
-        run_live(_cfg(tmp_path / "run", stage, max_attempts=6), None, stage=stage)
-    recs = [read_grasp(p) for p in sorted((tmp_path / "run" / "grasps").glob("*.mcap"))]
+        _raise(error)
+    recs = [read_grasp(p) for p in sorted((out / "grasps").glob("*.mcap"))]
     assert any(rec.task is not None for rec in recs)  # seed 3 succeeds within 6 attempts
     for rec in recs:
         text = annotation(GraspView(rec, 0.0, None), None, None, None, None)
