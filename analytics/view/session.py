@@ -35,7 +35,7 @@ from analytics.view.world import log_world, log_world_static
 from schemas.ground.errors import ConfigError, SessionError
 from schemas.ground.files import atomic_write
 from schemas.ground.geometry import marker_geometry
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 
 APP_ID = "grasplog"
 
@@ -63,7 +63,8 @@ def _log_batch(
     """Everything per grasp for one batch of grasps."""
     single = plan.single
     grasp.log_signature(views, rec)
-    prob_rows = grasp.log_probability(views, plan, rec)
+    replay = grasp.replay_rows(views, plan)
+    prob_rows = grasp.log_probability(views, replay, rec)
     grasp.log_frames(views, rec, single)
     runs = vision.run([v.record for v in views])
     if vision.pipeline is not None:
@@ -81,9 +82,7 @@ def _log_batch(
         else:
             drawn = [] if plan.pipeline is not None else None
         grasp.log_overlays(truth_segments(v.record, marker), drawn, rec)
-        prob = None
-        if plan.probabilities is not None:
-            prob = plan.probabilities.filter(pl.col("grasp_id") == v.grasp_id)
+        prob = replay.get(v.grasp_id)
         text = annotation(v, prob, plan.abort_points, vision_rows.get(v.grasp_id), run)
         grasp.log_annotation(text, rec)
     vision_counts = {g: int(r["count"]) for g, r in vision_rows.items()}
@@ -150,8 +149,7 @@ def log_session(
             frames = grasp.log_plot_axes(plan, views[0].record, rec)
         _log_batch(views, plan, vision, vision_rows, counts, shape, rec, frames)
         summary.grasps += [v.grasp_id for v in views]
-        if progress:
-            progress(len(summary.grasps) + len(summary.skipped), len(plan.files))
+        report(progress, len(summary.grasps) + len(summary.skipped), len(plan.files))
     rr.reset_time(recording=rec)
     if not summary.grasps:
         raise SessionError(f"{plan.session_dir}: none of the selected grasp files is readable")
@@ -241,6 +239,5 @@ def log_parts(
             total.grasps += done.grasps
             total.skipped += done.skipped
             total.notes += [n for n in done.notes if n not in total.notes]
-        if progress:
-            progress(len(total.grasps) + len(total.skipped), len(plan.files))
+        report(progress, len(total.grasps) + len(total.skipped), len(plan.files))
     return total, written
