@@ -23,9 +23,12 @@ from schemas.recording.layout import grasp_files
 from schemas.recording.reader import read_session
 
 
-def _library_records(f):
-    """mcap's walk, as the reader used it before :mod:`schemas.recording.records`."""
-    return StreamReader(f, validate_crcs=True).records
+def _library_records(f, record_size_limit: int = mcap_records.RECORD_SIZE_LIMIT):
+    """mcap's walk, as the reader used it before :mod:`schemas.recording.records`.
+
+    Takes the same ``record_size_limit`` as :func:`schemas.recording.records.records`
+    (``damage.stream_records`` passes the file's size) and hands it to mcap."""
+    return StreamReader(f, validate_crcs=True, record_size_limit=record_size_limit).records
 
 
 def _walk(path: Path, fast: bool) -> int:
