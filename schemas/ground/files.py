@@ -27,15 +27,18 @@ def temporary_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
-def atomic_write(path: Path, write: Callable[[Path], object]) -> Path:
+def atomic_write(path: Path, write: Callable[[Path], object], tmp: Path | None = None) -> Path:
     """Call ``write(tmp)`` and move ``tmp`` onto ``path`` once it returns; returns ``path``.
 
-    The parent directory is created.  If ``write`` raises, the temporary file is removed
-    and the exception goes on; ``path`` is untouched.
+    ``tmp`` is :func:`temporary_name` of ``path`` unless given (it must be on the same
+    filesystem).  The parent directories of ``path`` and ``tmp`` are created.  If
+    ``write`` raises, the temporary file is removed and the exception goes on; ``path``
+    is untouched.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temporary_name(path)
+    tmp = temporary_name(path) if tmp is None else Path(tmp)
+    tmp.parent.mkdir(parents=True, exist_ok=True)
     try:
         write(tmp)
         os.replace(tmp, path)

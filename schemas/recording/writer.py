@@ -24,6 +24,7 @@ from mcap.writer import CompressionType, Writer
 
 from schemas import topics
 from schemas.descriptors import file_descriptor_set
+from schemas.ground.files import atomic_write
 from schemas.recording.layout import PARTIAL_DIR
 from schemas.timebase import shift_timestamps
 
@@ -102,14 +103,12 @@ def write_mcap_atomic(
     """
     path = Path(path)
     partial = path.parent / PARTIAL_DIR / f"{path.name}.{os.getpid()}"
-    partial.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        _write_mcap(partial, channel_topics, metadata, messages, library, time_origin_ns)
-    except BaseException:
-        partial.unlink(missing_ok=True)  # a failed write (full disk...) leaves nothing behind
-        raise
-    os.replace(partial, path)
-    return path
+    # a failed write (full disk...) leaves nothing behind
+    return atomic_write(
+        path,
+        lambda tmp: _write_mcap(tmp, channel_topics, metadata, messages, library, time_origin_ns),
+        tmp=partial,
+    )
 
 
 def remove_empty_partial(directory: Path) -> None:
