@@ -17,9 +17,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
+from recorder.config import ADDRESS_NEEDS_RAY, BACKENDS
 from schemas.ground.errors import ConfigError, GrasplogError
 
-BACKENDS = ("local", "ray")
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
 
 
@@ -298,6 +298,6 @@ def make_backend(name: str = "local", workers: int = 0, address: str | None = No
         raise ConfigError("backend", f"must be one of {', '.join(BACKENDS)} (got {name!r})")
     if name == "local":
         if address:
-            raise ConfigError("address", "names a Ray cluster; add --backend ray")
+            raise ConfigError("address", ADDRESS_NEEDS_RAY)
         return LocalBackend(workers)
     return RayBackend(address, workers)

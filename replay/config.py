@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from recorder.config import SceneParams
+from recorder.config import ADDRESS_NEEDS_RAY, BACKENDS, SceneParams
 from schemas.ground.errors import ConfigError
 
 PROTOCOLS = ("crossfit", "paper")
@@ -20,7 +20,6 @@ CLASSIFIERS = ("rvm", "logistic", "hgb")
 FEATURE_SETS = ("state", "prefix")
 CALIBRATIONS = ("platt", "none")
 SEARCHES = ("exact", "evolutionary", "stopping")
-BACKENDS = ("local", "ray")
 #: the paper protocol's train / tune / held-out fractions and cut-off search, when not given
 PAPER_SPLIT = (0.5, 0.25, 0.25)
 PAPER_SEARCH = "exact"
@@ -115,7 +114,7 @@ class ReplayConfig:
         if self.backend not in BACKENDS:
             raise ConfigError("backend", "must be 'local' or 'ray'")
         if self.address and self.backend != "ray":
-            raise ConfigError("address", "names a Ray cluster; add --backend ray")
+            raise ConfigError("address", ADDRESS_NEEDS_RAY)
 
     @property
     def feature_set(self) -> str:
