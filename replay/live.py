@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -105,6 +106,15 @@ def load_run_policy(policy: str | Path, abort_points: int | None):
     return (*live_policy(loaded, abort_points), loaded)
 
 
+def refuse_parallel_sequential() -> NoReturn:
+    """Raise the one refusal of a sequential bin on more than one worker or on Ray."""
+    raise ConfigError(
+        "bin",
+        "sequential runs one attempt after the other (each starts from the bin "
+        "the last one left); leave out --workers and --backend",
+    )
+
+
 def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
     """Where the attempts of a run go (:mod:`recorder.pool`): None for a sequential bin
     (:func:`run_live` runs it here), this process for one local worker, else a pool of
@@ -113,11 +123,7 @@ def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: s
 
     if bin_mode == "sequential":
         if (workers not in (None, 1)) or backend != "local":
-            raise ConfigError(
-                "bin",
-                "sequential runs one attempt after the other (each starts from the bin "
-                "the last one left); leave out --workers and --backend",
-            )
+            refuse_parallel_sequential()
         return None
     if backend == "local" and workers == 1 and not address:
         return InProcessBackend()
@@ -374,11 +380,7 @@ def run_live(
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:
-        raise ConfigError(
-            "bin",
-            "sequential runs one attempt after the other (each starts from the bin "
-            "the last one left); use --workers 1",
-        )
+        refuse_parallel_sequential()
     run = run or prepare_run(cfg, resume)
     out = Path(cfg.out)
     clear_partials(out)
