@@ -29,7 +29,7 @@ from schemas import SCHEMA_VERSION
 from schemas.ground.errors import SessionError
 from schemas.ground.files import atomic_json, atomic_write
 from schemas.ground.geometry import HAND_XML, SCENE_XML
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.layout import (
     BIN_POOL_FILE,
     SESSION_FILE,
@@ -235,7 +235,6 @@ def record_session(
         summary["recorded"] += 1
         if on_grasp:
             on_grasp(grasp_id, n_held)
-        if progress:
-            progress(done, session["grasps"])
+        report(progress, done, session["grasps"])
     summary["seconds"] = time.perf_counter() - t0
     return summary

@@ -37,7 +37,7 @@ from sklearn.preprocessing import StandardScaler
 from replay.features import FEATURE_SETS, abort_point_features
 from replay.rvm import RelevanceVectorClassifier
 from schemas.ground.errors import DataError
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 
 #: ``rvm`` is the paper's; ``logistic`` a linear alternative; ``hgb`` (scikit-learn's
 #: HistGradientBoostingClassifier) a strong non-paper reference for the information limit.
@@ -225,6 +225,7 @@ class AbortPointModels:
         folds: np.ndarray | None = None,
         workers: int = 1,
         backend=None,
+        stage: str = "",
     ) -> AbortPointModels:
         """Fit every model needed by the given numbers of abort points ``n``.
 
@@ -233,7 +234,7 @@ class AbortPointModels:
         signature : ndarray, shape (K, S, C)
         success : ndarray of bool, shape (K,)
         abort_point_counts : the ``n`` whose abort points need models.
-        progress : called with ``(done, total)`` after each fitted model
+        progress : called with ``(done, total, stage)`` after each fitted model
             (:mod:`schemas.ground.progress`).
         folds : ndarray of int, shape (K,), optional
             Cross-fitting fold of each grasp (``0..F-1``): ``F`` models per abort point.
@@ -241,6 +242,7 @@ class AbortPointModels:
         backend : recorder.pool.Backend, optional
             Fit on this backend instead (e.g. Ray: the signature goes into the object
             store once); by default joblib's process pool on this machine.
+        stage : the progress stage the fits are reported under.
         """
         success = np.asarray(success, dtype=bool)
         if success.all() or not success.any():
@@ -280,8 +282,7 @@ class AbortPointModels:
             results = (_fit_one(task, *args, *options) for task in tasks)
         for k, (L, f, model) in enumerate(results):
             fitted[L][f] = model
-            if progress:
-                progress(k + 1, len(tasks))
+            report(progress, k + 1, len(tasks), stage)
         self.models.update(fitted)
         return self
 

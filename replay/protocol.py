@@ -30,7 +30,7 @@ from replay.models import AbortPointModels
 from replay.policy import choose
 from replay.thresholds import search
 from schemas.ground.errors import DataError
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
@@ -353,7 +353,8 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             folds=split.folds,
             workers=cfg.workers,
             backend=_backend(cfg),
-            progress=(lambda k, m: progress(k, m, stage)) if progress else None,
+            progress=progress,
+            stage=stage,
         )
 
     models = fit(cfg.classifier, cfg.abort_points, "fit")
@@ -387,8 +388,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
         if held is not None:
             row.improvement_holdout = float(improvement(never[1], held.tau))
         rows.append(row)
-        if progress:
-            progress(k + 1, len(cfg.abort_points), "search")
+        report(progress, k + 1, len(cfg.abort_points), "search")
     seconds["search"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     n_info = information_n(cfg.abort_points)
@@ -420,7 +420,8 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         signature[split.train],
         success[split.train],
         cfg.abort_points,
-        progress=(lambda k, m: progress(k, m, "fit")) if progress else None,
+        progress=progress,
+        stage="fit",
         workers=cfg.workers,
         backend=_backend(cfg),
     )
@@ -454,8 +455,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
                 stopping_holdout=float(stop_hold),
             )
         )
-        if progress:
-            progress(k + 1, len(cfg.abort_points), "search")
+        report(progress, k + 1, len(cfg.abort_points), "search")
     seconds["search"] = time.perf_counter() - t0
     never = _never_tau(success, split, R)
     for row in rows:
