@@ -269,7 +269,7 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
             f"{path}: not a readable grasplog recording"
             + (f" ({problem})" if problem else " (no grasplog metadata)")
         )
-    check_metadata(path, meta)
+    channel_names, duration, rate = check_metadata(path, meta)
     palm_pose = None
     if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
         palm_pose = compose(
@@ -281,10 +281,9 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     complete = not problem and outcome is not None
     if not problem and outcome is None:
         problem = "no outcome message (grasp did not finish)"
-    channel_names = json.loads(meta["signature_channels"])
     enc_t_arr = np.asarray(enc_t)
     enc_pos_arr = np.asarray(enc_pos, dtype=float).reshape(-1, len(channel_names))
-    grid = signature_grid(float(meta["grasp_duration"]), float(meta["encoder_rate"]))
+    grid = signature_grid(duration, rate)
     aborted_at = next((d[0] for d in decisions if d[5] and d[0] < grid[-1] - 1e-9), None)
     if aborted_at is not None and len(enc_t_arr) >= 2:
         # an aborted live attempt: its signature ends at the abort (NaN after it) by design
@@ -402,8 +401,11 @@ def marker_poses(record: GraspRecord) -> tuple[np.ndarray, np.ndarray]:
     return np.array([t for t, _ in messages], dtype=float), np.stack(poses)
 
 
-def check_metadata(path: Path, meta: dict) -> None:
-    """Refuse metadata that cannot describe a grasp (a damaged or foreign file)."""
+def check_metadata(path: Path, meta: dict) -> tuple[list[str], float, float]:
+    """Refuse metadata that cannot describe a grasp (a damaged or foreign file).
+
+    Returns what it parsed: ``(signature channels, grasp duration s, encoder rate Hz)``.
+    """
     try:
         channels = json.loads(meta["signature_channels"])
         duration, rate = float(meta["grasp_duration"]), float(meta["encoder_rate"])
@@ -427,6 +429,7 @@ def check_metadata(path: Path, meta: dict) -> None:
             f"{path}: damaged metadata (grasp_id {meta['grasp_id']} in a file named for "
             f"grasp {name_id})"
         )
+    return channels, duration, rate
 
 
 def read_usable(
@@ -520,8 +523,9 @@ def read_session(
             )
             raise SessionError(what + "; its grasps would count twice: name each session once")
         seen[session_id] = d
-        files += grasp_files(d)
-        owner.update({p: session_id for p in grasp_files(d)})
+        found = grasp_files(d)
+        files += found
+        owner.update({p: session_id for p in found})
     for i, path in enumerate(files):
         rec, problem = read_usable(path, images=images, session_id=owner[path])
         if rec is None:
