@@ -16,10 +16,8 @@ an error (another run's trials), never silently overwritten.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +27,13 @@ from schemas.grasplog_pb2 import TaskTrial
 from schemas.ground.errors import DataError
 from schemas.ground.inhand import action_error
 from schemas.ground.progress import Progress
-from schemas.recording.trials import TRIAL_KINDS, TrialSpec, trial_metadata, trial_path
+from schemas.recording.trials import (
+    TRIAL_KINDS,
+    TrialSpec,
+    task_params_json,
+    trial_metadata,
+    trial_path,
+)
 
 SAMPLE_RATE = 100.0  # Hz, marker pose samples in a trial file
 
@@ -79,18 +83,6 @@ def _messages(spec: TrialSpec, result) -> list:
     return out
 
 
-def run_and_write(spec: TrialSpec, directory: Path, params, versions: dict) -> bool:
-    """Run one trial, write its file atomically; returns the outcome."""
-    return bool(execute_and_write(spec, directory, params, versions).success)
-
-
-def execute_and_write(spec: TrialSpec, directory: Path, params, versions: dict):
-    """Run one trial, write its file atomically; returns its ``TrialResult``."""
-    result = execute(spec, params)
-    write_trial(spec, result, directory, params, versions)
-    return result
-
-
 def execute(spec: TrialSpec, params):
     """Run one trial (no I/O): its ``TrialResult`` with the marker sampled for recording."""
     from recorder.tasks import run_trial
@@ -127,9 +119,10 @@ def _init_worker(directory: str, params, versions: dict) -> None:
 
 
 def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
-    return spec.trial_id, run_and_write(
-        spec, _worker["dir"], _worker["params"], _worker["versions"]
-    )
+    """Run one trial and write its file atomically; returns ``(trial_id, success)``."""
+    result = execute(spec, _worker["params"])
+    write_trial(spec, result, _worker["dir"], _worker["params"], _worker["versions"])
+    return spec.trial_id, bool(result.success)
 
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
@@ -153,7 +146,7 @@ def pending_trials(directory: Path, specs: Sequence[TrialSpec], params) -> list[
         A file holds a different trial (another run's: other seed, eps, sizes...).
     """
     todo = []
-    params_json = json.dumps(asdict(params), sort_keys=True)
+    params_json = task_params_json(params)
     for spec in specs:
         path = trial_path(directory, spec.trial_id)
         if not path.is_file():

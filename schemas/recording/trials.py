@@ -184,6 +184,11 @@ def trial_path(directory: Path, trial_id: int) -> Path:
     return Path(directory) / f"trial_{int(trial_id):06d}.mcap"
 
 
+def task_params_json(params) -> str:
+    """The task parameters as a trial file's ``task_params`` metadata holds them."""
+    return json.dumps(asdict(params), sort_keys=True)
+
+
 def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
     """The metadata record of a trial file (all values are strings)."""
     return {
@@ -192,6 +197,6 @@ def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
         "trial_id": str(spec.trial_id),
         "task": spec.task,
         "spec": spec.to_json(),
-        "task_params": json.dumps(asdict(params), sort_keys=True),
+        "task_params": task_params_json(params),
         "versions": json.dumps(versions, sort_keys=True),
     }
