@@ -178,9 +178,9 @@ def write_grasp(
         key=lambda m: m[0],
     )
     library = f"grasplog {session['versions']['grasplog']}"
-    # decisions are written by live abort runs (grasplog run), not by plain recording
-    absent = {topics.ABORT.name: not trace.decisions, topics.TASK_DECISION.name: trace.task is None}
-    channel_topics = [t for t in topics.GRASP_TOPICS if not absent.get(t.name, False)]
+    # the live-only channels (decisions of grasplog run) get a channel only when written
+    has_live = {topics.ABORT: bool(trace.decisions), topics.TASK_DECISION: trace.task is not None}
+    channel_topics = [t for t in topics.GRASP_TOPICS if t not in topics.LIVE_TOPICS or has_live[t]]
     metadata = grasp_metadata(trace, session)
     return write_mcap_atomic(
         path, channel_topics, metadata, messages, library, int(metadata[TIME_ORIGIN_KEY])

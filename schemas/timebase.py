@@ -48,17 +48,6 @@ def origin_of(meta: dict | None) -> int:
         return 0
 
 
-def reader_origin_ns(reader, name: str = "grasplog") -> int:
-    """The origin in the metadata record ``name`` of an open MCAP reader (0 when absent)."""
-    try:
-        for record in reader.iter_metadata():
-            if record.name == name:
-                return origin_of(record.metadata)
-    except Exception:  # noqa: BLE001 - a damaged summary: treat as a file without origin
-        return 0
-    return 0
-
-
 def shift_timestamps(msg: Message, ns: int) -> None:
     """Add ``ns`` nanoseconds to every ``Timestamp`` field of ``msg``, nested ones too."""
     for field, value in msg.ListFields():

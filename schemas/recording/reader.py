@@ -33,8 +33,6 @@ from schemas.recording.layout import (
 )
 from schemas.timebase import origin_of
 
-_ENCODER_POSITION = "position"
-
 
 @dataclass
 class HeldPose:

@@ -28,8 +28,8 @@ from schemas import topics
 from schemas.ground.errors import ConfigError, RecordingError, SessionError
 from schemas.ground.files import atomic_write
 from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
+from schemas.recording.records import MAGIC
 
-MAGIC = b"\x89MCAP0\r\n"
 _PIECE = 4096  # compressed bytes fed to the decompressor at a time
 _TYPES = {t.name: t.message_type for t in (*topics.GRASP_TOPICS, *topics.TRIAL_TOPICS)}
 
