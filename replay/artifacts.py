@@ -41,7 +41,7 @@ from schemas.ground.files import (
     of_session,
     read_json,
     read_parquet,
-    save_versioned_pickle,
+    versioned_pickle,
 )
 
 DERIVED = Path("derived") / "replay"
@@ -179,9 +179,9 @@ def save_replay(
         "layout": asdict(layout),
         "scene": scene,  # the scene parameters of the grasps (a live run simulates them)
     }
-    model_sha256 = hashlib.sha256(
-        save_versioned_pickle(out / MODELS_FILE, models, FORMAT_VERSION).read_bytes()
-    ).hexdigest()
+    model_bytes = versioned_pickle(models, FORMAT_VERSION)
+    atomic_bytes(out / MODELS_FILE, model_bytes)
+    model_sha256 = hashlib.sha256(model_bytes).hexdigest()
     table = {
         "format": FORMAT_VERSION,
         "protocol": result.config.protocol,
@@ -303,12 +303,15 @@ def load_policy(path: Path) -> Policy:
     model_path = path.parent / str(ref.get("file", MODELS_FILE))
     if not model_path.is_file():
         raise DataError(f"{path}: its models {model_path} are missing; re-run 'grasplog replay'")
-    if hashlib.sha256(model_path.read_bytes()).hexdigest() != ref["sha256"]:
+    model_bytes = model_path.read_bytes()
+    if hashlib.sha256(model_bytes).hexdigest() != ref["sha256"]:
         raise DataError(
             f"{path} was tuned with other models than {model_path} (checksum differs): "
             "a replay run was overwritten or files were mixed; re-run 'grasplog replay'"
         )
-    saved = load_versioned_pickle(model_path, FORMAT_VERSION, MODELS_WHAT, MODELS_REMEDY)
+    saved = load_versioned_pickle(
+        model_path, FORMAT_VERSION, MODELS_WHAT, MODELS_REMEDY, data=model_bytes
+    )
     layout = Layout(**{**saved["layout"], "channels": tuple(saved["layout"]["channels"])})
     policies = {int(k): str(v) for k, v in (doc.get("policies") or {}).items()}
     return Policy(
@@ -405,10 +408,16 @@ def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
     if not path.exists():
         return None, f"no replay table ({REPLAY_TABLE} not found): no tau-vs-n plot"
     try:
-        table = json.loads(path.read_text())
+        table = read_table(path.parent)
         rows = table["rows"]
         bad = [k for k in TABLE_KEYS if any(k not in r for r in rows)]
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
+    except FileNotFoundError:  # not a file (or gone since)
+        return None, f"no replay table ({REPLAY_TABLE} not found): no tau-vs-n plot"
+    except DataError as e:  # read_json's: the cause is the JSON error, if any
+        why = e.__cause__
+        detail = f"{type(why).__name__}: {why}" if why else "not a JSON object"
+        return None, f"{REPLAY_TABLE} is unreadable ({detail}): no tau plot"
+    except (KeyError, TypeError) as e:
         return None, f"{REPLAY_TABLE} is unreadable ({type(e).__name__}: {e}): no tau plot"
     if bad or not rows:
         return None, f"{REPLAY_TABLE} rows lack {bad or 'rows'}: no tau-vs-n plot"

@@ -8,6 +8,7 @@ complete one is expected, and a failed write leaves nothing behind.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import pickle
@@ -62,10 +63,14 @@ def atomic_json(path: Path, obj, *, indent: int = 2, sort_keys: bool = True) -> 
     return atomic_text(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
 
 
+def versioned_pickle(payload: dict, version: int) -> bytes:
+    """The bytes :func:`save_versioned_pickle` writes: ``payload`` with ``"format": version``."""
+    return pickle.dumps({**payload, "format": version}, protocol=pickle.HIGHEST_PROTOCOL)
+
+
 def save_versioned_pickle(path: Path, payload: dict, version: int) -> Path:
     """Pickle ``payload`` with ``"format": version`` to ``path`` atomically."""
-    data = pickle.dumps({**payload, "format": version}, protocol=pickle.HIGHEST_PROTOCOL)
-    return atomic_bytes(path, data)
+    return atomic_bytes(path, versioned_pickle(payload, version))
 
 
 class _Unpickler(pickle.Unpickler):
@@ -85,13 +90,15 @@ def load_versioned_pickle(
     what: str,
     remedy: str,
     moved: dict[tuple[str, str], str] | None = None,
+    data: bytes | None = None,
 ) -> dict:
     """The dict pickled at ``path`` by :func:`save_versioned_pickle` with ``version``.
 
     ``what`` names the file for the messages ("fitted replay models") and ``remedy`` says
     how to make a new one ("run 'grasplog replay SESSION'"). ``moved`` maps the
     ``(module, class)`` of a class that has moved since to its module now, so files
-    written before the move still load.
+    written before the move still load.  ``data``: the file's bytes, already read by the
+    caller (``path`` then only names the file in the messages).
 
     Raises
     ------
@@ -99,10 +106,10 @@ def load_versioned_pickle(
         The file is missing, unreadable, or of another format version.
     """
     path = Path(path)
-    if not path.is_file():
+    if data is None and not path.is_file():
         raise DataError(f"no {what} at {path}; {remedy}")
     try:
-        with open(path, "rb") as f:
+        with io.BytesIO(data) if data is not None else open(path, "rb") as f:
             payload = _Unpickler(f, moved or {}).load()
     except Exception as e:  # a damaged or foreign pickle is a data problem
         raise DataError(f"{path}: unreadable {what} ({type(e).__name__}); {remedy}") from e
