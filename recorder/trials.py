@@ -26,7 +26,7 @@ from schemas import topics
 from schemas.grasplog_pb2 import TaskTrial
 from schemas.ground.errors import DataError
 from schemas.ground.inhand import action_error
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.trials import (
     TRIAL_KINDS,
     TrialSpec,
@@ -211,8 +211,7 @@ def record_trials(
     clear_partial_writes(directory)
     todo = pending_trials(directory, specs, params)
     done = len(specs) - len(todo)
-    if progress:
-        progress(done, len(specs))
+    report(progress, done, len(specs))
     versions = package_versions()
     results: dict[int, bool] = {}
     if backend is None:
@@ -223,6 +222,5 @@ def record_trials(
     for trial_id, ok in backend.run(job, todo, chunk=16 if backend.workers > 1 else 1):
         results[trial_id] = ok
         done += 1
-        if progress:
-            progress(done, len(specs))
+        report(progress, done, len(specs))
     return results

@@ -30,7 +30,7 @@ from analytics.postgrasp.states import (
 from analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
 from analytics.postgrasp.validation import TaskEvaluation, validate_task
 from schemas.ground.errors import ConfigError, DataError
-from schemas.ground.progress import Progress, report
+from schemas.ground.progress import Progress, in_stage, report
 
 SETTINGS_OF_TRIALS = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width",
                       "grid_shape", "labels", "max_gp_samples")  # fmt: skip
@@ -177,7 +177,7 @@ def evaluate(
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
     dirs = session_directories(session_dirs)
-    data = read_session(dirs, progress=lambda d, n: report(progress, d, n, "read grasps"))
+    data = read_session(dirs, progress=in_stage(progress, "read grasps"))
     states = grasp_states(data, config.labels, dirs)
     result = evaluate_states(states, config, runner, progress, out)
     result.sessions = [str(d) for d in dirs]

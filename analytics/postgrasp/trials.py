@@ -21,7 +21,7 @@ from analytics.postgrasp.requirement import TaskRequirement
 from analytics.postgrasp.states import GraspStates
 from schemas.ground.errors import ConfigError, DataError
 from schemas.ground.inhand import action_error, action_for_error
-from schemas.ground.progress import Progress, report
+from schemas.ground.progress import Progress, in_stage
 
 PERTURBED = "perturbed"
 """The kind of the recorded Sec. II-B trials (beside the validation rules' kinds)."""
@@ -122,7 +122,7 @@ class TrialRunner:
             specs,
             self.params,
             self.workers,
-            None if progress is None else (lambda d, n: report(progress, d, n, stage)),
+            in_stage(progress, stage),
             backend=self.backend,
         )
         remove_empty_partial(directory)

@@ -19,3 +19,11 @@ def report(progress: Progress | None, done: int, total: int, stage: str = "") ->
     """Call ``progress`` if there is one."""
     if progress is not None:
         progress(done, total, stage)
+
+
+def in_stage(progress: Progress | None, stage: str) -> Progress | None:
+    """``progress`` as the callback of a call whose whole work is ``stage`` of the caller's:
+    whatever stage the callee names, it is reported as ``stage``."""
+    if progress is None:
+        return None
+    return lambda done, total, _stage="": progress(done, total, stage)

@@ -22,7 +22,7 @@ from schemas import check_schema_version, topics
 from schemas.grasplog_pb2 import GraspOutcome
 from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
 from schemas.ground.geometry import compose
-from schemas.ground.progress import Progress
+from schemas.ground.progress import Progress, report
 from schemas.recording.damage import READ_ERRORS, describe
 from schemas.recording.damage import stream_records as stream_damaged_records
 from schemas.recording.layout import (
@@ -532,8 +532,7 @@ def read_session(
             aborted.append(rec)
         else:
             records.append(rec)
-        if progress:
-            progress(i + 1, len(files))
+        report(progress, i + 1, len(files))
     if not records:
         where = ", ".join(str(d) for d in dirs)
         raise SessionError(
