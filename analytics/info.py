@@ -18,6 +18,7 @@ from schemas.recording.layout import (
     pending_grasps,
 )
 from schemas.recording.reader import read_usable
+from schemas.recording.summary import Glance, glance
 
 
 @dataclass
@@ -44,6 +45,9 @@ class SessionInfo:
 def session_info(session_dir: Path, progress: Progress | None = None) -> SessionInfo:
     """Scan a session directory: every grasp file is opened and checked.
 
+    An intact file is counted through its MCAP summary
+    (:func:`schemas.recording.summary.glance`: every chunk decompressed and CRC-checked,
+    the messages found by the index); any other is read whole, which says what is wrong.
     ``progress(done, total)`` is called before each grasp file is read."""
     session_dir = Path(session_dir)
     session = load_session(session_dir)
@@ -58,18 +62,20 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     for done, path in enumerate(files, start=1):
         report(progress, done, len(files))
         size += path.stat().st_size
-        rec, problem = read_usable(path, images=False, session_id=session.get("session_id"))
-        if rec is None:
-            damaged.append((path.name, problem))
-            continue
-        seconds = float(rec.encoder_t[-1]) if len(rec.encoder_t) else 0.0
-        run_seconds += seconds
-        if rec.aborted_at is not None:
+        seen = glance(path, session.get("session_id"))
+        if seen is None:  # not provably intact through the summary: read it whole
+            rec, problem = read_usable(path, images=False, session_id=session.get("session_id"))
+            if rec is None:
+                damaged.append((path.name, problem))
+                continue
+            seen = Glance.of_record(rec)
+        run_seconds += seen.duration
+        if seen.aborted:
             aborted += 1
             continue
-        counts.append(rec.n_markers)
-        durations.append(seconds)
-        first_ok = first_ok or rec
+        counts.append(seen.n_markers)
+        durations.append(seen.duration)
+        first_ok = first_ok or seen
     counts = np.asarray(counts, dtype=int)
     k = len(counts)
     hist = {

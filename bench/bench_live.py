@@ -35,11 +35,11 @@ def main() -> None:
     args = ap.parse_args()
 
     from recorder.config import RecordConfig, SceneParams
-    from recorder.pool import LocalBackend
     from recorder.session import record_session
     from replay.artifacts import load_policy
     from replay.config import RunConfig
     from replay.live import ModelPolicy, run_live
+    from schemas.ground.pool import LocalBackend
 
     policy = load_policy(args.policy)
     models = policy.saved["models"]

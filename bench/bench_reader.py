@@ -2,9 +2,11 @@
 
 1. the records of the same grasp files walked by mcap's ``StreamReader`` and by
    :func:`schemas.recording.records.records`, file by file alternately (same CRC checks);
-2. ``read_session`` (the signature matrix) over the whole session with each walk, per
-   grasp and extrapolated to 8000 grasps (target < 15 s), and ``session_info``
-   (``grasplog info``, which checks every file) with the fast one.
+2. ``read_session`` (the signature matrix) over the whole session with each walk in
+   one process, and with the fast walk on ``--workers`` processes (what ``replay``
+   does), per grasp and extrapolated to 8000 grasps (target < 15 s);
+3. ``session_info`` (``grasplog info``): every file through its MCAP summary
+   (:mod:`schemas.recording.summary`) against every file read whole, side by side.
 
     .venv/bin/python bench/bench_reader.py sessions/s7
 """
@@ -17,6 +19,7 @@ from pathlib import Path
 
 from mcap.stream_reader import StreamReader
 
+from analytics import info as info_mod
 from analytics.info import session_info
 from schemas.recording import records as mcap_records
 from schemas.recording.layout import grasp_files
@@ -41,6 +44,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("session", type=Path)
     ap.add_argument("--walk", type=int, default=200, help="files in the record-walk comparison")
+    ap.add_argument("--workers", type=int, default=2, help="processes of the parallel read")
     args = ap.parse_args()
     files = grasp_files(args.session)[: args.walk]
     spent = {False: 0.0, True: 0.0}
@@ -55,11 +59,16 @@ def main() -> None:
         f"fast {spent[True] / n * 1e3:.2f} ms/file, speed-up {spent[False] / spent[True]:.2f}x"
     )
     fast_walk = mcap_records.records
-    for name, walk in (("mcap walk", _library_records), ("fast walk", fast_walk)):
+    runs = (
+        ("mcap walk, 1 process", _library_records, 1),
+        ("fast walk, 1 process", fast_walk, 1),
+        (f"fast walk, {args.workers} processes", fast_walk, args.workers),
+    )
+    for name, walk, workers in runs:
         mcap_records.records = walk  # what schemas.recording.reader reads the files with
         try:
             t0 = time.perf_counter()
-            data = read_session(args.session)
+            data = read_session(args.session, workers=workers)
             seconds = time.perf_counter() - t0
         finally:
             mcap_records.records = fast_walk
@@ -68,10 +77,21 @@ def main() -> None:
             f"read_session, {name}: {k} grasps in {seconds:.1f} s ({seconds / k * 1e3:.2f} "
             f"ms/grasp; 8000 grasps ~ {seconds / k * 8000:.0f} s, target < 15 s)"
         )
-    t0 = time.perf_counter()
-    session_info(args.session)
-    seconds = time.perf_counter() - t0
-    print(f"session_info: {seconds:.1f} s ({seconds / k * 1e3:.2f} ms/grasp)")
+    spent, real_glance = {}, info_mod.glance
+    for name, summary in (("every file read whole", False), ("through the summary", True)):
+        info_mod.glance = real_glance if summary else (lambda path, session_id=None: None)
+        try:
+            t0 = time.perf_counter()
+            session_info(args.session)
+            spent[name] = time.perf_counter() - t0
+        finally:
+            info_mod.glance = real_glance
+        print(
+            f"session_info, {name}: {spent[name]:.1f} s ({spent[name] / k * 1e3:.2f} ms/grasp; "
+            f"8000 grasps ~ {spent[name] / k * 8000:.0f} s)"
+        )
+    whole, fast = spent.values()
+    print(f"info through the summary: {whole / fast:.1f}x faster")
 
 
 if __name__ == "__main__":

@@ -14,8 +14,9 @@ from pathlib import Path
 import click
 
 from analytics.postgrasp.config import LABELS, EvalConfig
-from replay.config import BACKENDS, ReplayConfig
+from replay.config import ReplayConfig
 from schemas.ground.errors import GrasplogError
+from schemas.ground.pool import BACKENDS
 
 #: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
 MAX_GRASP_IDS = 10_000_000
@@ -123,7 +124,7 @@ def backend_options(f):
 def ray_pool(backend: str, workers: int, address: str | None):
     """The pool of ``--backend ray`` (or a checked ``--address``); None: the library's own."""
     if backend == "ray" or address:
-        from recorder.pool import make_backend
+        from schemas.ground.pool import make_backend
 
         return make_backend(backend, workers, address)
     return None

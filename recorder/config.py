@@ -24,10 +24,6 @@ TASKS = ("place", "drop", "insert")
 #: Files without the key are version 1 and keep their recorded T.
 SCENE_VERSION = 2
 
-#: where grasps are simulated (:func:`recorder.pool.make_backend`); ``replay`` takes the same
-BACKENDS = ("local", "ray")
-#: the refusal of an ``address`` without ``--backend ray`` (the ``address`` field's message)
-ADDRESS_NEEDS_RAY = "names a Ray cluster; add --backend ray"
 
 MAX_GRASPS = 1_000_000  # per session
 MAX_MARKERS = 60  # 100 no longer settle in the 20 cm bin

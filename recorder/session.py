@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from recorder.config import SCENE_VERSION, RecordConfig, SceneParams
-from recorder.pool import Backend, LocalBackend, WorkerJob
 from recorder.scene import settle_bin_pool
 from schemas import SCHEMA_VERSION
 from schemas.ground.errors import SessionError
 from schemas.ground.files import atomic_json, atomic_write
 from schemas.ground.geometry import HAND_XML, SCENE_XML
+from schemas.ground.pool import Backend, LocalBackend, WorkerJob
 from schemas.ground.progress import Progress, report
 from schemas.recording.layout import (
     BIN_POOL_FILE,

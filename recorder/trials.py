@@ -186,7 +186,7 @@ def record_trials(
         Worker processes; 0 = one per core (small batches run in this process).
     progress : callable, optional
         ``progress(done, total)`` after every trial (re-used files count as done).
-    backend : recorder.pool.Backend, optional
+    backend : schemas.ground.pool.Backend, optional
         Where the trials run (default: a local pool of ``workers``).
 
     Returns
@@ -194,9 +194,9 @@ def record_trials(
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`schemas.recording.trials.read_trials`).
     """
-    from recorder.pool import InProcessBackend, LocalBackend, WorkerJob
     from recorder.session import package_versions
     from recorder.tasks import TASKS, TaskParams
+    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
     from schemas.recording.layout import clear_partial_writes
 
     params = TaskParams() if params is None else params

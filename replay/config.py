@@ -12,8 +12,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from recorder.config import ADDRESS_NEEDS_RAY, BACKENDS, SceneParams
+from recorder.config import SceneParams
 from schemas.ground.errors import ConfigError
+from schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
 
 PROTOCOLS = ("crossfit", "paper")
 CLASSIFIERS = ("rvm", "logistic", "hgb")

@@ -116,10 +116,10 @@ def refuse_parallel_sequential() -> NoReturn:
 
 
 def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
-    """Where the attempts of a run go (:mod:`recorder.pool`): None for a sequential bin
+    """Where the attempts of a run go (:mod:`schemas.ground.pool`): None for a sequential bin
     (:func:`run_live` runs it here), this process for one local worker, else a pool of
     ``workers`` (None or 0: one per core) on ``backend`` (``"local"`` or ``"ray"``)."""
-    from recorder.pool import InProcessBackend, make_backend
+    from schemas.ground.pool import InProcessBackend, make_backend
 
     if bin_mode == "sequential":
         if (workers not in (None, 1)) or backend != "local":
@@ -364,7 +364,7 @@ def run_live(
     ``on_attempt(summary)`` is called at the start and after every attempt counted.
     ``stage``: an :class:`analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
-    tasks. ``backend`` (:mod:`recorder.pool`) runs fresh-bin attempts in parallel: they
+    tasks. ``backend`` (:mod:`schemas.ground.pool`) runs fresh-bin attempts in parallel: they
     come back in attempt order and are written and counted here, so the run is the one a
     single process makes; attempts still in flight at the target are dropped. A
     sequential bin runs in this process, one attempt after the other.
@@ -374,7 +374,7 @@ def run_live(
     """
     from recorder.grasp import GraspSimulator
     from recorder.grasp_file import write_grasp
-    from recorder.pool import InProcessBackend, WorkerJob
+    from schemas.ground.pool import InProcessBackend, WorkerJob
     from schemas.recording.trials import trial_path
     from schemas.recording.writer import encode_jpeg
 

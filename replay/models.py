@@ -239,7 +239,7 @@ class AbortPointModels:
         folds : ndarray of int, shape (K,), optional
             Cross-fitting fold of each grasp (``0..F-1``): ``F`` models per abort point.
         workers : processes fitting models side by side (0 = one per core).
-        backend : recorder.pool.Backend, optional
+        backend : schemas.ground.pool.Backend, optional
             Fit on this backend instead (e.g. Ray: the signature goes into the object
             store once); by default joblib's process pool on this machine.
         stage : the progress stage the fits are reported under.
@@ -268,7 +268,7 @@ class AbortPointModels:
         if workers == 0:
             workers = os.cpu_count() or 1
         if backend is not None:
-            from recorder.pool import WorkerJob
+            from schemas.ground.pool import WorkerJob
 
             job = WorkerJob(_fit_task, _fit_setup, (*args, *options))
             results = backend.run(job, tasks)

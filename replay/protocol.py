@@ -306,7 +306,7 @@ def _backend(cfg: ReplayConfig):
     """The Ray backend of ``--backend ray`` (None: joblib's local processes)."""
     if cfg.backend != "ray":
         return None
-    from recorder.pool import make_backend
+    from schemas.ground.pool import make_backend
 
     return make_backend("ray", cfg.workers, cfg.address)
 

@@ -177,7 +177,7 @@ def evaluate(
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
     dirs = session_directories(session_dirs)
-    data = read_session(dirs, progress=in_stage(progress, "read grasps"))
+    data = read_session(dirs, progress=in_stage(progress, "read grasps"), workers=0)
     states = grasp_states(data, config.labels, dirs)
     result = evaluate_states(states, config, runner, progress, out)
     result.sessions = [str(d) for d in dirs]

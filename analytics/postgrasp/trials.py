@@ -102,7 +102,7 @@ class TrialRunner:
         The task scene (default: ``TaskParams()``).
     workers : int
         Processes for the simulation; 0 = one per core.
-    backend : recorder.pool.Backend, optional
+    backend : schemas.ground.pool.Backend, optional
         Where the trials run (default: a local pool of ``workers``; or Ray).
     """
 

@@ -389,7 +389,7 @@ def run_session(
     workers : worker processes; 0 means one per core.
     progress : called with (done, total) after each grasp.
     grasp_ids : only these grasps (default: all).
-    backend : a :class:`recorder.pool.Backend` (default: a local pool of ``workers``).
+    backend : a :class:`schemas.ground.pool.Backend` (default: a local pool of ``workers``).
     """
     import time
 
@@ -407,7 +407,7 @@ def run_session(
             f"{session_dir}: no grasp recordings; record some with "
             f"'grasplog record --out {session_dir}'"
         )
-    from recorder.pool import InProcessBackend, LocalBackend, WorkerJob
+    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
 
     if backend is None:
         n_workers = (os.cpu_count() or 1) if workers == 0 else max(1, workers)

@@ -32,7 +32,7 @@ def command(session, auc, as_json) -> None:
         from analytics.realism import auc_over_time
         from schemas.recording.reader import read_session
 
-        data = read_session(session)
+        data = read_session(session, workers=0)
         for quadratic in (False, True):
             scores = auc_over_time(data.signature, data.success, quadratic=quadratic)
             kind = "angles and squared angles" if quadratic else "encoder angles"

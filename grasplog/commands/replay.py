@@ -343,7 +343,7 @@ def command(
         )
     stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
     with progress_bar("reading", width=11, stages=stages) as bars:
-        data = read_session(list(sessions), progress=bars)
+        data = read_session(list(sessions), progress=bars, workers=workers)
         if data.aborted:
             click.echo(
                 f"note: {len(data.aborted)} live attempts aborted before T left out (their "

@@ -12,6 +12,7 @@ holds and is not read.
 from __future__ import annotations
 
 import struct
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +81,18 @@ def file_size(f) -> int:
     return size
 
 
-def stream_records(f, path: Path, check_version=None):
+def stream_records(
+    f,
+    path: Path,
+    check_version=None,
+    wanted: Collection[str] | None = None,
+    skipped: mcap_records.Skipped | None = None,
+):
     """One streaming pass over an MCAP file, CRCs checked.
+
+    With ``wanted`` topics, only their messages are yielded and the rest are counted in
+    ``skipped`` (:func:`schemas.recording.records.records`); the counts yielded at the
+    end cover both.
 
     Yields ``(metadata, None, None)`` for the grasplog metadata record,
     ``(None, topic, message)`` for each message and ``(None, None, schema_counts)`` once,
@@ -95,7 +106,9 @@ def stream_records(f, path: Path, check_version=None):
     counts: dict[str, list] = {}
     unverified = ""
     meta = None
-    for record in mcap_records.records(f, record_size_limit=file_size(f)):
+    skipped = skipped if skipped is not None else mcap_records.Skipped()
+    walk = mcap_records.records(f, record_size_limit=file_size(f), topics=wanted, skipped=skipped)
+    for record in walk:
         if isinstance(record, Message):
             topic = channels.get(record.channel_id)
             if topic in counts:
@@ -116,6 +129,10 @@ def stream_records(f, path: Path, check_version=None):
                 raise UnverifiedRecovery(unverified.splitlines()[0])
             if check_version is not None and meta is not None:
                 check_version(path, meta)  # only once the bytes are known to be intact
+            for channel_id, n in skipped.counts.items():
+                topic = channels.get(channel_id)
+                if topic in counts:
+                    counts[topic][1] += n
             yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
             return
 

@@ -13,6 +13,8 @@ from the usable grasps.  Files of an unknown schema version are refused with
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +33,7 @@ from schemas.recording.layout import (
     grasp_id_of,
     load_session,
 )
+from schemas.recording.records import Skipped
 from schemas.timebase import origin_of
 
 
@@ -123,9 +126,49 @@ def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(grid, t, values[:, c]) for c in range(values.shape[1])], axis=1)
 
 
-def stream_records(f, path: Path):
+def stream_records(f, path: Path, wanted=None, skipped: Skipped | None = None):
     """:func:`schemas.recording.damage.stream_records` with the schema version checked."""
-    yield from stream_damaged_records(f, path, check_schema_version)
+    yield from stream_damaged_records(f, path, check_schema_version, wanted, skipped)
+
+
+def joint_states(
+    raw: list[bytes], names: list[str]
+) -> tuple[np.ndarray, np.ndarray, Exception | None]:
+    """Positions and efforts, ``(N, len(names))``, of ``N`` serialized ``foxglove.JointStates``
+    messages that each list the joints ``names`` in that order; and the error of the first
+    message that does not decode (None: all did), the arrays holding the messages before it.
+
+    Concatenated protobuf messages parse as one message whose repeated fields are
+    concatenated (protobuf encoding guide, "Concatenated messages"), so a grasp's encoder
+    messages are decoded in one call; one by one only if that fails or a message lists
+    other joints.
+    """
+    c = len(names)
+    if raw:
+        try:
+            joints = topics.ENCODERS.message_type.FromString(b"".join(raw)).joints
+        except READ_ERRORS:
+            joints = None
+        if joints is not None and [j.name for j in joints] == list(names) * len(raw):
+            return (
+                np.fromiter((j.position for j in joints), float, len(joints)).reshape(-1, c),
+                np.fromiter((j.effort for j in joints), float, len(joints)).reshape(-1, c),
+                None,
+            )
+    position: list[list[float]] = []
+    effort: list[list[float]] = []
+    for data in raw:
+        try:
+            msg = topics.ENCODERS.message_type.FromString(data)
+        except READ_ERRORS as e:
+            return _rows(position, c), _rows(effort, c), e
+        position.append([j.position for j in msg.joints])
+        effort.append([j.effort for j in msg.joints])
+    return _rows(position, c), _rows(effort, c), None
+
+
+def _rows(values: list[list[float]], c: int) -> np.ndarray:
+    return np.asarray(values, dtype=float).reshape(-1, c)
 
 
 def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> GraspRecord:
@@ -163,11 +206,9 @@ def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> G
 
 def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     meta: dict | None = None
-    enc_t, enc_pos, enc_eff = [], [], []
     outcome: GraspOutcome | None = None
     image = calibration = None
     camera_k = camera_pose = palm_in_wrist = None
-    last_wrist: bytes | None = None
     marker_snapshots: list[tuple[float, bytes]] = []
     image_time = None
     problem = ""
@@ -179,7 +220,6 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     decode = {
         t.name: t.message_type
         for t in (
-            topics.ENCODERS,
             topics.OUTCOME,
             topics.CAMERA_INFO,
             topics.STATIC_TRANSFORMS,
@@ -190,9 +230,14 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     if images:
         decode[topics.PALM_IMAGE.name] = topics.PALM_IMAGE.message_type
         decode[topics.CALIBRATION_IMAGE.name] = topics.CALIBRATION_IMAGE.message_type
+    # not yielded one by one: the encoder messages are gathered (decoded together,
+    # below), the wrist pose is only needed last (palm_pose)
+    encoders = topics.ENCODERS.name
+    wanted = {*decode, topics.MARKER_POSES.name, *keep} - {encoders}
+    skipped = Skipped(gather=frozenset({encoders}))
     with open(path, "rb") as f:
         try:
-            for meta_record, topic, record in stream_records(f, path):
+            for meta_record, topic, record in stream_records(f, path, wanted, skipped):
                 if meta_record is not None:
                     meta = meta_record
                     origin = origin_of(meta)  # recorded start: times are sim time after it
@@ -202,25 +247,15 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
                     continue
                 if topic in raw:
                     raw[topic].append(((record.log_time - origin) * 1e-9, record.data))
-                if topic == topics.WRIST_POSE.name:
-                    last_wrist = record.data  # only the last one is decoded
-                    continue
-                if topic == topics.MARKER_POSES.name:  # likewise, the last two
-                    marker_snapshots = [
-                        *marker_snapshots[-1:],
-                        ((record.log_time - origin) * 1e-9, record.data),
-                    ]
+                t = (record.log_time - origin) * 1e-9
+                if topic == topics.MARKER_POSES.name:  # only the last two are kept
+                    marker_snapshots = [*marker_snapshots[-1:], (t, record.data)]
                     continue
                 msg_type = decode.get(topic)
                 if msg_type is None:
                     continue
                 msg = msg_type.FromString(record.data)
-                t = (record.log_time - origin) * 1e-9
-                if topic == topics.ENCODERS.name:
-                    enc_t.append(t)
-                    enc_pos.append([j.position for j in msg.joints])
-                    enc_eff.append([j.effort for j in msg.joints])
-                elif topic == topics.OUTCOME.name:
+                if topic == topics.OUTCOME.name:
                     outcome = msg
                 elif topic == topics.ABORT.name:
                     decisions.append(
@@ -268,10 +303,19 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
             + (f" ({problem})" if problem else " (no grasplog metadata)")
         )
     channel_names, duration, rate = check_metadata(path, meta)
+    gathered = skipped.all(encoders)
+    enc_t = [(log_time - origin) * 1e-9 for log_time, _ in gathered]
+    if encoders in raw:
+        raw[encoders] = [(t, data) for t, (_, data) in zip(enc_t, gathered, strict=True)]
+    enc_pos, enc_eff, bad = joint_states([data for _, data in gathered], channel_names)
+    if bad is not None:  # an encoder message that does not decode: the signature ends there
+        del enc_t[len(enc_pos) :]
+        problem = problem or describe(bad)
+    last_wrist = skipped.last(topics.WRIST_POSE.name)
     palm_pose = None
     if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
         palm_pose = compose(
-            _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist)), palm_in_wrist
+            _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist.data)), palm_in_wrist
         )
     final_markers = None
     if marker_snapshots:
@@ -280,16 +324,15 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     if not problem and outcome is None:
         problem = "no outcome message (grasp did not finish)"
     enc_t_arr = np.asarray(enc_t)
-    enc_pos_arr = np.asarray(enc_pos, dtype=float).reshape(-1, len(channel_names))
     grid = signature_grid(duration, rate)
     aborted_at = next((d[0] for d in decisions if d[5] and d[0] < grid[-1] - 1e-9), None)
     if aborted_at is not None and len(enc_t_arr) >= 2:
         # an aborted live attempt: its signature ends at the abort (NaN after it) by design
         signature = np.full((len(grid), len(channel_names)), np.nan)
         upto = grid <= aborted_at + 1e-9
-        signature[upto] = _on_grid(grid[upto], enc_t_arr, enc_pos_arr)
+        signature[upto] = _on_grid(grid[upto], enc_t_arr, enc_pos)
     elif len(enc_t_arr) >= 2 and enc_t_arr[-1] >= grid[-1] - 1e-9:
-        signature = _on_grid(grid, enc_t_arr, enc_pos_arr)
+        signature = _on_grid(grid, enc_t_arr, enc_pos)
     else:
         signature = np.full((len(grid), len(channel_names)), np.nan)
         complete = False
@@ -315,8 +358,8 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
         signature=signature,
         channels=channel_names,
         encoder_t=enc_t_arr,
-        encoder_position=enc_pos_arr,
-        encoder_effort=np.asarray(enc_eff, dtype=float).reshape(-1, len(channel_names)),
+        encoder_position=enc_pos,
+        encoder_effort=enc_eff,
         n_markers=None if outcome is None else int(outcome.n_markers),
         held=held,
         image_jpeg=image,
@@ -489,13 +532,41 @@ class SessionData:
         return len(self.grasp_ids)
 
 
+#: files per worker task when a session is read in parallel, and the fewest files worth
+#: starting worker processes for (a spawned worker takes about half a second to start)
+READ_CHUNK = 50
+PARALLEL_READ_MIN = 400
+
+
+def _read_task(item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None, str]:
+    path, images, session_id = item
+    return read_usable(path, images=images, session_id=session_id)
+
+
+def _read_files(items: list, workers: int) -> Iterator[tuple[GraspRecord | None, str]]:
+    """:func:`read_usable` of each ``(path, images, session_id)``, in order; on a pool of
+    ``workers`` processes when there are enough files to pay for starting them."""
+    n = workers or os.cpu_count() or 1
+    if n <= 1 or len(items) < PARALLEL_READ_MIN:
+        return (_read_task(item) for item in items)
+    from schemas.ground.pool import LocalBackend, WorkerJob
+
+    job = WorkerJob(task=_read_task)
+    return LocalBackend(n).run(job, items, chunk=READ_CHUNK, ordered=True)
+
+
 def read_session(
-    session_dirs: Path | list[Path], images: bool = False, progress: Progress | None = None
+    session_dirs: Path | list[Path],
+    images: bool = False,
+    progress: Progress | None = None,
+    workers: int = 1,
 ) -> SessionData:
     """Read every grasp of one or more sessions; ``progress(done, total)`` after each file.
 
     Damaged or incomplete files are left out of the arrays and listed in
     ``SessionData.damaged``.  Sessions must share the signature layout (T, rate, channels).
+    With ``workers`` > 1 (0: one per core), a large session is read by that many worker
+    processes (:mod:`schemas.ground.pool`); the result is the same.
 
     Raises
     ------
@@ -524,8 +595,10 @@ def read_session(
         found = grasp_files(d)
         files += found
         owner.update({p: session_id for p in found})
-    for i, path in enumerate(files):
-        rec, problem = read_usable(path, images=images, session_id=owner[path])
+    items = [(path, images, owner[path]) for path in files]
+    for i, (path, (rec, problem)) in enumerate(
+        zip(files, _read_files(items, workers), strict=True)
+    ):
         if rec is None:
             damaged.append((path, problem))
         elif rec.aborted_at is not None:

@@ -8,8 +8,8 @@ import sys
 import pytest
 from helpers import pool_setup, pool_task
 
-from recorder.pool import InProcessBackend, LocalBackend, WorkerJob, make_backend
 from schemas.ground.errors import GrasplogError
+from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob, make_backend
 
 JOB = WorkerJob(pool_task, pool_setup, ("t",))
 

@@ -21,7 +21,7 @@ from schemas.recording.reader import read_grasp, read_session
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'grasplog[ray]')")
 
-from recorder.pool import RayBackend, WorkerJob, make_backend  # noqa: E402
+from schemas.ground.pool import RayBackend, WorkerJob, make_backend  # noqa: E402
 
 TASK_TITLE = "ray::_ray_task"  # the process title of a Ray worker running a pool task
 

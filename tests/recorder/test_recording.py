@@ -97,6 +97,25 @@ def test_every_file_stands_alone_with_metadata(tiny_session):
         assert {"schema_version", "grasp_id", "scene", "versions", "approach"} <= set(m)
 
 
+def test_a_session_read_by_worker_processes_is_the_same(tiny_session, tmp_path, monkeypatch):
+    from schemas.recording import reader
+
+    copy = tmp_path / "s"
+    shutil.copytree(tiny_session, copy)
+    victim = copy / "grasps" / "grasp_000004.mcap"
+    victim.write_bytes(victim.read_bytes()[:5000])
+    one = read_session(copy, workers=1)
+    monkeypatch.setattr(reader, "PARALLEL_READ_MIN", 2)  # a pool even for 6 files
+    monkeypatch.setattr(reader, "READ_CHUNK", 2)
+    seen = []
+    two = read_session(copy, workers=2, progress=lambda done, total, stage="": seen.append(done))
+    assert seen == list(range(1, 7))
+    assert np.array_equal(one.signature, two.signature) and len(two) == 5
+    assert one.grasp_ids.tolist() == two.grasp_ids.tolist() == [0, 1, 2, 3, 5]
+    assert one.damaged == two.damaged and two.damaged[0][0].name == "grasp_000004.mcap"
+    assert [r.metadata for r in one.records] == [r.metadata for r in two.records]
+
+
 def test_truncated_file_is_reported_not_crashed_on(tiny_session, tmp_path):
     copy = tmp_path / "s"
     shutil.copytree(tiny_session, copy)

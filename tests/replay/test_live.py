@@ -167,8 +167,8 @@ def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
 
 def test_a_run_refuses_options_that_do_not_go_together():
     """--policy never takes no abort points; a sequential bin runs in this process only."""
-    from recorder.pool import InProcessBackend
     from replay.live import attempt_backend, load_run_policy
+    from schemas.ground.pool import InProcessBackend
 
     with pytest.raises(ConfigError, match="^policy never has no abort points") as e:
         load_run_policy("never", 4)

@@ -235,7 +235,7 @@ def _run_caught(cfg, stage, backend=None):
 def test_attempts_on_two_workers_are_the_attempts_of_one_process(drop_models, tmp_path, task):
     """Fresh-bin attempts on a pool come back in order and are written by the loop: the
     same files as one process, nothing of the attempts still in flight at the target."""
-    from recorder.pool import LocalBackend
+    from schemas.ground.pool import LocalBackend
 
     stage = load_task_stage(drop_models, "drop", 0.0) if task else None
     runs = {}

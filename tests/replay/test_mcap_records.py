@@ -68,3 +68,64 @@ def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
     assert np.allclose(markers[-1], rec.final_marker_poses)
     bare = read_grasp(grasp_files(tiny_session)[0], images=False)
     assert wrist_poses(bare)[1].shape == (0, 7) and marker_poses(bare)[1].shape[0] == 0
+
+
+def test_a_walk_of_some_topics_yields_theirs_and_accounts_for_the_rest(tiny_session):
+    from schemas import topics
+    from schemas.recording.records import Skipped
+
+    path = sorted((tiny_session / "grasps").glob("*.mcap"))[0]
+    library = _library(path)
+    topic_of = {r.id: r.topic for r in library if isinstance(r, Channel)}
+    every = [r for r in library if isinstance(r, Message)]
+    wanted, gathered = {topics.OUTCOME.name, topics.MARKER_POSES.name}, topics.ENCODERS.name
+    skipped = Skipped(gather=frozenset({gathered}))
+    with open(path, "rb") as f:
+        fast = list(records(f, topics=wanted, skipped=skipped))
+    # the other records all come, and of the messages exactly those of the wanted topics
+    assert [r for r in fast if not isinstance(r, Message)] == [
+        r for r in library if not isinstance(r, Message)
+    ]
+    assert [r for r in fast if isinstance(r, Message)] == [
+        m for m in every if topic_of[m.channel_id] in wanted
+    ]
+    # the rest is counted per channel, the last one kept, the gathered ones all kept
+    yielded = sum(isinstance(r, Message) for r in fast)
+    assert yielded + sum(skipped.counts.values()) == len(every)
+    wrist = [m for m in every if topic_of[m.channel_id] == topics.WRIST_POSE.name]
+    assert len(wrist) > 10 and skipped.last(topics.WRIST_POSE.name) == wrist[-1]
+    assert skipped.last(topics.OUTCOME.name) is None  # yielded, not skipped
+    encoders = [m for m in every if topic_of[m.channel_id] == gathered]
+    assert skipped.all(gathered) == [(m.log_time, m.data) for m in encoders]
+    assert skipped.last(gathered) is None and len(encoders) > 100
+
+
+def test_encoder_messages_decoded_together_equal_one_by_one(tiny_session):
+    import numpy as np
+
+    from schemas import topics
+    from schemas.recording.layout import grasp_files
+    from schemas.recording.reader import joint_states, read_grasp
+
+    rec = read_grasp(grasp_files(tiny_session)[0], images=False, keep=(topics.ENCODERS.name,))
+    raw = [data for _, data in rec.raw[topics.ENCODERS.name]]
+    one_by_one = [topics.ENCODERS.message_type.FromString(d) for d in raw]
+    want = np.array([[j.position for j in m.joints] for m in one_by_one])
+    position, effort, bad = joint_states(raw, rec.channels)
+    assert (
+        bad is None
+        and np.array_equal(position, want)
+        and np.array_equal(position, rec.encoder_position)
+    )
+    assert np.array_equal(effort, [[j.effort for j in m.joints] for m in one_by_one])
+    # a message listing its joints in another order is read as it lists them, one by one
+    swapped = topics.ENCODERS.message_type()
+    swapped.CopyFrom(one_by_one[1])
+    swapped.joints[0].position, swapped.joints[1].position = 7.0, 8.0
+    swapped.joints[0].name, swapped.joints[1].name = swapped.joints[1].name, swapped.joints[0].name
+    position, _, bad = joint_states([raw[0], swapped.SerializeToString(), *raw[2:]], rec.channels)
+    assert bad is None and position[1, :2].tolist() == [7.0, 8.0]
+    assert np.array_equal(position[2:], want[2:])
+    # a message that does not decode ends the arrays before it, with its error
+    position, effort, bad = joint_states([*raw[:5], b"\xff\xff\xff", *raw[5:]], rec.channels)
+    assert bad is not None and np.array_equal(position, want[:5]) and effort.shape == (5, 5)

@@ -17,8 +17,12 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
-from recorder.config import ADDRESS_NEEDS_RAY, BACKENDS
 from schemas.ground.errors import ConfigError, GrasplogError
+
+#: where worker tasks run (:func:`make_backend`); ``record``, ``replay`` and the rest take it
+BACKENDS = ("local", "ray")
+#: the refusal of an ``address`` without ``--backend ray`` (the ``address`` field's message)
+ADDRESS_NEEDS_RAY = "names a Ray cluster; add --backend ray"
 
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
 
