@@ -17,6 +17,7 @@ import argparse
 import time
 from pathlib import Path
 
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 
 from analytics import info as info_mod
@@ -26,12 +27,23 @@ from schemas.recording.layout import grasp_files
 from schemas.recording.reader import read_session
 
 
-def _library_records(f, record_size_limit: int = mcap_records.RECORD_SIZE_LIMIT):
-    """mcap's walk, as the reader used it before :mod:`schemas.recording.records`.
-
-    Takes the same ``record_size_limit`` as :func:`schemas.recording.records.records`
-    (``damage.stream_records`` passes the file's size) and hands it to mcap."""
-    return StreamReader(f, validate_crcs=True, record_size_limit=record_size_limit).records
+def _library_records(
+    f, record_size_limit: int = mcap_records.RECORD_SIZE_LIMIT, topics=None, skipped=None
+):
+    """mcap's walk in place of :func:`schemas.recording.records.records`, with the same
+    selection of topics applied to what it yields (mcap builds every record first)."""
+    reader = StreamReader(f, validate_crcs=True, record_size_limit=record_size_limit)
+    skipped = skipped if skipped is not None else mcap_records.Skipped()
+    wanted: set[int] = set()
+    for record in reader.records:
+        if isinstance(record, Channel):
+            skipped.channel(record)
+            if topics is None or record.topic in topics:
+                wanted.add(record.id)
+        if isinstance(record, Message) and record.channel_id not in wanted:
+            skipped.note_message(record)
+            continue
+        yield record
 
 
 def _walk(path: Path, fast: bool) -> int:

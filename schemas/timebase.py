@@ -13,6 +13,7 @@ simulation time already.
 
 from __future__ import annotations
 
+import functools
 from datetime import datetime
 
 from google.protobuf.message import Message
@@ -49,14 +50,42 @@ def origin_of(meta: dict | None) -> int:
 
 
 def shift_timestamps(msg: Message, ns: int) -> None:
-    """Add ``ns`` nanoseconds to every ``Timestamp`` field of ``msg``, nested ones too."""
-    for field, value in msg.ListFields():
-        if field.message_type is None:
+    """Add ``ns`` nanoseconds to every ``Timestamp`` field of ``msg``, nested ones too.
+
+    Only the fields whose type can hold a ``Timestamp`` are visited (a pose's vectors,
+    a joint's readings are not), so shifting a message costs little beside writing it."""
+    for field in _stamped_fields(msg.DESCRIPTOR):
+        if field.is_repeated:
+            items = getattr(msg, field.name)
+        elif msg.HasField(field.name):
+            items = (getattr(msg, field.name),)
+        else:
             continue
-        items = value if field.is_repeated else [value]
         for item in items:
             if isinstance(item, Timestamp):
                 total = item.seconds * _NS + item.nanos + ns
                 item.seconds, item.nanos = divmod(total, _NS)
             else:
                 shift_timestamps(item, ns)
+
+
+@functools.cache
+def _stamped_fields(descriptor) -> tuple:
+    """The message fields of ``descriptor`` that are, or can contain, a ``Timestamp``."""
+    return tuple(
+        f
+        for f in descriptor.fields
+        if f.message_type is not None and _can_hold_timestamp(f.message_type, frozenset())
+    )
+
+
+def _can_hold_timestamp(descriptor, seen: frozenset) -> bool:
+    if descriptor.full_name == Timestamp.DESCRIPTOR.full_name:
+        return True
+    if descriptor.full_name in seen:  # a recursive message type
+        return False
+    seen = seen | {descriptor.full_name}
+    return any(
+        f.message_type is not None and _can_hold_timestamp(f.message_type, seen)
+        for f in descriptor.fields
+    )
