@@ -23,20 +23,28 @@ from recorder.config import SceneParams
 from recorder.grasp import GraspSimulator, mujoco
 from recorder.scene import settle_bin_pool
 
-#: (label, solver, iteration cap): the scene's Newton, and CG at the same and a higher cap
+NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
+#: (label, solver, iteration cap, sleep tolerance or None): the scene's Newton, CG at the
+#: same and a higher cap, and Newton with MuJoCo's sleeping islands (``mjENBL_SLEEP``) at
+#: its default velocity threshold and far looser ones (an upper bound of what sleeping
+#: could buy: markers moving at 0.2 m/s would not be asleep in any honest sense)
 VARIANTS = (
-    ("newton/30", mujoco.mjtSolver.mjSOL_NEWTON, 30),
-    ("cg/30", mujoco.mjtSolver.mjSOL_CG, 30),
-    ("cg/100", mujoco.mjtSolver.mjSOL_CG, 100),
+    ("newton/30", NEWTON, 30, None),
+    ("cg/30", CG, 30, None),
+    ("cg/100", CG, 100, None),
+    ("newton+sleep", NEWTON, 30, 1e-3),
+    ("sleep 0.05", NEWTON, 30, 0.05),
+    ("sleep 0.2", NEWTON, 30, 0.2),
 )
 
 
-def stepped(sim: GraspSimulator, grasp_id: int) -> tuple[float, float, float]:
-    """Seconds, deepest penetration (m) and share of steps at the iteration cap, one grasp."""
+def stepped(sim: GraspSimulator, grasp_id: int) -> tuple[float, float, float, float]:
+    """Seconds, deepest penetration (m), share of steps at the iteration cap and the mean
+    share of degrees of freedom awake, one grasp."""
     *_, targets = sim.start(grasp_id)
     ids = sim.control_ids
     m, d = sim.model, sim.data
-    deepest, seconds, capped = 0.0, 0.0, 0
+    deepest, seconds, capped, awake = 0.0, 0.0, 0, 0
     for k in range(len(targets)):
         d.ctrl[ids] = targets[k]
         t0 = time.perf_counter()
@@ -45,7 +53,8 @@ def stepped(sim: GraspSimulator, grasp_id: int) -> tuple[float, float, float]:
         if d.ncon:
             deepest = max(deepest, float(-d.contact.dist[: d.ncon].min()))
         capped += int(d.solver_niter[0] >= m.opt.iterations)
-    return seconds, deepest, capped / len(targets)
+        awake += d.nv_awake
+    return seconds, deepest, capped / len(targets), awake / len(targets) / m.nv
 
 
 def released_speed(sim: GraspSimulator, pool: np.ndarray) -> float:
@@ -68,17 +77,21 @@ def main() -> None:
     params = SceneParams()
     pool = settle_bin_pool(params, args.seed)
     sims, stats = {}, {}
-    for label, solver, cap in VARIANTS:
+    for label, solver, cap, sleep in VARIANTS:
         sim = GraspSimulator(params, args.seed, pool, render=False)
         sim.model.opt.solver = solver
         sim.model.opt.iterations = cap
+        if sleep is not None:
+            sim.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+            sim.model.opt.sleep_tolerance = sleep
         sims[label] = sim
-        stats[label] = {"s": 0.0, "pen": 0.0, "cap": [], "held": [], "rest": 0.0}
+        stats[label] = {"s": 0.0, "pen": 0.0, "cap": [], "held": [], "rest": 0.0, "awake": []}
         stats[label]["rest"] = released_speed(sim, pool)
     for g in range(args.grasps):
         for label, sim in sims.items():
-            seconds, deepest, capped = stepped(sim, g)
+            seconds, deepest, capped, awake = stepped(sim, g)
             st = stats[label]
+            st["awake"].append(awake)
             st["s"] += seconds
             st["pen"] = max(st["pen"], deepest)
             st["cap"].append(capped)
@@ -90,10 +103,10 @@ def main() -> None:
     for label, st in stats.items():
         held = np.bincount(np.minimum(st["held"], 2), minlength=3).tolist()
         print(
-            f"{label:10s}: {st['s'] / args.grasps * 1e3:7.1f} ms/grasp ({base / st['s']:.2f}x), "
+            f"{label:12s}: {st['s'] / args.grasps * 1e3:7.1f} ms/grasp ({base / st['s']:.2f}x), "
             f"{100 * np.mean(st['cap']):3.0f}% of steps at the iteration cap, deepest "
             f"penetration {st['pen'] * 1e3:6.1f} mm, released bin {st['rest'] * 1e3:7.1f} mm/s, "
-            f"held 0/1/2+ {held}"
+            f"{100 * np.mean(st['awake']):3.0f}% of dofs awake, held 0/1/2+ {held}"
         )
 
 
