@@ -26,8 +26,8 @@ from recorder.scene import settle_bin_pool
 NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
 #: (label, solver, iteration cap, sleep tolerance or None): the scene's Newton, CG at the
 #: same and a higher cap, and Newton with MuJoCo's sleeping islands (``mjENBL_SLEEP``) at
-#: its default velocity threshold and far looser ones (an upper bound of what sleeping
-#: could buy: markers moving at 0.2 m/s would not be asleep in any honest sense)
+#: its default velocity threshold (1e-3) and at 50 and 200 times it (an upper bound of
+#: what sleeping could buy: those put markers to sleep that are still moving)
 VARIANTS = (
     ("newton/30", NEWTON, 30, None),
     ("cg/30", CG, 30, None),
