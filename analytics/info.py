@@ -225,10 +225,33 @@ def info_dict(info: SessionInfo) -> dict:
     }
 
 
-def info_json(info: SessionInfo) -> str:
-    """:func:`info_dict` as JSON text (NaN and infinities as null)."""
+#: the feature sets of :func:`signature_auc`, and how ``grasplog info --auc`` names them
+AUC_FEATURES = {"angles": "encoder angles", "angles_and_squares": "angles and squared angles"}
+
+
+def signature_auc(data) -> dict[str, dict[str, float]]:
+    """Held-out AUC of logistic regression on signature prefixes (``info --auc``):
+    ``{features: {fraction of T: AUC}}`` for the keys of :data:`AUC_FEATURES`.
+
+    ``data`` is a :class:`~schemas.recording.reader.SessionData`; see
+    :func:`analytics.realism.auc_over_time` (it needs 5 successes and 5 failures)."""
+    from analytics.realism import auc_over_time
+
+    return {
+        name: {
+            str(f): a
+            for f, a in auc_over_time(data.signature, data.success, quadratic=quadratic).items()
+        }
+        for name, quadratic in (("angles", False), ("angles_and_squares", True))
+    }
+
+
+def info_json(info: SessionInfo | dict) -> str:
+    """:func:`info_dict` (of ``info``, or the dict itself) as JSON text (NaN and infinities
+    as null)."""
     import json
 
     from replay.artifacts import json_safe
 
-    return json.dumps(json_safe(info_dict(info)), indent=2)
+    doc = info if isinstance(info, dict) else info_dict(info)
+    return json.dumps(json_safe(doc), indent=2)

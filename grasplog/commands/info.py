@@ -20,23 +20,26 @@ def command(session, auc, as_json) -> None:
 
     Damaged files are listed with what is wrong; the exit status stays 0.
     """
-    from analytics.info import info_json, render_info, session_info
+    from analytics.info import AUC_FEATURES, info_dict, info_json, render_info, session_info
 
     with progress_bar("checking") as bars:
         summary = session_info(session, progress=bars)
-    if as_json:
-        click.echo(info_json(summary))
-        return
-    click.echo(render_info(summary))
+    if not as_json:
+        click.echo(render_info(summary))
     if auc:
-        from analytics.realism import auc_over_time
+        from analytics.info import signature_auc
         from schemas.recording.reader import read_session
 
-        data = read_session(session, workers=0)
-        for quadratic in (False, True):
-            scores = auc_over_time(data.signature, data.success, quadratic=quadratic)
-            kind = "angles and squared angles" if quadratic else "encoder angles"
+        scores = signature_auc(read_session(session, workers=0))
+    if as_json:
+        doc = info_dict(summary)
+        if auc:
+            doc["signature_auc"] = scores
+        click.echo(info_json(doc))
+    elif auc:
+        for features, by_fraction in scores.items():
             click.echo(
-                f"signature AUC, logistic regression on {kind} (5-fold held-out), first "
-                + ", ".join(f"{int(100 * f)}%: {a:.3f}" for f, a in scores.items())
+                f"signature AUC, logistic regression on {AUC_FEATURES[features]} (5-fold "
+                "held-out), first "
+                + ", ".join(f"{int(100 * float(f))}%: {a:.3f}" for f, a in by_fraction.items())
             )
