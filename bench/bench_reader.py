@@ -9,6 +9,7 @@
    (:mod:`schemas.recording.summary`) against every file read whole, side by side.
 
     .venv/bin/python bench/bench_reader.py sessions/s7
+    .venv/bin/python bench/bench_reader.py sessions/s7 sessions/s11 sessions/s13
 """
 
 from __future__ import annotations
@@ -54,11 +55,11 @@ def _walk(path: Path, fast: bool) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("session", type=Path)
+    ap.add_argument("sessions", type=Path, nargs="+", help="one or more sessions, read together")
     ap.add_argument("--walk", type=int, default=200, help="files in the record-walk comparison")
     ap.add_argument("--workers", type=int, default=2, help="processes of the parallel read")
     args = ap.parse_args()
-    files = grasp_files(args.session)[: args.walk]
+    files = grasp_files(args.sessions[0])[: args.walk]
     spent = {False: 0.0, True: 0.0}
     for path in files:
         for fast in (False, True):
@@ -80,7 +81,7 @@ def main() -> None:
         mcap_records.records = walk  # what schemas.recording.reader reads the files with
         try:
             t0 = time.perf_counter()
-            data = read_session(args.session, workers=workers)
+            data = read_session(args.sessions, workers=workers)
             seconds = time.perf_counter() - t0
         finally:
             mcap_records.records = fast_walk
@@ -94,7 +95,8 @@ def main() -> None:
         info_mod.glance = real_glance if summary else (lambda path, session_id=None: None)
         try:
             t0 = time.perf_counter()
-            session_info(args.session)
+            for session in args.sessions:
+                session_info(session)
             spent[name] = time.perf_counter() - t0
         finally:
             info_mod.glance = real_glance
