@@ -311,11 +311,12 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
     if bad is not None:  # an encoder message that does not decode: the signature ends there
         del enc_t[len(enc_pos) :]
         problem = problem or describe(bad)
-    last_wrist = skipped.last(topics.WRIST_POSE.name)
+    wrist = topics.WRIST_POSE.name  # skipped, unless the caller keeps its messages
+    last_wrist = raw[wrist][-1][1] if raw.get(wrist) else getattr(skipped.last(wrist), "data", None)
     palm_pose = None
     if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
         palm_pose = compose(
-            _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist.data)), palm_in_wrist
+            _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist)), palm_in_wrist
         )
     final_markers = None
     if marker_snapshots:

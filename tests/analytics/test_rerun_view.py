@@ -362,6 +362,15 @@ def test_vision_steps_come_from_the_pipeline_on_the_fly(tiny_session, tmp_path, 
     assert all(views[f"grasps/camera/vision/{k}"] == "2D" for k in VISION_STEPS)
 
 
+def test_the_real_pipeline_runs_on_every_grasp_of_the_view(tiny_session, tmp_path):
+    """The view hands the real pipeline what it needs (the palm pose read with the poses)."""
+    out = tmp_path / "real.rrd"
+    summary = log_to_file(tiny_session, out, world=True)
+    assert not [n for n in summary.notes if "vision pipeline failed" in n], summary.notes
+    rows, _ = rrd_rows(out)
+    assert all(rows[f"/grasps/camera/vision/{key}"] == 6 for key in VISION_STEPS)
+
+
 def test_a_failing_pipeline_is_noted_and_does_not_stop_the_view(
     tiny_session, tmp_path, monkeypatch
 ):

@@ -56,6 +56,7 @@ def test_damage_inside_a_chunk_fails_as_mcap_fails(tiny_session, tmp_path, where
 def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
     import numpy as np
 
+    from schemas.ground.geometry import compose
     from schemas.recording.layout import grasp_files
     from schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
 
@@ -68,6 +69,9 @@ def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
     assert np.allclose(markers[-1], rec.final_marker_poses)
     bare = read_grasp(grasp_files(tiny_session)[0], images=False)
     assert wrist_poses(bare)[1].shape == (0, 7) and marker_poses(bare)[1].shape[0] == 0
+    # the palm pose comes from the last wrist pose, kept or skipped
+    assert bare.palm_pose is not None and np.array_equal(rec.palm_pose, bare.palm_pose)
+    assert np.allclose(bare.palm_pose, compose(wrist[-1], rec.palm_in_wrist))
 
 
 def test_a_walk_of_some_topics_yields_theirs_and_accounts_for_the_rest(tiny_session):
