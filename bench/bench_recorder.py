@@ -3,7 +3,9 @@
 1. grasps per second of the full recorder (simulate + render + write MCAP), one process;
 2. the ratio of that throughput to bare ``mj_step`` over the same steps and controls
    (target >= 0.9: recording should cost little on top of the physics);
-3. a session recorded with 2 workers vs 1 (target >= 1.8x on an idle 2-core machine).
+3. a session recorded with 2 workers vs 1 (target >= 1.8x on an idle 2-core machine),
+   over the whole run and after each worker's first grasp (without starting the workers
+   and building their simulators and renderers).
 
     .venv/bin/python bench/bench_recorder.py --grasps 12
 """
@@ -77,7 +79,7 @@ def main() -> None:
     print(f"ratio recorder/bare throughput: {bare / rec:.3f}  (target >= 0.9)")
     if args.skip_workers:
         return
-    times = {}
+    times, steady = {}, {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "s"
@@ -86,13 +88,22 @@ def main() -> None:
             )
             out.mkdir()
             np.savez(out / "bin_pool.npz", pool=pool, seed=args.seed)  # same pool, no settling
+            done: list[float] = []
             t0 = time.perf_counter()
-            record_session(cfg)
+            record_session(cfg, on_grasp=lambda *_, done=done: done.append(time.perf_counter()))
             times[workers] = time.perf_counter() - t0
-    print(f"session, 1 worker : {args.grasps / times[1]:6.3f} grasps/s")
-    print(f"session, 2 workers: {args.grasps / times[2]:6.3f} grasps/s")
+            # steady state: from each worker's first finished grasp to the last grasp
+            steady[workers] = (len(done) - workers) / (done[-1] - done[workers - 1])
+    for workers in (1, 2):
+        print(
+            f"session, {workers} worker{'s' if workers > 1 else ' '}: "
+            f"{args.grasps / times[workers]:6.3f} grasps/s over the whole run, "
+            f"{steady[workers]:6.3f} after each worker's first grasp"
+        )
     print(
-        f"speed-up 2 vs 1 workers: {times[1] / times[2]:.2f}x  (target >= 1.8x on an idle 2-core machine)"
+        f"speed-up 2 vs 1 workers: {times[1] / times[2]:.2f}x over the whole run (start-up "
+        f"included), {steady[2] / steady[1]:.2f}x after it  (target >= 1.8x on an idle "
+        "2-core machine)"
     )
 
 
