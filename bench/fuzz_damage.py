@@ -28,12 +28,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from helpers import DAMAGE_KINDS, damage  # noqa: E402
+from helpers import DAMAGE_KINDS, damage, reads_the_same  # noqa: E402
 
 from analytics.info import session_info
 from analytics.view.sources import plan_view, read_views
 from schemas.ground.errors import GrasplogError
-from schemas.recording.damage import reads_the_same
 from schemas.recording.layout import SESSION_FILE, grasp_files
 from schemas.recording.reader import read_grasp, read_session
 

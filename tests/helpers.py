@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from recorder.config import SceneParams
@@ -123,3 +124,18 @@ def pool_task(item: int) -> tuple[int, int, int, str]:
     if item == 13:
         raise ValueError("item 13 is unlucky")
     return item * item, os.getpid(), _pool_state["setups"], _pool_state["tag"]
+
+
+def reads_the_same(a, b) -> bool:
+    """Whether two reads of a grasp (:class:`~schemas.recording.reader.GraspRecord`) yield
+    the same data: signature, markers held, metadata and palm image.
+
+    A file whose damage the reader did not notice must read the same as its undamaged
+    original (damage confined to the MCAP summary, which only repeats the data).
+    """
+    return (
+        np.array_equal(a.signature, b.signature)
+        and a.n_markers == b.n_markers
+        and a.metadata == b.metadata
+        and a.image_jpeg == b.image_jpeg
+    )

@@ -77,10 +77,6 @@ class TaskMarkerGeometry:
     radius: float
     half_length: float  # half the marker's length, end to end
 
-    @property
-    def length(self) -> float:
-        return _mm(2 * self.half_length)
-
 
 @dataclass(frozen=True)
 class BinGeometry:

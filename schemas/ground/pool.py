@@ -116,9 +116,6 @@ class Backend:
     def _run_chunks(self, job: WorkerJob, chunks, in_flight: int) -> Iterator:
         raise NotImplementedError
 
-    def close(self) -> None:
-        """Release what the backend holds (nothing for most)."""
-
 
 class InProcessBackend(Backend):
     """This process, one item after the other: small batches that a pool would only slow."""

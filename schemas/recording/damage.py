@@ -15,13 +15,12 @@ import struct
 from collections.abc import Collection
 from pathlib import Path
 
-import numpy as np
 from google.protobuf.message import DecodeError
 from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from zstandard import ZstdError
 
-from schemas import topics
+from schemas import check_schema_version, topics
 from schemas.recording import records as mcap_records
 
 #: Exceptions that mean "the bytes are damaged", never "grasplog has a bug".  lz4 raises
@@ -84,7 +83,6 @@ def file_size(f) -> int:
 def stream_records(
     f,
     path: Path,
-    check_version=None,
     wanted: Collection[str] | None = None,
     skipped: mcap_records.Skipped | None = None,
 ):
@@ -97,16 +95,18 @@ def stream_records(
     Yields ``(metadata, None, None)`` for the grasplog metadata record,
     ``(None, topic, message)`` for each message and ``(None, None, schema_counts)`` once,
     when the data section ended intact (CRC checked), with ``{topic: (schema name,
-    message count)}``; just before that, ``check_version(path, metadata)`` is called, so
-    that a damaged version field reads as damage, not as an unknown version.  Damage raises one of :data:`READ_ERRORS`
-    at the point where it is met; everything yielded before it is intact.
+    message count)}``; just before that, the schema version is checked
+    (:func:`schemas.check_schema_version`, which raises ``SchemaVersionError``), so that a
+    damaged version field reads as damage, not as an unknown version.  Damage raises one
+    of :data:`READ_ERRORS` at the point where it is met; everything yielded before it is
+    intact.
     """
-    channels: dict[int, str] = {}
     schemas: dict[int, str] = {}
     counts: dict[str, list] = {}
     unverified = ""
     meta = None
     skipped = skipped if skipped is not None else mcap_records.Skipped()
+    channels = skipped.channels  # id -> topic of every channel met, filled by the walk
     walk = mcap_records.records(f, record_size_limit=file_size(f), topics=wanted, skipped=skipped)
     for record in walk:
         if isinstance(record, Message):
@@ -122,31 +122,15 @@ def stream_records(
         elif isinstance(record, Schema):
             schemas[record.id] = record.name
         elif isinstance(record, Channel):
-            channels[record.id] = record.topic
             counts.setdefault(record.topic, [schemas.get(record.schema_id, ""), 0])
         elif isinstance(record, DataEnd):
             if unverified:
                 raise UnverifiedRecovery(unverified.splitlines()[0])
-            if check_version is not None and meta is not None:
-                check_version(path, meta)  # only once the bytes are known to be intact
+            if meta is not None:
+                check_schema_version(path, meta)  # only once the bytes are known intact
             for channel_id, n in skipped.counts.items():
                 topic = channels.get(channel_id)
                 if topic in counts:
                     counts[topic][1] += n
             yield None, None, {t: (s, n) for t, (s, n) in counts.items()}
             return
-
-
-def reads_the_same(a, b) -> bool:
-    """Whether two reads of a grasp (:class:`~schemas.recording.reader.GraspRecord`) yield
-    the same data: signature, markers held, metadata and palm image.
-
-    A file whose damage the reader did not notice must read the same as its undamaged
-    original (damage confined to the MCAP summary, which only repeats the data).
-    """
-    return (
-        np.array_equal(a.signature, b.signature)
-        and a.n_markers == b.n_markers
-        and a.metadata == b.metadata
-        and a.image_jpeg == b.image_jpeg
-    )

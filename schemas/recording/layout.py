@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from schemas import check_version
 from schemas.ground.errors import SessionError
 
 DERIVED = "derived"
@@ -56,8 +57,6 @@ def load_session(session_dir: Path) -> dict:
         raise SessionError(f"{path}: damaged session file ({e})") from e
     if not isinstance(session, dict):
         raise SessionError(f"{path}: damaged session file (not a JSON object)")
-    from schemas import check_version
-
     check_version(path, session.get("schema_version", 1))
     return session
 

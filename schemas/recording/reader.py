@@ -20,15 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from schemas import check_schema_version, topics
+from schemas import topics
 from schemas.grasplog_pb2 import GraspOutcome
 from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
 from schemas.ground.geometry import compose
 from schemas.ground.progress import Progress, report
-from schemas.recording.damage import READ_ERRORS, describe
-from schemas.recording.damage import stream_records as stream_damaged_records
+from schemas.recording.damage import READ_ERRORS, describe, stream_records
 from schemas.recording.layout import (
-    SESSION_FILE,
     grasp_files,
     grasp_id_of,
     load_session,
@@ -124,11 +122,6 @@ def _on_grid(grid: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     if len(t) >= m and np.allclose(t[:m], grid, rtol=0.0, atol=1e-9):
         return values[:m].copy()
     return np.stack([np.interp(grid, t, values[:, c]) for c in range(values.shape[1])], axis=1)
-
-
-def stream_records(f, path: Path, wanted=None, skipped: Skipped | None = None):
-    """:func:`schemas.recording.damage.stream_records` with the schema version checked."""
-    yield from stream_damaged_records(f, path, check_schema_version, wanted, skipped)
 
 
 def joint_states(
@@ -245,9 +238,9 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
                 if topic is None:
                     counts = record  # the data section ended intact
                     continue
-                if topic in raw:
-                    raw[topic].append(((record.log_time - origin) * 1e-9, record.data))
                 t = (record.log_time - origin) * 1e-9
+                if topic in raw:
+                    raw[topic].append((t, record.data))
                 if topic == topics.MARKER_POSES.name:  # only the last two are kept
                     marker_snapshots = [*marker_snapshots[-1:], (t, record.data)]
                     continue
@@ -547,12 +540,12 @@ def _read_task(item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None,
 def _read_files(items: list, workers: int) -> Iterator[tuple[GraspRecord | None, str]]:
     """:func:`read_usable` of each ``(path, images, session_id)``, in order; on a pool of
     ``workers`` processes when there are enough files to pay for starting them."""
-    n = workers or os.cpu_count() or 1
-    if n <= 1 or len(items) < PARALLEL_READ_MIN:
-        return (_read_task(item) for item in items)
-    from schemas.ground.pool import LocalBackend, WorkerJob
+    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
 
+    n = workers or os.cpu_count() or 1
     job = WorkerJob(task=_read_task)
+    if n <= 1 or len(items) < PARALLEL_READ_MIN:
+        return InProcessBackend().run(job, items, ordered=True)
     return LocalBackend(n).run(job, items, chunk=READ_CHUNK, ordered=True)
 
 
@@ -640,9 +633,7 @@ __all__ = [
     "GraspRecord",
     "HeldPose",
     "SessionData",
-    "SESSION_FILE",
     "POSE_TOPICS",
-    "grasp_files",
     "marker_array",
     "marker_poses",
     "read_grasp",

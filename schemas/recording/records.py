@@ -35,7 +35,7 @@ from mcap.stream_reader import CRCValidationError, breakup_chunk
 
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_SIZE_LIMIT = 4 * 2**30  # bytes, as mcap's StreamReader
-_HEAD = struct.Struct("<BQ")  # opcode, record length
+HEAD = struct.Struct("<BQ")  # opcode, record length
 _MESSAGE = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size and CRC, compression length
 _PARSED = {Opcode.CHANNEL: Channel, Opcode.SCHEMA: Schema, Opcode.METADATA: Metadata}
@@ -159,17 +159,16 @@ def chunk_bytes(chunk: Chunk) -> bytes | None:
     return data
 
 
-def chunk_records(chunk: Chunk, selection: _Selection | None = None) -> Iterator[McapRecord]:
-    """The Schema, Channel and Message records of ``chunk``, CRC checked (with a
-    ``selection``, only the messages of its channels; the others are noted as skipped)."""
+def chunk_records(chunk: Chunk, selection: _Selection) -> Iterator[McapRecord]:
+    """The Schema, Channel and Message records of ``chunk``, CRC checked: only the
+    messages of the ``selection``'s channels; the others are noted as skipped."""
     data = chunk_bytes(chunk)
     if data is None:  # lz4 and anything else: mcap's own way
         for record in breakup_chunk(chunk, validate_crc=True):
-            if selection is not None and isinstance(record, Channel):
+            if isinstance(record, Channel):
                 selection.channel(record)
-            if (
-                selection is not None
-                and selection.topics is not None
+            elif (
+                selection.topics is not None
                 and isinstance(record, Message)
                 and record.channel_id not in selection.ids
             ):
@@ -177,15 +176,14 @@ def chunk_records(chunk: Chunk, selection: _Selection | None = None) -> Iterator
                 continue
             yield record
         return
-    every = selection is None or selection.topics is None
-    ids = None if selection is None else selection.ids
-    note = None if selection is None else selection.skipped.note
+    every = selection.topics is None
+    ids, note = selection.ids, selection.skipped.note
     pos, end = 0, len(data)
     while pos < end:
-        if pos + _HEAD.size > end:
+        if pos + HEAD.size > end:
             raise ValueError(f"chunk record header cut off at byte {pos} of {end}")
-        opcode, length = _HEAD.unpack_from(data, pos)
-        body = pos + _HEAD.size
+        opcode, length = HEAD.unpack_from(data, pos)
+        body = pos + HEAD.size
         pos = body + length
         if pos > end:
             raise ValueError(f"chunk record of {length} bytes runs past the chunk's end")
@@ -202,7 +200,7 @@ def chunk_records(chunk: Chunk, selection: _Selection | None = None) -> Iterator
                     note(channel_id, data, body, pos)
         elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
             record = _PARSED[opcode].read(ReadDataStream(BytesIO(data[body:pos])))
-            if selection is not None and opcode == Opcode.CHANNEL:
+            if opcode == Opcode.CHANNEL:
                 selection.channel(record)
             yield record
         # other record types inside a chunk are skipped, as mcap does
@@ -229,8 +227,8 @@ def records(
     crc = zlib.crc32(magic)  # of the data section: everything before the DataEnd record
     in_data = True
     while True:
-        head = _read(f, _HEAD.size)
-        opcode, length = _HEAD.unpack(head)
+        head = _read(f, HEAD.size)
+        opcode, length = HEAD.unpack(head)
         if length > record_size_limit:
             raise RecordLengthLimitExceeded(opcode, length, record_size_limit)
         body = _read(f, length)

@@ -296,13 +296,15 @@ def recover_session(
 
     from schemas.recording.layout import GRASP_DIR, grasp_files, load_session
     from schemas.recording.reader import read_usable
+    from schemas.recording.summary import glance
 
     session_dir = Path(session_dir)
     session_id = load_session(session_dir).get("session_id")
-    damaged = [
+    damaged = [  # an intact file answers through its summary; the rest are read whole
         p
         for p in grasp_files(session_dir)
-        if read_usable(p, images=False, session_id=session_id)[0] is None
+        if glance(p, session_id) is None
+        and read_usable(p, images=False, session_id=session_id)[0] is None
     ]
     if out is not None:
         out = Path(out)

@@ -39,10 +39,9 @@ from schemas import check_schema_version, topics
 from schemas.ground.errors import RecordingError, SchemaVersionError
 from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
 from schemas.recording.reader import check_metadata, signature_grid
-from schemas.recording.records import MAGIC, chunk_bytes, parse_chunk, parse_message
+from schemas.recording.records import HEAD, MAGIC, chunk_bytes, parse_chunk, parse_message
 from schemas.timebase import origin_of
 
-_HEAD = struct.Struct("<BQ")  # opcode, record length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, CRC
 _DATA_END = struct.Struct("<BQI")  # opcode, length, data section CRC
 _INDEX_HEAD = struct.Struct("<HI")  # message index: channel id, byte length of the entries
@@ -95,11 +94,11 @@ def glance(path: Path, session_id: str | None = None) -> Glance | None:
 
 
 def _record(data: bytes, at: int, kind: int):
-    opcode, length = _HEAD.unpack_from(data, at)
-    end = at + _HEAD.size + length
+    opcode, length = HEAD.unpack_from(data, at)
+    end = at + HEAD.size + length
     if opcode != kind or end > len(data):
         raise ValueError(f"no {Opcode(kind).name} record at byte {at}")
-    return at + _HEAD.size, end
+    return at + HEAD.size, end
 
 
 def _summary(data: bytes) -> list | None:
@@ -112,7 +111,7 @@ def _summary(data: bytes) -> list | None:
         return None
     footer = size - len(MAGIC) - _FOOTER.size
     opcode, length, start, _, summary_crc = _FOOTER.unpack_from(data, footer)
-    if opcode != Opcode.FOOTER or length != _FOOTER.size - _HEAD.size or not start:
+    if opcode != Opcode.FOOTER or length != _FOOTER.size - HEAD.size or not start:
         return None
     if not summary_crc or zlib.crc32(data[start : footer + _FOOTER.size - 4]) != summary_crc:
         return None
@@ -124,8 +123,8 @@ def _summary(data: bytes) -> list | None:
         return None  # damage somewhere in the data: the whole read says where
     found, at = [], start
     while at < footer:
-        opcode, length = _HEAD.unpack_from(data, at)
-        body, at = at + _HEAD.size, at + _HEAD.size + length
+        opcode, length = HEAD.unpack_from(data, at)
+        body, at = at + HEAD.size, at + HEAD.size + length
         kind = _SUMMARY_KINDS.get(opcode)
         if kind is not None:
             found.append(kind.read(ReadDataStream(BytesIO(data[body:at]))))
@@ -203,16 +202,17 @@ def _glance(path: Path, data: bytes, session_id: str | None) -> Glance | None:
         records = chunk_bytes(parsed)  # decompressed and CRC-checked
         if records is None:
             return None  # a compression read by mcap's own code: the whole read does it
-        for channel_id in chunk.message_index_offsets:
-            indexed[channel_id] = indexed.get(channel_id, 0) + _index(data, chunk, channel_id)[1]
-        for entry in _entries(data, _index(data, chunk, outcome_id)):
+        where = {c: _index(data, chunk, c) for c in chunk.message_index_offsets}
+        for channel_id, (_, n) in where.items():
+            indexed[channel_id] = indexed.get(channel_id, 0) + n
+        for entry in _entries(data, where.get(outcome_id, (0, 0))):
             outcome = topics.OUTCOME.message_type.FromString(
                 _message_at(records, entry, outcome_id)
             )
-        for entry in _entries(data, _index(data, chunk, abort_id)):
+        for entry in _entries(data, where.get(abort_id, (0, 0))):
             decision = topics.ABORT.message_type.FromString(_message_at(records, entry, abort_id))
             aborts.append(((entry[0] - origin) * 1e-9, decision))
-        start, n = _index(data, chunk, encoders)
+        start, n = where.get(encoders, (0, 0))
         if n:
             last = _ENTRY.unpack_from(data, start + (n - 1) * _ENTRY.size)
             _message_at(records, last, encoders)

@@ -16,8 +16,7 @@ import numpy as np
 
 from schemas import SCHEMA_VERSION, topics
 from schemas.ground.errors import RecordingError, SchemaVersionError
-from schemas.recording.damage import READ_ERRORS, describe
-from schemas.recording.reader import stream_records
+from schemas.recording.damage import READ_ERRORS, describe, stream_records
 
 
 @dataclass

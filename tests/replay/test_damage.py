@@ -6,12 +6,11 @@ import random
 import shutil
 
 import pytest
-from helpers import DAMAGE_KINDS, damage, run_cli
+from helpers import DAMAGE_KINDS, damage, reads_the_same, run_cli
 
 from analytics.info import session_info
 from analytics.view.sources import plan_view, read_views
 from analytics.vision.evaluation import run_session
-from schemas.recording.damage import reads_the_same
 from schemas.recording.reader import read_grasp, read_session, read_usable
 
 
