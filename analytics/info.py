@@ -246,12 +246,11 @@ def signature_auc(data) -> dict[str, dict[str, float]]:
     }
 
 
-def info_json(info: SessionInfo | dict) -> str:
-    """:func:`info_dict` (of ``info``, or the dict itself) as JSON text (NaN and infinities
-    as null)."""
+def info_json(doc: dict) -> str:
+    """A summary dict (:func:`info_dict`, perhaps with more keys) as JSON text (NaN and
+    infinities as null)."""
     import json
 
     from replay.artifacts import json_safe
 
-    doc = info if isinstance(info, dict) else info_dict(info)
     return json.dumps(json_safe(doc), indent=2)

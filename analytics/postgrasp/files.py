@@ -7,6 +7,7 @@ and the checked readers :func:`read_postgrasp_results`, :func:`load_models`.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import zipfile
@@ -299,7 +300,7 @@ class PostgraspResults:
         """``session id:grasp id`` of the example grasp."""
         return str(np.ravel(self.grids["example_id"])[0])
 
-    @property
+    @functools.cached_property
     def example_name(self) -> str:
         """The example grasp by name: ``grasp 3 of s7`` (the session's directory when the
         results sit in its ``derived/postgrasp``), not the opaque ``session id:grasp id``."""

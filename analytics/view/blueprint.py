@@ -20,12 +20,16 @@ WORLD_EYE = (0.19, -0.7, 0.6)  # metres: 3D eye in front of the bin and the came
 WORLD_TARGET = (0.19, 0.0, 0.15)  # metres: between the bin and the presenting pose
 
 
-def _whole_session() -> rrb.TimeAxis:
-    """A time axis showing the whole timeline, whatever the cursor does."""
-    everything = rrb.TimeRange(
+def _whole_timeline() -> rrb.TimeRange:
+    """The whole timeline: both ends unbounded."""
+    return rrb.TimeRange(
         start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
     )
-    return rrb.TimeAxis(link="Independent", view_range=everything)
+
+
+def _whole_session() -> rrb.TimeAxis:
+    """A time axis showing the whole timeline, whatever the cursor does."""
+    return rrb.TimeAxis(link="Independent", view_range=_whole_timeline())
 
 
 def _grasp_plots(plan: ViewPlan) -> rrb.Container:
@@ -37,11 +41,7 @@ def _grasp_plots(plan: ViewPlan) -> rrb.Container:
     """
     n = plan.abort_points
     if plan.single:
-        everything = rrb.TimeAxis(
-            view_range=rrb.TimeRange(
-                start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
-            )
-        )
+        everything = rrb.TimeAxis(view_range=_whole_timeline())
         views = [
             rrb.TimeSeriesView(
                 origin=paths.SIGNATURE_SERIES,
@@ -114,7 +114,7 @@ def _image_views(plan: ViewPlan) -> rrb.Container:
     return rrb.Grid(*views, grid_columns=3 if len(views) > 4 else 2, name="Camera")
 
 
-def _overview_tabs(plan: ViewPlan) -> rrb.Container:
+def _overview_tabs() -> rrb.Container:
     session = rrb.Horizontal(
         rrb.TimeSeriesView(
             origin=paths.OUTCOMES,
@@ -216,7 +216,7 @@ def build_blueprint(plan: ViewPlan, timeline: str | None = None) -> rrb.Blueprin
     grasp_row = rrb.Horizontal(_grasp_plots(plan), _image_views(plan), column_shares=[1, 1])
     bottom = rrb.Horizontal(
         rrb.TextDocumentView(origin=paths.ANNOTATIONS, name="Grasp"),
-        _overview_tabs(plan),
+        _overview_tabs(),
         column_shares=[1, 2],
     )
     tabs: list[rrb.Container] = [rrb.Vertical(grasp_row, bottom, row_shares=[5, 2], name="Grasps")]

@@ -12,6 +12,7 @@ import rerun as rr
 
 from analytics.postgrasp.files import (
     POSTGRASP_RULES,
+    RULE_LABELS,
     PostgraspResults,
     calibration_points,
     rejection_points,
@@ -24,7 +25,6 @@ from analytics.view.style import (
     AXES_COLOUR,
     CALIBRATION_SCALE,
     RULE_COLOURS,
-    RULE_NAMES,
     TRUTH_COLOUR,
 )
 
@@ -90,7 +90,7 @@ def _log_calibration(task: str, info: dict, rec) -> None:
             [[0.05 * s, 0.1 * s * (k + 1)] for k in range(len(POSTGRASP_RULES))],
             colors=[RULE_COLOURS[r] for r in POSTGRASP_RULES],
             radii=1.2,
-            labels=[RULE_NAMES[r] for r in POSTGRASP_RULES],
+            labels=[RULE_LABELS[r] for r in POSTGRASP_RULES],
         ),
         static=True,
         recording=rec,
@@ -184,7 +184,7 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
                 for f in fractions
             ]
             out.append(
-                f"| {t} | {RULE_NAMES[rule]} | {fmt(value(r, 'ece'), '{:.3f}')} | "
+                f"| {t} | {RULE_LABELS[rule]} | {fmt(value(r, 'ece'), '{:.3f}')} | "
                 + " | ".join(cells)
                 + f" | {fmt(value(r, 'accepted_success_rate'))} |"
             )

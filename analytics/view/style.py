@@ -21,7 +21,6 @@ BIN_COLOUR = (64, 82, 115)
 AXES_COLOUR = (150, 150, 150)
 CALIBRATION_SCALE = 100.0  # calibration plot units: percent
 RULE_COLOURS = {"belief": P_COLOUR, "most_likely": CUTOFF_COLOUR}
-RULE_NAMES = {"belief": "belief (Eq. 3)", "most_likely": "most-likely pose"}
 
 
 def channel_colours(channels: list[str]) -> list[tuple[int, int, int]]:

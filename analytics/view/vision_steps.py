@@ -16,6 +16,7 @@ import numpy as np
 
 from analytics.view.images import decode_rgb
 from schemas.recording.reader import GraspRecord
+from schemas.recording.writer import encode_jpeg
 
 STEP_KEYS = ("background", "colour", "edges", "markers")  # abort paper, Fig. 8 (b)-(e)
 STEP_JPEG_QUALITY = 70  # JPEG quality of the vision step images
@@ -46,10 +47,10 @@ def encode_step(image: np.ndarray, quality: int = STEP_JPEG_QUALITY) -> bytes:
     if img.shape[1] > STEP_MAX_WIDTH:
         h = int(round(img.shape[0] * STEP_MAX_WIDTH / img.shape[1]))
         img = cv2.resize(img, (STEP_MAX_WIDTH, h), interpolation=cv2.INTER_AREA)
-    ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise ValueError("JPEG encoding of a vision step failed")
-    return buf.tobytes()
+    try:
+        return encode_jpeg(img, quality)
+    except RuntimeError as e:  # the vision step's own error, as the viewer reports it
+        raise ValueError("JPEG encoding of a vision step failed") from e
 
 
 @dataclass
