@@ -199,7 +199,7 @@ class Bars:
 
     ``bars(done, total, stage="")`` moves the row of ``stage`` (created on first use,
     labelled by ``stage``, or by the command's label for ``""``); :meth:`note` sets the
-    text shown after a row's count.
+    text shown after the count of the command's row (stage ``""``).
     """
 
     def __init__(self, progress, label: str, stages: dict[str, str] | None = None) -> None:
@@ -216,8 +216,8 @@ class Bars:
     def __call__(self, done, total=None, stage: str = "") -> None:
         self._progress.update(self._row(stage, total), completed=done, total=total)
 
-    def note(self, text: str, stage: str = "") -> None:
-        self._progress.update(self._row(stage, None), note=text)
+    def note(self, text: str) -> None:
+        self._progress.update(self._row("", None), note=text)
 
     def stop(self) -> None:
         """Take the bar off the terminal before printing results under it."""

@@ -8,7 +8,6 @@ without importing MuJoCo or numpy.
 from __future__ import annotations
 
 import dataclasses
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -135,7 +134,3 @@ class RecordConfig:
             raise ConfigError("workers", f"must be 0 (all cores) or more (got {self.workers})")
         if self.seed < 0:
             raise ConfigError("seed", f"must be a non-negative integer (got {self.seed})")
-
-    @property
-    def n_workers(self) -> int:
-        return self.workers or os.cpu_count() or 1

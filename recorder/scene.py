@@ -14,17 +14,14 @@ approach (:mod:`recorder.grasp`).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
-import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
+import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from recorder.config import SceneParams
 from schemas.ground.errors import SessionError
 from schemas.ground.geometry import SCENE_XML, bin_geometry
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: Encoder channels of the grasp signature, in order (motor first, as in Sec. III-A).
 SIGNATURE_JOINTS = ("motor", "finger_0", "finger_1", "finger_2", "finger_3")

@@ -55,11 +55,10 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def session_header(seed: int, grasps: int, scene: SceneParams, kind: str | None = None) -> dict:
+def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
     """What every ``session.json`` begins with (a live run's adds ``kind`` and ``live``)."""
     return {
         "session_id": uuid.uuid4().hex[:16],
-        **({"kind": kind} if kind is not None else {}),
         "seed": seed,
         "grasps": grasps,
         "scene": scene.to_dict(),
@@ -166,20 +165,21 @@ def _save_npz(tmp: Path, **arrays) -> None:
 _worker: dict = {}
 
 
-def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
-    """Set up a recording worker (any backend): the simulator and the calibration image."""
+def simulator(params: SceneParams, seed: int, pool: np.ndarray):
+    """``(sim, K, calibration_jpeg)``: a :class:`recorder.grasp.GraspSimulator`, its palm
+    camera's pinhole matrix and its encoded calibration image -- what writes grasp files."""
     from recorder.grasp import GraspSimulator
     from schemas.recording.writer import encode_jpeg
 
+    sim = GraspSimulator(params, seed, pool)
+    return sim, sim.intrinsics(), encode_jpeg(sim.render_calibration(), params.jpeg_quality)
+
+
+def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
+    """Set up a recording worker (any backend): the simulator and the calibration image."""
     params = SceneParams.from_dict(session["scene"])
-    sim = GraspSimulator(params, session["seed"], pool)
-    _worker.update(
-        dir=Path(session_dir),
-        session=session,
-        sim=sim,
-        K=sim.intrinsics(),
-        calibration=encode_jpeg(sim.render_calibration(), params.jpeg_quality),
-    )
+    sim, K, calibration = simulator(params, session["seed"], pool)
+    _worker.update(dir=Path(session_dir), session=session, sim=sim, K=K, calibration=calibration)
 
 
 def _record_one(grasp_id: int) -> tuple[int, int, float]:
@@ -225,7 +225,7 @@ def record_session(
     pool = bin_pool_for(out, session)
     t0 = time.perf_counter()
     done = already
-    backend = backend or LocalBackend(cfg.n_workers)
+    backend = backend or LocalBackend(cfg.workers)
     job = WorkerJob(_record_one, _init_worker, (str(out.resolve()), session, pool))
     # a task per grasp keeps a kill's loss small; on a big cluster several grasps per
     # task keep the driver's task rate (about a thousand a second) from limiting it

@@ -43,8 +43,9 @@ from schemas.ground.files import (
     read_parquet,
     versioned_pickle,
 )
+from schemas.recording.layout import DERIVED as RECORDING_DERIVED
 
-DERIVED = Path("derived") / "replay"
+DERIVED = Path(RECORDING_DERIVED, "replay")
 MODELS_FILE = "models.pkl"
 TABLE_FILE = "table.json"
 CUTOFFS_FILE = "cutoffs.json"
@@ -405,8 +406,6 @@ def load_probabilities(
 def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
     """Replay's tau-vs-n table (``derived/replay/table.json``), or None with a note."""
     path = Path(session_dir) / REPLAY_TABLE
-    if not path.exists():
-        return None, f"no replay table ({REPLAY_TABLE} not found): no tau-vs-n plot"
     try:
         table = read_table(path.parent)
         rows = table["rows"]
@@ -421,13 +420,6 @@ def load_tau_table(session_dir: Path) -> tuple[dict | None, str]:
         return None, f"{REPLAY_TABLE} is unreadable ({type(e).__name__}: {e}): no tau plot"
     if bad or not rows:
         return None, f"{REPLAY_TABLE} rows lack {bad or 'rows'}: no tau-vs-n plot"
-    # JSON has no infinity: replay writes null and says why under "null_values"
-    for where, why in (table.get("null_values") or {}).items():
-        head, _, key = where.rpartition(".")
-        if str(why).startswith("infinite") and head.startswith("rows[") and head.endswith("]"):
-            i = int(head[5:-1])
-            if 0 <= i < len(rows) and isinstance(rows[i], dict) and rows[i].get(key) is None:
-                rows[i][key] = float("inf")
     table["rows"] = sorted(rows, key=lambda r: r["n"])
     return table, ""
 

@@ -22,8 +22,14 @@ import numpy as np
 
 from recorder.config import SCENE_VERSION, SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from recorder.session import bin_pool_for, session_header, session_to_resume, start_session
-from replay.config import BIN_MODES, RunConfig
+from recorder.session import (
+    bin_pool_for,
+    session_header,
+    session_to_resume,
+    simulator,
+    start_session,
+)
+from replay.config import RunConfig
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_json
 from schemas.recording.layout import (
@@ -201,7 +207,8 @@ class RunSummary:
 
 def _new_run(cfg: RunConfig) -> dict:
     return {
-        **session_header(cfg.seed, 0, cfg.scene, kind="run"),  # "grasps": attempts so far
+        **session_header(cfg.seed, 0, cfg.scene),  # "grasps": attempts so far
+        "kind": "run",
         "live": {
             "policy": cfg.policy,
             "bin": cfg.bin,
@@ -294,20 +301,15 @@ STAGED_DIR = ".staged"  # a run's finished attempts not yet taken in order (pool
 _worker: dict = {}  # in a worker process: the simulator and policy of the run
 
 
-def _staged(out: Path, a: int, kind: str = "grasp") -> Path:
-    return Path(out) / STAGED_DIR / f"{kind}_{a:06d}.mcap"
+def _staged(out: Path, a: int) -> Path:
+    return Path(out) / STAGED_DIR / f"grasp_{a:06d}.mcap"
 
 
 def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
-    from recorder.grasp import GraspSimulator
-    from schemas.recording.writer import encode_jpeg
-
-    sim = GraspSimulator(scene, run["seed"], pool)
-    calibration = encode_jpeg(sim.render_calibration(), scene.jpeg_quality)
+    sim, K, calibration = simulator(scene, run["seed"], pool)
     _worker.update(
-        out=Path(out), run=run, sim=sim, K=sim.intrinsics(), calibration=calibration,
-        policy=policy, stage=stage,
-    )  # fmt: skip
+        out=Path(out), run=run, sim=sim, K=K, calibration=calibration, policy=policy, stage=stage
+    )
 
 
 def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
@@ -319,7 +321,6 @@ def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
     run, stage = w["run"], w["stage"]
     trace, trial = _attempt(w["sim"], a, w["policy"], stage, run["seed"], run["session_id"])
     if trial is not None:
-        # its file is trial_<id>, the id the attempt's: _staged(out, a, "trial")
         stage.write(trial, w["out"] / STAGED_DIR, run["versions"])
     write_grasp(_staged(w["out"], a), trace, run, w["calibration"], w["K"])
     return a, _attempt_record(a, trace, stage is not None), trial is not None
@@ -372,11 +373,9 @@ def run_live(
     Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
     (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
     """
-    from recorder.grasp import GraspSimulator
     from recorder.grasp_file import write_grasp
     from schemas.ground.pool import InProcessBackend, WorkerJob
     from schemas.recording.trials import trial_path
-    from schemas.recording.writer import encode_jpeg
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:
@@ -406,9 +405,7 @@ def run_live(
 
     a = len(done)
     if keep:  # one simulator here, the bin carried from attempt to attempt
-        sim = GraspSimulator(cfg.scene, cfg.seed, pool)
-        K = sim.intrinsics()
-        calibration = encode_jpeg(sim.render_calibration(), cfg.scene.jpeg_quality)
+        sim, K, calibration = simulator(cfg.scene, cfg.seed, pool)
         first = np.random.default_rng([cfg.seed, 0x8E])
         sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
         if final_markers is not None:
@@ -441,7 +438,7 @@ def run_live(
                 if has_trial:  # the trial first: an attempt is done once its file exists
                     where = out / "trials" / stage.task
                     where.mkdir(parents=True, exist_ok=True)
-                    os.replace(_staged(out, i, "trial"), trial_path(where, i))
+                    os.replace(trial_path(staged, i), trial_path(where, i))
                 os.replace(_staged(out, i), grasp_path(out, i))
                 taken(attempt)
                 a = i + 1
@@ -494,9 +491,7 @@ def describe(summary: RunSummary, T: float, R: float) -> str:
 __all__ = [
     "ABORT_COST",
     "Attempt",
-    "BIN_MODES",
     "ModelPolicy",
-    "RunConfig",
     "RunSummary",
     "attempt_backend",
     "describe",

@@ -225,7 +225,6 @@ class AbortPointModels:
         folds: np.ndarray | None = None,
         workers: int = 1,
         backend=None,
-        stage: str = "",
     ) -> AbortPointModels:
         """Fit every model needed by the given numbers of abort points ``n``.
 
@@ -242,7 +241,6 @@ class AbortPointModels:
         backend : schemas.ground.pool.Backend, optional
             Fit on this backend instead (e.g. Ray: the signature goes into the object
             store once); by default joblib's process pool on this machine.
-        stage : the progress stage the fits are reported under.
         """
         success = np.asarray(success, dtype=bool)
         if success.all() or not success.any():
@@ -282,7 +280,7 @@ class AbortPointModels:
             results = (_fit_one(task, *args, *options) for task in tasks)
         for k, (L, f, model) in enumerate(results):
             fitted[L][f] = model
-            report(progress, k + 1, len(tasks), stage)
+            report(progress, k + 1, len(tasks))
         self.models.update(fitted)
         return self
 

@@ -30,7 +30,7 @@ from replay.models import AbortPointModels
 from replay.policy import choose
 from replay.thresholds import search
 from schemas.ground.errors import DataError
-from schemas.ground.progress import Progress, report
+from schemas.ground.progress import Progress, in_stage, report
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
@@ -353,8 +353,7 @@ def _run_crossfit(signature, success, cfg: ReplayConfig, progress, rate) -> Repl
             folds=split.folds,
             workers=cfg.workers,
             backend=_backend(cfg),
-            progress=progress,
-            stage=stage,
+            progress=in_stage(progress, stage),
         )
 
     models = fit(cfg.classifier, cfg.abort_points, "fit")
@@ -420,8 +419,7 @@ def _run_paper(signature, success, cfg: ReplayConfig, progress, rate) -> ReplayR
         signature[split.train],
         success[split.train],
         cfg.abort_points,
-        progress=progress,
-        stage="fit",
+        progress=in_stage(progress, "fit"),
         workers=cfg.workers,
         backend=_backend(cfg),
     )
