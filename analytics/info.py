@@ -10,6 +10,7 @@ import numpy as np
 from analytics.stats import wilson_interval
 from recorder.config import SceneParams, session_scene_version
 from schemas.ground.progress import Progress, report
+from schemas.provenance import engine
 from schemas.recording.layout import (
     GRASP_DIR,
     PARTIAL_DIR,
@@ -145,6 +146,7 @@ def render_info(info: SessionInfo) -> str:
         f"{info.sim_seconds:.2f} s simulated per grasp, "
         f"{info.complete * info.sim_seconds / 60:.1f} min in total",
     ]
+    lines.append(f"engine    {engine_line(s)}")
     live = s.get("live")
     if live:
         pol = live.get("policy", {})
@@ -194,6 +196,17 @@ def render_info(info: SessionInfo) -> str:
     return "\n".join(lines)
 
 
+def engine_line(session: dict) -> str:
+    """The engine and machine a session was simulated with, for ``grasplog info``."""
+    v = session.get("versions", {})
+    m = session.get("machine")
+    where = f"on {m['cpu']} (CPU class {m['cpu_class']})" if m else "on a CPU not recorded"
+    return (
+        f"{engine(v)}, numpy {v.get('numpy', '?')}, Python {v.get('python', '?')}, "
+        f"MJCF assets {v.get('mjcf_assets_sha256', '?')} {where}"
+    )
+
+
 def files_of(info: SessionInfo) -> int:
     """Grasp files counted in ``info`` (complete, aborted and damaged)."""
     return info.complete + info.aborted + len(info.damaged)
@@ -208,6 +221,8 @@ def info_dict(info: SessionInfo) -> dict:
         "seed": s.get("seed"),
         "created": s.get("created"),
         "scene_version": session_scene_version(s),
+        "versions": s.get("versions", {}),
+        "machine": s.get("machine"),
         "planned": info.planned,
         "complete": info.complete,
         "aborted": info.aborted,

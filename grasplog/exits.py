@@ -46,3 +46,9 @@ def took_over(stale: dict) -> None:
         "(that process is gone)",
         err=True,
     )
+
+
+def notes(lines: list[str]) -> None:
+    """Print each of the library's one-line notes on stderr."""
+    for line in lines:
+        click.echo(f"note: {line}", err=True)

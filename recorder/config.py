@@ -20,8 +20,12 @@ TASKS = ("place", "drop", "insert")
 #: 1: the signature spanned descend + close + lift (T = 2.5 s), although the outcome is
 #: counted 0.9 s later, after presenting the hand to the camera.  2: the signature spans
 #: the whole motion up to the imaging instant, when the outcome is counted (T = 3.4 s).
+#: 3: the same world and motion as 2, with every input of the simulation (the arm's path,
+#: the bin's symmetries, the drop poses, the task stations) computed so that it has the
+#: same bits on every CPU (recorder/exact.py): under version 2, numpy's CPU-dispatched
+#: kernels made a grasp differ between an AVX2 and an AVX-512 machine.
 #: Files without the key are version 1 and keep their recorded T.
-SCENE_VERSION = 2
+SCENE_VERSION = 3
 
 
 MAX_GRASPS = 1_000_000  # per session

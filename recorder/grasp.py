@@ -13,12 +13,20 @@ only); writing them to MCAP is :mod:`recorder.grasp_file`'s job.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from recorder.config import SceneParams
+from recorder.exact import (
+    QUARTER_TURN_QUATS,
+    in_frame,
+    min_jerk,
+    rot_in_frame,
+    rotate_xy_quarter_turns,
+)
 from recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
 
 STATION_X = 0.38  # metres, x of the palm camera station
@@ -130,11 +138,6 @@ def grasp_rng(seed: int, grasp_id: int) -> np.random.Generator:
     return np.random.default_rng([seed, 0x6A, grasp_id])
 
 
-def _min_jerk(s: np.ndarray) -> np.ndarray:
-    s = np.clip(s, 0.0, 1.0)
-    return s**3 * (10 - 15 * s + 6 * s**2)
-
-
 def _symmetry(qpos: np.ndarray, index: ModelIndex, k: int) -> np.ndarray:
     """Apply symmetry k (0..7) of the square bin to the markers: k%4 quarter turns, mirror if k>=4."""
     qpos = qpos.copy()
@@ -145,10 +148,8 @@ def _symmetry(qpos: np.ndarray, index: ModelIndex, k: int) -> np.ndarray:
         quat = quat * np.array([1.0, 1.0, -1.0, -1.0])
     turns = k % 4
     if turns:
-        a = turns * np.pi / 2
-        c, s = np.cos(a), np.sin(a)
-        pos[:, :2] = pos[:, :2] @ np.array([[c, s], [-s, c]])
-        rz = np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
+        pos[:, :2] = rotate_xy_quarter_turns(pos[:, :2], turns)
+        rz = QUARTER_TURN_QUATS[turns]
         quat = np.array([_quat_mul(rz, q) for q in quat])
     qpos[index.marker_qpos[:, :3]] = pos
     qpos[index.marker_qpos[:, 3:]] = quat
@@ -218,15 +219,15 @@ class GraspSimulator:
         z_bottom = approach["palm_height"] + 0.006 - HAND_HOME[2]  # palm face 6 mm below wrist
         z_top = 0.02
         z_station = STATION_Z - HAND_HOME[2]
-        down = _min_jerk(t / t1)
-        up = _min_jerk((t - t2) / p.t_lift)
-        over = _min_jerk((t - t3) / p.t_present)
+        down = min_jerk(t / t1)
+        up = min_jerk((t - t2) / p.t_lift)
+        over = min_jerk((t - t3) / p.t_present)
         x = dx + (STATION_X - dx) * over
         y = dy * (1 - over)
         z = z_bottom * down * (1 - up) + z_top * up
         z = z + (z_station - z_top) * over
         yaw = approach["yaw"] * (1 - over)  # presented at yaw 0, like the calibration image
-        motor = p.close_angle * _min_jerk((t - t1) / p.t_close)
+        motor = p.close_angle * min_jerk((t - t1) / p.t_close)
         return t, np.stack([x, y, z, yaw, motor], axis=1)
 
     def phase_starts(self) -> list[tuple[float, Phase]]:
@@ -403,10 +404,10 @@ class GraspSimulator:
         closed, then open the hand (markers fall back into the bin)."""
         back = int(round(T_ABORT_BACK / self.control_dt))
         s = (np.arange(ticks) + 1) / max(back, 1)
-        move = _min_jerk(s)[:, None]
+        move = min_jerk(s)[:, None]
         goal = np.array([approach["dx"], approach["dy"], 0.02, approach["yaw"]])
         arm = last[:4] + (goal - last[:4]) * move
-        opening = _min_jerk((np.arange(ticks) + 1 - back) / max(ticks - back, 1))
+        opening = min_jerk((np.arange(ticks) + 1 - back) / max(ticks - back, 1))
         motor = last[4] * (1.0 - opening)
         return np.column_stack([arm, motor])
 
@@ -463,21 +464,22 @@ class GraspSimulator:
             p_world = d.xpos[body]
             if p_world[2] < BIN_WALL_TOP:
                 continue
-            p = rot.T @ (p_world - origin)
-            if np.hypot(p[0], p[1]) > HOLD_RADIUS or not (HOLD_BACK < p[2] < HOLD_DEPTH):
+            p = in_frame(rot, origin, p_world)
+            r = math.hypot(p[0], p[1])
+            if r > HOLD_RADIUS or not (HOLD_BACK < p[2] < HOLD_DEPTH):
                 continue
-            r_palm = rot.T @ d.xmat[body].reshape(3, 3)
+            r_palm = rot_in_frame(rot, d.xmat[body].reshape(3, 3))
             axis = r_palm[:, 2]  # capsule axis in the palm frame
-            axis_angle = float(np.arctan2(axis[1], axis[0]) % np.pi)
+            axis_angle = math.atan2(axis[1], axis[0]) % math.pi
             held.append(
                 HeldMarker(
                     marker=i,
                     position=p.copy(),
                     quaternion=_mat_to_quat(r_palm),
-                    r=float(np.hypot(p[0], p[1])),
-                    theta=float(np.arctan2(p[1], p[0])),
+                    r=r,
+                    theta=math.atan2(p[1], p[0]),
                     axis_angle=axis_angle,
-                    tilt=float(np.arcsin(np.clip(abs(axis[2]), 0.0, 1.0))),
+                    tilt=math.asin(min(abs(float(axis[2])), 1.0)),
                 )
             )
         return held

@@ -29,6 +29,7 @@ from recorder.grasp import GraspTrace
 from recorder.scene import SIGNATURE_JOINTS
 from schemas import SCHEMA_VERSION, topics
 from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker, TaskDecision
+from schemas.provenance import machine
 from schemas.recording.writer import (
     camera_calibration,
     compressed_image,
@@ -155,6 +156,7 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "signature_channels": json.dumps(list(SIGNATURE_JOINTS)),
         "scene": json.dumps(session["scene"], sort_keys=True),
         "versions": json.dumps(session["versions"], sort_keys=True),
+        "machine": json.dumps(machine(), sort_keys=True),  # the process that simulated it
         "approach": json.dumps(trace.approach, sort_keys=True),
         TIME_ORIGIN_KEY: str(grasp_origin_ns(session, trace.grasp_id)),
         **({"live": json.dumps(session["live"], sort_keys=True)} if "live" in session else {}),

@@ -14,12 +14,14 @@ approach (:mod:`recorder.grasp`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from recorder.config import SceneParams
+from recorder.exact import quat_z
 from schemas.ground.errors import SessionError
 from schemas.ground.geometry import SCENE_XML, bin_geometry
 
@@ -120,8 +122,8 @@ def _drop_markers(model, data, index: ModelIndex, rng: np.random.Generator) -> N
         yaw = (0.0 if layer % 2 == 0 else np.pi / 2) + rng.uniform(-0.1, 0.1)
         z = BIN_FLOOR_TOP + 0.012 + 0.022 * layer
         # capsule axis is local z: lay it along x (rotate about y), then yaw about world z
-        lay = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
-        turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        lay = np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5), 0.0])  # a quarter turn about y
+        turn = quat_z(yaw)
         q = np.empty(4)
         mujoco.mju_mulQuat(q, turn, lay)
         adr = index.marker_qpos[i]

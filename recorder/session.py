@@ -13,8 +13,6 @@ number of workers, and ``--resume`` just records the grasps whose file is missin
 
 from __future__ import annotations
 
-import hashlib
-import platform
 import time
 import uuid
 from collections.abc import Callable
@@ -22,14 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-from recorder.config import SCENE_VERSION, RecordConfig, SceneParams
+from recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
 from recorder.scene import settle_bin_pool
 from schemas import SCHEMA_VERSION
 from schemas.ground.errors import SessionError
 from schemas.ground.files import atomic_json, atomic_write
-from schemas.ground.geometry import HAND_XML, SCENE_XML
 from schemas.ground.pool import Backend, LocalBackend, WorkerJob
 from schemas.ground.progress import Progress, report
+from schemas.provenance import check_resume, machine, package_versions
 from schemas.recording.layout import (
     BIN_POOL_FILE,
     SESSION_FILE,
@@ -39,20 +37,6 @@ from schemas.recording.layout import (
     load_session,
     pending_grasps,
 )
-
-
-def package_versions() -> dict[str, str]:
-    """Versions that determine the outcomes (packages and the MJCF assets), in every file."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    digest = hashlib.sha256(HAND_XML.read_bytes() + SCENE_XML.read_bytes()).hexdigest()
-    out = {"python": platform.python_version(), "mjcf_assets_sha256": digest[:16]}
-    for name in ("grasplog", "mujoco", "numpy", "mcap", "protobuf", "opencv-python-headless"):
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "unknown"
-    return out
 
 
 def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
@@ -65,6 +49,7 @@ def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
         "schema_version": SCHEMA_VERSION,
         "scene_version": SCENE_VERSION,
         "versions": package_versions(),
+        "machine": machine(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
 
@@ -109,10 +94,24 @@ def record_config(
 
 
 def session_to_resume(out: Path) -> dict:
-    """The ``session.json`` of ``out`` (a session or a run) that ``--resume`` continues."""
+    """The ``session.json`` of ``out`` (a session or a run) that ``--resume`` continues.
+
+    Raises :class:`SessionError` if there is none, or if it was simulated by another scene
+    version or engine (continuing it would mix two simulations; see
+    :func:`schemas.provenance.check_resume`, whose notes the caller may show).
+    """
     if not (Path(out) / SESSION_FILE).exists():
         raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
-    return load_session(out)
+    session = load_session(out)
+    version = session_scene_version(session)
+    if version != SCENE_VERSION:
+        raise SessionError(
+            f"{out} was recorded as scene version {version} and this grasplog simulates "
+            f"scene version {SCENE_VERSION}; continuing it would mix two simulations: "
+            f"record a new session (its version-{version} files still read)"
+        )
+    check_resume(out, session)
+    return session
 
 
 def start_session(out: Path, session: dict) -> dict:
@@ -177,6 +176,7 @@ def simulator(params: SceneParams, seed: int, pool: np.ndarray):
 
 def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
     """Set up a recording worker (any backend): the simulator and the calibration image."""
+    check_resume(f"session {session['session_id']}", session)  # a worker of another engine
     params = SceneParams.from_dict(session["scene"])
     sim, K, calibration = simulator(params, session["seed"], pool)
     _worker.update(dir=Path(session_dir), session=session, sim=sim, K=K, calibration=calibration)

@@ -9,15 +9,17 @@ success criteria: docs/recording.md, "Post-grasp task physics".
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
 
 from recorder.config import TASKS
+from recorder.exact import min_jerk, quat_x, quat_z
 from schemas.ground.errors import DataError
 from schemas.ground.geometry import TASKS_XML, task_marker_geometry
-from schemas.ground.inhand import action_error, wrap_axis
+from schemas.ground.inhand import wrap_axis
 
 #: the task marker of tasks.xml (metres): cylinder radius and half its length
 MARKER_RADIUS = task_marker_geometry().radius
@@ -123,10 +125,6 @@ class TrialResult:
 
 
 # -- geometry -------------------------------------------------------------------------------
-def _yaw_quat(a: float) -> np.ndarray:
-    return np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
-
-
 def station_geoms(params: TaskParams) -> dict[str, dict[str, np.ndarray]]:
     """Sizes and poses (in the station body frame) of the parametrised geoms.
 
@@ -150,24 +148,24 @@ def station_geoms(params: TaskParams) -> dict[str, dict[str, np.ndarray]]:
         }
     r_in = MARKER_RADIUS + params.insert_clearance  # inscribed radius of the bore
     half_t = BORE_WALL_THICKNESS / 2
-    half_w = (r_in + BORE_WALL_THICKNESS) * np.tan(np.pi / N_BORE_SIDES)
+    half_w = (r_in + BORE_WALL_THICKNESS) * math.tan(math.pi / N_BORE_SIDES)
     rho = params.insert_lip
-    r_corner = (r_in + rho) / np.cos(np.pi / N_BORE_SIDES)
+    r_corner = (r_in + rho) / math.cos(math.pi / N_BORE_SIDES)
     for k in range(N_BORE_SIDES):
-        a = 2 * np.pi * k / N_BORE_SIDES
+        a = 2 * math.pi * k / N_BORE_SIDES
         c = r_in + half_t
         out[f"bore_wall_{k}"] = {
             "size": np.array([half_t, half_w, BORE_DEPTH / 2]),
-            "pos": np.array([c * np.cos(a), c * np.sin(a), BORE_TOP - BORE_DEPTH / 2]),
-            "quat": _yaw_quat(a),
+            "pos": np.array([c * math.cos(a), c * math.sin(a), BORE_TOP - BORE_DEPTH / 2]),
+            "quat": quat_z(a),
         }
-        a0, a1 = a - np.pi / N_BORE_SIDES, a + np.pi / N_BORE_SIDES
+        a0, a1 = a - math.pi / N_BORE_SIDES, a + math.pi / N_BORE_SIDES
         out[f"bore_lip_{k}"] = {
             "size": np.array([rho, 0, 0]),
             "fromto": np.array(
                 [
-                    *(r_corner * np.cos(a0), r_corner * np.sin(a0), BORE_TOP),
-                    *(r_corner * np.cos(a1), r_corner * np.sin(a1), BORE_TOP),
+                    *(r_corner * math.cos(a0), r_corner * math.sin(a0), BORE_TOP),
+                    *(r_corner * math.cos(a1), r_corner * math.sin(a1), BORE_TOP),
                 ]
             ),
         }
@@ -227,8 +225,12 @@ def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float,
     tilt : float
         Radians, tilt of the marker axis from vertical about world x, in ``[-pi/2, pi/2)``.
     """
-    axial, lateral, tilt = action_error(state, action)
-    return float(lateral), float(axial), float(tilt)
+    # action_error's formula in scalar arithmetic: these numbers go into the simulation,
+    # and numpy's cos and sin are not the same in the last bit on every CPU (exact.py)
+    dx, dy = float(state[0] - action[0]), float(state[1] - action[1])
+    c, s = math.cos(action[2]), math.sin(action[2])
+    axial, lateral = dx * c + dy * s, -dx * s + dy * c
+    return lateral, axial, float(wrap_axis(state[2] - action[2]))
 
 
 def _surface_height(task: str, target_z: float, params: TaskParams) -> float:
@@ -243,18 +245,13 @@ def release_pose(
     lateral, down, tilt = release_errors(state, action)
     surface = _surface_height(task, float(target[2]), params)
     # vertical extent of the tilted cylinder below its centre
-    reach = MARKER_HALF_LENGTH * np.cos(tilt) + MARKER_RADIUS * abs(np.sin(tilt))
+    reach = MARKER_HALF_LENGTH * math.cos(tilt) + MARKER_RADIUS * abs(math.sin(tilt))
     z = surface + params.release_height + MARKER_HALF_LENGTH - down
     z_min = surface + params.min_gap + reach
     pos = np.array([target[0], target[1] + lateral, max(z, z_min)])
-    quat = np.array([np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0])  # about world x
+    quat = quat_x(tilt)  # about world x
     errors = {"lateral": lateral, "down": down, "tilt": tilt, "raised": bool(z < z_min)}
     return pos, quat, errors
-
-
-def _min_jerk(s: np.ndarray | float) -> np.ndarray:
-    s = np.clip(s, 0.0, 1.0)
-    return s**3 * (10 - 15 * s + 6 * s**2)
 
 
 class _Sampler:
@@ -318,12 +315,15 @@ def _push(
     marker = np.empty(9)
     jammed = False
     for k in range(n):
-        target = pos[2] - p.push_stroke * _min_jerk((k + 1) / n)
+        target = pos[2] - p.push_stroke * min_jerk((k + 1) / n)
         data.mocap_pos[mocap, 2] = max(target, data.qpos[2] - p.push_lag)
         sampler.step()
         mujoco.mju_quat2Mat(marker, data.qpos[3:7])
         end = data.qpos[:3] - MARKER_HALF_LENGTH * marker.reshape(3, 3)[:, 2]
-        if np.hypot(*(end[:2] - data.mocap_pos[mocap, :2] - end_offset[:2])) > p.insert_compliance:
+        if (
+            math.hypot(*(end[:2] - data.mocap_pos[mocap, :2] - end_offset[:2]))
+            > p.insert_compliance
+        ):
             jammed = True
             break
     data.eq_active[grip] = 0

@@ -194,9 +194,9 @@ def record_trials(
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`schemas.recording.trials.read_trials`).
     """
-    from recorder.session import package_versions
     from recorder.tasks import TASKS, TaskParams
     from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from schemas.provenance import package_versions
     from schemas.recording.layout import clear_partial_writes
 
     params = TaskParams() if params is None else params

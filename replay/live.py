@@ -32,6 +32,7 @@ from recorder.session import (
 from replay.config import RunConfig
 from schemas.ground.errors import ConfigError, DataError, SessionError
 from schemas.ground.files import atomic_json
+from schemas.provenance import check_resume
 from schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
@@ -306,6 +307,7 @@ def _staged(out: Path, a: int) -> Path:
 
 
 def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
+    check_resume(f"run {run['session_id']}", run)  # a worker of another engine
     sim, K, calibration = simulator(scene, run["seed"], pool)
     _worker.update(
         out=Path(out), run=run, sim=sim, K=K, calibration=calibration, policy=policy, stage=stage

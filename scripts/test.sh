@@ -15,7 +15,8 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}"
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 set +e
-.venv/bin/python -m pytest "$@"
+# one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process
+.venv/bin/python -m pytest -n "${PYTEST_WORKERS:-auto}" "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then

@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
-from grasplog.exits import LEFT_OUT_HELP, left_out
+from grasplog.exits import LEFT_OUT_HELP, left_out, notes
 from grasplog.options import (
     backend_options,
     config_option,
@@ -158,6 +158,8 @@ def run(
     from analytics.postgrasp.files import POSTGRASP_DIR, save_evaluation, save_grids, save_models
     from analytics.postgrasp.report import render_report
     from analytics.postgrasp.trials import TrialRunner
+    from schemas.provenance import engine_notes
+    from schemas.recording.layout import load_session
 
     names = parse_tasks(tasks)
     config = EvalConfig.sized(
@@ -166,6 +168,7 @@ def run(
         grid_shape=parse_grid(grid), labels=labels, max_gp_samples=gp_samples,
     )  # fmt: skip
     dirs = session_directories(sessions)
+    notes(engine_notes({str(d): load_session(d) for d in dirs}, simulating=True))
     out = out or dirs[0] / POSTGRASP_DIR
     runner = TrialRunner(workers=workers, backend=ray_pool(backend, workers, address))
     with progress_bar("post-grasp", quiet=quiet, width=24) as bars:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import click
 
-from grasplog.exits import took_over
+from grasplog.exits import notes, took_over
 from grasplog.options import (
     backend_options,
     default_of,
@@ -42,6 +42,7 @@ from recorder.config import RecordConfig, SceneParams
 def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
     from recorder.session import prepare_session, record_config, record_session
+    from schemas.provenance import check_resume
     from schemas.recording.lock import writer_lock
 
     cfg = record_config(
@@ -52,6 +53,8 @@ def command(grasps, seed, out, workers, backend, address, resume, markers, quiet
         if stale:
             took_over(stale)
         session = prepare_session(cfg, resume)  # errors before the progress bar appears
+        if resume:
+            notes(check_resume(out, session))
         hist = [0, 0, 0]
         with progress_bar("recording", quiet=quiet, keep=True) as bars:
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from click import Choice
 
-from grasplog.exits import LEFT_OUT_HELP, left_out
+from grasplog.exits import LEFT_OUT_HELP, left_out, notes
 from grasplog.options import (
     abort_points_option,
     backend_options,
@@ -308,6 +308,8 @@ def command(
     from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
     from replay.config import check_abort_cost, check_bootstrap
     from replay.protocol import reapply_policy, run_protocol
+    from schemas.provenance import engine_notes
+    from schemas.recording.layout import load_session
     from schemas.recording.reader import read_session
 
     out = out or derived_dir(sessions[0])
@@ -344,6 +346,7 @@ def command(
     stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
     with progress_bar("reading", width=11, stages=stages) as bars:
         data = read_session(list(sessions), progress=bars, workers=workers)
+        notes(engine_notes({str(d): load_session(d) for d in sessions}))
         if data.aborted:
             click.echo(
                 f"note: {len(data.aborted)} live attempts aborted before T left out (their "

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from grasplog.exits import took_over
+from grasplog.exits import notes, took_over
 from grasplog.options import (
     abort_points_option,
     backend_options,
@@ -129,6 +129,7 @@ def command(
         prepare_run,
         run_live,
     )
+    from schemas.provenance import check_resume
     from schemas.recording.lock import writer_lock
 
     check_bootstrap(bootstrap)
@@ -148,6 +149,8 @@ def command(
         if stale:
             took_over(stale)
         run = prepare_run(cfg, resume)
+        if resume:
+            notes(check_resume(out, run))
         T = scene.grasp_duration
         label = "finished tasks" if stage else "successes"
         with progress_bar(label, quiet=quiet, keep=True) as bars:

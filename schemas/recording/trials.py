@@ -16,6 +16,7 @@ import numpy as np
 
 from schemas import SCHEMA_VERSION, topics
 from schemas.ground.errors import RecordingError, SchemaVersionError
+from schemas.provenance import machine
 from schemas.recording.damage import READ_ERRORS, describe, stream_records
 
 
@@ -198,4 +199,5 @@ def trial_metadata(spec: TrialSpec, params, versions: dict) -> dict[str, str]:
         "spec": spec.to_json(),
         "task_params": task_params_json(params),
         "versions": json.dumps(versions, sort_keys=True),
+        "machine": json.dumps(machine(), sort_keys=True),
     }

@@ -175,7 +175,7 @@ def test_version_1_recordings_are_read_by_this_grasplog(tiny_session):
     assert {r.metadata["schema_version"] for r in old.records} == {"1"}
     assert old.signature.shape[1:] == read_session(tiny_session).signature.shape[1:]
     new = read_grasp(tiny_session / "grasps" / "grasp_000000.mcap")
-    assert new.metadata["schema_version"] == SCHEMA_VERSION == "2.1"
+    assert new.metadata["schema_version"] == SCHEMA_VERSION == "2.2"
     out = run_cli("info", str(V1_SESSION))
     assert out.returncode == 0 and "schema v1" in out.stdout and "2 complete" in out.stdout
 
@@ -291,27 +291,97 @@ def test_workers_do_not_outlive_a_killed_recording(tmp_path):
     assert not alive, f"workers still running after the recorder was killed: {alive}"
 
 
-V2_SESSION = Path(__file__).resolve().parents[1] / "data" / "scene_v2"
+DATA = Path(__file__).resolve().parents[1] / "data"
+V2_SESSION = DATA / "scene_v2"
+V3_SESSION = DATA / "scene_v3"
 
 
-def test_a_version_2_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
-    """``record --resume`` of a scene-version-2 session (the file was recorded by the
-    recorder of version 2) simulates version 2 exactly: bin settling and grasp alike."""
-    copy = tmp_path / "v2"
-    shutil.copytree(V2_SESSION, copy)
-    (copy / "bin_pool.npz").unlink()  # settled again, as a resume on another machine does
+def _resume_copy(src: Path, tmp_path: Path, edit=None) -> Path:
+    """A copy of fixture ``src`` without its grasp file and settled bins (as a resume on
+    another machine sees it), its ``session.json`` changed by ``edit(session)``."""
+    copy = tmp_path / src.name
+    shutil.copytree(src, copy)
+    (copy / "bin_pool.npz").unlink()
     (copy / "grasps" / "grasp_000000.mcap").unlink()
-    session = load_session(copy)
-    assert session["scene_version"] == 2
+    if edit is not None:
+        session = load_session(copy)
+        edit(session)
+        (copy / "session.json").write_text(json.dumps(session))
+    return copy
+
+
+def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
+    """``record --resume`` of the scene-version-3 fixture (tests/data/make_scene_fixture.py)
+    simulates it again exactly: bin settling and grasp alike.
+
+    Holds under the engine the fixture records (the lock's MuJoCo; another engine is
+    refused, as below), on any CPU on which that engine computes the same bits: every
+    input of the simulation is computed CPU-independently (recorder/exact.py). What the
+    engine computes -- encoders, the markers' poses, the palm pose -- is compared bit for
+    bit; the held markers' palm-frame poses are derived from it in numpy and compared to
+    1e-12 (metres, radians).
+    """
+    import mujoco
+
+    session = load_session(V3_SESSION)
+    assert session["scene_version"] == 3
+    assert session["versions"]["mujoco"] == mujoco.__version__, (
+        "the fixture was recorded under another engine: regenerate it for the lock's "
+        "(tests/data/make_scene_fixture.py)"
+    )
+    copy = _resume_copy(V3_SESSION, tmp_path)
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet", "--workers", "1")
     assert res.returncode == 0, res.stderr
-    old = read_grasp(V2_SESSION / "grasps" / "grasp_000000.mcap")
+    old = read_grasp(V3_SESSION / "grasps" / "grasp_000000.mcap")
     new = read_grasp(copy / "grasps" / "grasp_000000.mcap")
-    assert new.metadata["scene_version"] == "2"
+    assert new.metadata["scene_version"] == "3"
     assert new.metadata["scene"] == old.metadata["scene"]
     for field in ("encoder_t", "encoder_position", "encoder_effort", "final_marker_poses"):
         np.testing.assert_array_equal(getattr(new, field), getattr(old, field), err_msg=field)
+    np.testing.assert_array_equal(new.palm_pose, old.palm_pose)
     assert new.n_markers == old.n_markers
     for a, b in zip(new.held, old.held, strict=True):
-        np.testing.assert_array_equal(a.position, b.position)
-    np.testing.assert_array_equal(new.palm_pose, old.palm_pose)
+        np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.quaternion, b.quaternion, rtol=0, atol=1e-12)
+
+
+def test_a_session_is_not_continued_under_another_engine(tmp_path):
+    """A session recorded under another MuJoCo (here: its recorded version changed) is
+    refused with one line naming both engines and what to do; nothing is written."""
+    import mujoco
+
+    copy = _resume_copy(V3_SESSION, tmp_path, lambda s: s["versions"].update(mujoco="3.9.9"))
+    res = run_cli("record", "--out", str(copy), "--resume", "--quiet")
+    assert res.returncode == 1
+    line = res.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert "MuJoCo 3.9.9" in line and f"MuJoCo {mujoco.__version__}" in line
+    assert "record a new session" in line
+    assert list((copy / "grasps").glob("*.mcap")) == []
+
+
+def test_a_session_of_an_older_scene_version_is_read_but_not_continued(tmp_path):
+    """The scene-version-2 fixture still reads; resuming it is refused in one line (the
+    new grasps would be of another simulation)."""
+    old = read_grasp(V2_SESSION / "grasps" / "grasp_000000.mcap")
+    assert old.metadata["scene_version"] == "2" and old.encoder_position.shape[1] == 5
+    copy = _resume_copy(V2_SESSION, tmp_path)
+    res = run_cli("record", "--out", str(copy), "--resume", "--quiet")
+    assert res.returncode == 1
+    assert "scene version 2" in res.stderr and "scene version 3" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert list((copy / "grasps").glob("*.mcap")) == []
+
+
+def test_a_resume_on_another_cpu_class_says_so(tmp_path):
+    """Another CPU class is no reason to refuse (the same distribution), but the resume
+    says that the new grasps are not bit for bit what the first machine simulated."""
+    copy = _resume_copy(
+        V3_SESSION, tmp_path, lambda s: s["machine"].update(cpu_class="riscv64 RVV")
+    )
+    res = run_cli("record", "--out", str(copy), "--resume", "--workers", "1", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "riscv64 RVV" in res.stderr and "not bit for bit" in res.stderr
+    assert (copy / "grasps" / "grasp_000000.mcap").exists()
+    meta = read_grasp(copy / "grasps" / "grasp_000000.mcap").metadata
+    assert json.loads(meta["machine"])["cpu_class"] != "riscv64 RVV"  # the machine that ran it

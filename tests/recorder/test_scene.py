@@ -74,7 +74,7 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     from recorder.grasp_file import grasp_metadata
 
     p = SceneParams()
-    assert SCENE_VERSION == 2
+    assert SCENE_VERSION == 3
     assert p.grasp_duration == p.total_duration == pytest.approx(3.4)
     assert p.signature_duration(1) == pytest.approx(2.5)
     trace = SimpleNamespace(grasp_id=3, approach={})
@@ -83,5 +83,7 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     assert old["scene_version"] == "1" and float(old["grasp_duration"]) == pytest.approx(2.5)
     new = grasp_metadata(trace, {**session, "scene_version": 2})
     assert new["scene_version"] == "2" and float(new["grasp_duration"]) == pytest.approx(3.4)
+    v3 = grasp_metadata(trace, {**session, "scene_version": 3})
+    assert v3["scene_version"] == "3" and float(v3["grasp_duration"]) == pytest.approx(3.4)
     assert session_scene_version(session) == 1
     assert json.loads(new["scene"]) == p.to_dict()

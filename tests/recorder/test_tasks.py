@@ -118,6 +118,19 @@ def test_release_errors_map_palm_errors_to_world() -> None:
     assert wrap_axis_error(np.pi - 0.05) == pytest.approx(-0.05)  # axis angle period pi
 
 
+def test_release_errors_are_the_in_hand_action_error() -> None:
+    """The release computes :func:`action_error` in scalar arithmetic (CPU-independent);
+    the two agree (to rounding) on random states and actions."""
+    from schemas.ground.inhand import action_error
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = rng.uniform([-0.02, -0.02, 0.0], [0.02, 0.02, np.pi])
+        p = rng.uniform([-0.02, -0.02, 0.0], [0.02, 0.02, np.pi])
+        axial, lateral, tilt = action_error(x, p)
+        np.testing.assert_allclose(release_errors(x, p), (lateral, axial, tilt), atol=1e-15)
+
+
 def test_bad_inputs_raise() -> None:
     with pytest.raises(ValueError, match="unknown task"):
         run_trial("throw", np.zeros(3), np.zeros(3), seed=0)

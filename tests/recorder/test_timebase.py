@@ -40,7 +40,7 @@ def test_files_carry_the_sessions_real_date(tiny_session):
         expected = int(created.timestamp()) + GRASP_SPACING_S * rec.grasp_id
         assert origin == expected * 1_000_000_000
         msgs = _messages(path)
-        first = dt.datetime.fromtimestamp(msgs[0][1] / 1e9, dt.timezone.utc)
+        first = dt.datetime.fromtimestamp(msgs[0][1] / 1e9, dt.UTC)
         assert abs(first - created) < dt.timedelta(seconds=GRASP_SPACING_S * (rec.grasp_id + 1))
         # every message's own timestamp is on the same clock as its log time
         for _, log_time, publish_time, msg in msgs:

@@ -90,6 +90,20 @@ def test_sequential_bin_resumes_exactly(tmp_path):
     assert json.loads(fresh.metadata["live"])["bin"] == "sequential"
 
 
+def test_a_run_is_not_resumed_under_another_engine(tmp_path):
+    """``run --resume`` of a run recorded under another MuJoCo is one line, nothing run."""
+    out = tmp_path / "run"
+    with pytest.raises(DataError):
+        run_live(_cfg(out, successes=99, max_attempts=1), None)
+    session = json.loads((out / "session.json").read_text())
+    session["versions"]["mujoco"] = "3.9.9"
+    (out / "session.json").write_text(json.dumps(session))
+    res = run_cli("run", "--policy", "never", "--successes", "2", "--out", str(out), "--resume")
+    assert res.returncode == 1
+    assert "MuJoCo 3.9.9" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert len(list((out / "grasps").glob("*.mcap"))) == 1
+
+
 def test_measured_tau_is_total_time_over_successes():
     from replay.live import Attempt
 
