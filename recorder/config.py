@@ -24,8 +24,13 @@ TASKS = ("place", "drop", "insert")
 #: the bin's symmetries, the drop poses, the task stations) computed so that it has the
 #: same bits on every CPU (recorder/exact.py): under version 2, numpy's CPU-dispatched
 #: kernels made a grasp differ between an AVX2 and an AVX-512 machine.
+#: 4: MuJoCo 4.2.0 instead of 4.0.1 (the same seed gives other grasps), and an insertion
+#: that jams counts as failed: the force-limited push lets go there, and under 4.2.0 the
+#: lip guides the released marker in, so that ignoring the jam made the 1.5 mm-clearance
+#: bore accept 4 mm errors (perturbed insertion trials: 0.53 -> 0.79 success; with the
+#: jam counted, 0.49 under both engines).
 #: Files without the key are version 1 and keep their recorded T.
-SCENE_VERSION = 3
+SCENE_VERSION = 4
 
 
 MAX_GRASPS = 1_000_000  # per session

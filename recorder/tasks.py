@@ -445,7 +445,9 @@ def run_trial(
         if data.warning[i].number
     }
     judged = _judge(task, data, target, params)
-    success = judged.pop("success") and not warnings
+    # a jammed insertion is an aborted one (the force/torque-limited push let go): whatever
+    # the released marker does afterwards is not the action succeeding (scene version 4)
+    success = judged.pop("success") and not warnings and not errors.get("jammed", False)
     details = {"task": task, "release_pos": pos, **errors, **judged, "warnings": warnings}
     return TrialResult(
         success=success,

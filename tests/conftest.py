@@ -9,7 +9,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from helpers import QUICK_SCENE  # noqa: E402
+from helpers import QUICK_SCENE, TINY_SEED  # noqa: E402
 
 from recorder.config import RecordConfig
 from recorder.session import record_session
@@ -17,7 +17,13 @@ from recorder.session import record_session
 
 @pytest.fixture(scope="session")
 def tiny_session(tmp_path_factory) -> Path:
-    """A recorded session of 6 grasps (seed 3), shared read-only by many tests."""
+    """A recorded session of 6 grasps (seed ``TINY_SEED``), shared read-only by many tests:
+    it holds successes and failures of both kinds (else the engine changed the grasps:
+    choose another seed, see helpers.TINY_SEED)."""
+    from schemas.recording.reader import read_session
+
     out = tmp_path_factory.mktemp("sessions") / "tiny"
-    record_session(RecordConfig(out=out, grasps=6, seed=3, workers=2, scene=QUICK_SCENE))
+    record_session(RecordConfig(out=out, grasps=6, seed=TINY_SEED, workers=2, scene=QUICK_SCENE))
+    held = read_session(out).n_markers
+    assert {0, 1} <= set(held.tolist()) and held.max() >= 2, f"tiny session holds {held}"
     return out

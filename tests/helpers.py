@@ -15,6 +15,10 @@ from schemas.ground.errors import RecordingError
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.
 QUICK_SCENE = SceneParams(bin_pool=2)
+#: the seed of the tiny session and of the short live runs: under the lock's engine its
+#: first six grasps hold 0, 1, 6, 1, 0 and 2 markers (QUICK_SCENE), the mix of failures of
+#: both kinds and successes the tests need (conftest.tiny_session checks it still does)
+TINY_SEED = 6
 
 
 def assert_refuses_non_mcap_and_missing(read, folder: Path, name: str, match: str) -> None:

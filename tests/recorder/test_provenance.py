@@ -18,7 +18,7 @@ from schemas.provenance import (
     package_versions,
 )
 
-V3_SESSION = Path(__file__).resolve().parents[1] / "data" / "scene_v3"
+V4_SESSION = Path(__file__).resolve().parents[1] / "data" / "scene_v4"
 
 
 def _session(mujoco: str, cpu_class: str | None = None) -> dict:
@@ -69,12 +69,12 @@ def test_sessions_of_different_engines_are_named():
 
 
 def test_info_shows_the_engine_and_the_machine():
-    res = run_cli("info", str(V3_SESSION))
+    res = run_cli("info", str(V4_SESSION))
     assert res.returncode == 0, res.stderr
-    session = json.loads((V3_SESSION / "session.json").read_text())
+    session = json.loads((V4_SESSION / "session.json").read_text())
     (line,) = [x for x in res.stdout.splitlines() if x.startswith("engine")]
     assert f"MuJoCo {session['versions']['mujoco']}" in line
     assert session["machine"]["cpu_class"] in line
-    as_json = json.loads(run_cli("info", str(V3_SESSION), "--json").stdout)
+    as_json = json.loads(run_cli("info", str(V4_SESSION), "--json").stdout)
     assert as_json["versions"]["mujoco"] == session["versions"]["mujoco"]
     assert as_json["machine"] == session["machine"]

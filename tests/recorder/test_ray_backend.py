@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, run_cli
+from helpers import QUICK_SCENE, TINY_SEED, run_cli
 
 from recorder.config import RecordConfig
 from recorder.session import record_session
@@ -62,7 +62,7 @@ def _task_workers() -> list[int]:
 def test_ray_records_the_same_grasps_as_the_local_pool(tiny_session, ray_backend, tmp_path):
     out = tmp_path / "ray"
     summary = record_session(
-        RecordConfig(out=out, grasps=3, seed=3, scene=QUICK_SCENE), backend=ray_backend
+        RecordConfig(out=out, grasps=3, seed=TINY_SEED, scene=QUICK_SCENE), backend=ray_backend
     )
     assert summary["recorded"] == 3
     local, remote = read_session(tiny_session), read_session(out)
@@ -78,7 +78,7 @@ def test_killed_ray_worker_loses_nothing_and_its_task_is_retried(
     tiny_session, ray_backend, tmp_path
 ):
     out = tmp_path / "killed"
-    cfg = RecordConfig(out=out, grasps=6, seed=3, scene=QUICK_SCENE)
+    cfg = RecordConfig(out=out, grasps=6, seed=TINY_SEED, scene=QUICK_SCENE)
     result: dict = {}
 
     def record() -> None:

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from helpers import (
     QUICK_SCENE,
+    TINY_SEED,
     assert_refuses_non_mcap_and_missing,
     rerun_mcap_check,
     run_cli,
@@ -93,7 +94,7 @@ def test_every_file_stands_alone_with_metadata(tiny_session):
             meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
         m = meta[topics.METADATA_NAME]
         assert m["session_id"] == session["session_id"]
-        assert int(m["seed"]) == 3
+        assert int(m["seed"]) == TINY_SEED
         assert {"schema_version", "grasp_id", "scene", "versions", "approach"} <= set(m)
 
 
@@ -209,7 +210,7 @@ def test_session_of_an_unknown_major_version_is_refused(tiny_session, tmp_path):
 
 def test_workers_do_not_change_outcomes(tiny_session, tmp_path):
     other = tmp_path / "one_worker"
-    record_session(RecordConfig(out=other, grasps=3, seed=3, workers=1, scene=QUICK_SCENE))
+    record_session(RecordConfig(out=other, grasps=3, seed=TINY_SEED, workers=1, scene=QUICK_SCENE))
     a, b = read_session(tiny_session), read_session(other)
     np.testing.assert_array_equal(a.signature[:3], b.signature)
     np.testing.assert_array_equal(a.n_markers[:3], b.n_markers)
@@ -259,7 +260,7 @@ def test_reader_recovers_palm_pose_at_imaging_time(tiny_session):
     from recorder.scene import settle_bin_pool
 
     rec = read_grasp(tiny_session / "grasps" / "grasp_000001.mcap")
-    sim = GraspSimulator(QUICK_SCENE, 3, settle_bin_pool(QUICK_SCENE, 3))
+    sim = GraspSimulator(QUICK_SCENE, TINY_SEED, settle_bin_pool(QUICK_SCENE, TINY_SEED))
     trace = sim.run(1)
     np.testing.assert_allclose(rec.palm_pose[:3], trace.palm_pose[:3], atol=1e-9)
     assert abs(abs(rec.palm_pose[3:] @ trace.palm_pose[3:]) - 1) < 1e-9
@@ -293,7 +294,7 @@ def test_workers_do_not_outlive_a_killed_recording(tmp_path):
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 V2_SESSION = DATA / "scene_v2"
-V3_SESSION = DATA / "scene_v3"
+V4_SESSION = DATA / "scene_v4"
 
 
 def _resume_copy(src: Path, tmp_path: Path, edit=None) -> Path:
@@ -311,7 +312,7 @@ def _resume_copy(src: Path, tmp_path: Path, edit=None) -> Path:
 
 
 def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
-    """``record --resume`` of the scene-version-3 fixture (tests/data/make_scene_fixture.py)
+    """``record --resume`` of the scene-version-4 fixture (tests/data/make_scene_fixture.py)
     simulates it again exactly: bin settling and grasp alike.
 
     Holds under the engine the fixture records (the lock's MuJoCo; another engine is
@@ -323,18 +324,18 @@ def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
     """
     import mujoco
 
-    session = load_session(V3_SESSION)
-    assert session["scene_version"] == 3
+    session = load_session(V4_SESSION)
+    assert session["scene_version"] == 4
     assert session["versions"]["mujoco"] == mujoco.__version__, (
         "the fixture was recorded under another engine: regenerate it for the lock's "
         "(tests/data/make_scene_fixture.py)"
     )
-    copy = _resume_copy(V3_SESSION, tmp_path)
+    copy = _resume_copy(V4_SESSION, tmp_path)
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet", "--workers", "1")
     assert res.returncode == 0, res.stderr
-    old = read_grasp(V3_SESSION / "grasps" / "grasp_000000.mcap")
+    old = read_grasp(V4_SESSION / "grasps" / "grasp_000000.mcap")
     new = read_grasp(copy / "grasps" / "grasp_000000.mcap")
-    assert new.metadata["scene_version"] == "3"
+    assert new.metadata["scene_version"] == "4"
     assert new.metadata["scene"] == old.metadata["scene"]
     for field in ("encoder_t", "encoder_position", "encoder_effort", "final_marker_poses"):
         np.testing.assert_array_equal(getattr(new, field), getattr(old, field), err_msg=field)
@@ -350,7 +351,7 @@ def test_a_session_is_not_continued_under_another_engine(tmp_path):
     refused with one line naming both engines and what to do; nothing is written."""
     import mujoco
 
-    copy = _resume_copy(V3_SESSION, tmp_path, lambda s: s["versions"].update(mujoco="3.9.9"))
+    copy = _resume_copy(V4_SESSION, tmp_path, lambda s: s["versions"].update(mujoco="3.9.9"))
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet")
     assert res.returncode == 1
     line = res.stderr.strip()
@@ -368,7 +369,7 @@ def test_a_session_of_an_older_scene_version_is_read_but_not_continued(tmp_path)
     copy = _resume_copy(V2_SESSION, tmp_path)
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet")
     assert res.returncode == 1
-    assert "scene version 2" in res.stderr and "scene version 3" in res.stderr
+    assert "scene version 2" in res.stderr and "scene version 4" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert list((copy / "grasps").glob("*.mcap")) == []
 
@@ -377,7 +378,7 @@ def test_a_resume_on_another_cpu_class_says_so(tmp_path):
     """Another CPU class is no reason to refuse (the same distribution), but the resume
     says that the new grasps are not bit for bit what the first machine simulated."""
     copy = _resume_copy(
-        V3_SESSION, tmp_path, lambda s: s["machine"].update(cpu_class="riscv64 RVV")
+        V4_SESSION, tmp_path, lambda s: s["machine"].update(cpu_class="riscv64 RVV")
     )
     res = run_cli("record", "--out", str(copy), "--resume", "--workers", "1", "--quiet")
     assert res.returncode == 0, res.stderr

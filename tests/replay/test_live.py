@@ -8,7 +8,14 @@ import signal
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, rerun_mcap_check, run_cli, start_cli, wait_for_grasp_files
+from helpers import (
+    QUICK_SCENE,
+    TINY_SEED,
+    rerun_mcap_check,
+    run_cli,
+    start_cli,
+    wait_for_grasp_files,
+)
 
 from recorder.config import SceneParams
 from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
@@ -32,7 +39,7 @@ class FixedPolicy:
 
 
 def _cfg(out, **kw):
-    base = dict(out=out, successes=1, seed=3, scene=QUICK_SCENE, policy={"kind": "test"})
+    base = dict(out=out, successes=1, seed=TINY_SEED, scene=QUICK_SCENE, policy={"kind": "test"})
     return RunConfig(**{**base, **kw})
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, rerun_mcap_check, run_cli
+from helpers import QUICK_SCENE, TINY_SEED, rerun_mcap_check, run_cli
 
 from analytics.postgrasp.config import EvalConfig
 from analytics.postgrasp.decision import decide_grasp
@@ -53,13 +53,13 @@ def drop_models(tmp_path_factory, tiny_session):
 
 
 def _cfg(out, stage, **kw):
-    base = dict(out=out, successes=99, seed=3, scene=QUICK_SCENE, policy={"kind": "test"})
+    base = dict(out=out, successes=99, seed=TINY_SEED, scene=QUICK_SCENE, policy={"kind": "test"})
     return RunConfig(**{**base, "task": stage.describe(), **kw})
 
 
 @pytest.fixture(scope="module")
 def never_abort_run(drop_models, tmp_path_factory):
-    """One live run that never aborts the task (threshold 0, seed 3, 6 attempts), read by
+    """One live run that never aborts the task (threshold 0, seed TINY_SEED, 6 attempts), read by
     the tests below: (stage, run directory, the error run_live raised or None)."""
     stage = load_task_stage(drop_models, "drop", 0.0)  # never abort the task
     out = tmp_path_factory.mktemp("never_abort") / "run"
@@ -110,7 +110,7 @@ def test_the_rerun_annotation_tells_the_task_decision(never_abort_run):
     with pytest.raises(DataError):
         _raise(error)
     recs = [read_grasp(p) for p in sorted((out / "grasps").glob("*.mcap"))]
-    assert any(rec.task is not None for rec in recs)  # seed 3 succeeds within 6 attempts
+    assert any(rec.task is not None for rec in recs)  # TINY_SEED succeeds within 6 attempts
     for rec in recs:
         text = annotation(GraspView(rec, 0.0, None), None, None, None, None)
         if rec.task is None:
@@ -240,7 +240,7 @@ def test_attempts_on_two_workers_are_the_attempts_of_one_process(drop_models, tm
     stage = load_task_stage(drop_models, "drop", 0.0) if task else None
     runs = {}
     for name, backend in (("one", None), ("two", LocalBackend(2))):
-        base = dict(out=tmp_path / name, successes=2, seed=3, scene=QUICK_SCENE,
+        base = dict(out=tmp_path / name, successes=2, seed=TINY_SEED, scene=QUICK_SCENE,
                     policy={"kind": "test"}, max_attempts=10)  # fmt: skip
         cfg = RunConfig(**base, task=stage.describe() if task else None)
         runs[name] = _run_caught(cfg, stage, backend)
