@@ -27,13 +27,12 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-
-from replay.artifacts import replay_splits
-from schemas.ground.errors import ConfigError, DataError, SessionError
-from schemas.ground.files import atomic_write
-from schemas.ground.progress import Progress, report
-from schemas.recording.layout import grasp_files, load_session
-from schemas.recording.reader import read_usable
+from grasplog.replay.artifacts import replay_splits
+from grasplog.schemas.ground.errors import ConfigError, DataError, SessionError
+from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.layout import grasp_files, load_session
+from grasplog.schemas.recording.reader import read_usable
 
 FORMATS = ("parquet", "csv")
 BATCH = 100  # grasps per parquet part

@@ -6,20 +6,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from analytics.stats import wilson_interval
-from recorder.config import SceneParams, session_scene_version
-from schemas.ground.progress import Progress, report
-from schemas.provenance import engine
-from schemas.recording.layout import (
+from grasplog.analytics.stats import wilson_interval
+from grasplog.recorder.config import SceneParams, session_scene_version
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.provenance import engine
+from grasplog.schemas.recording.layout import (
     GRASP_DIR,
     PARTIAL_DIR,
     grasp_files,
     load_session,
     pending_grasps,
 )
-from schemas.recording.reader import read_usable
-from schemas.recording.summary import Glance, glance
+from grasplog.schemas.recording.reader import read_usable
+from grasplog.schemas.recording.summary import Glance, glance
 
 
 @dataclass
@@ -47,7 +46,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     """Scan a session directory: every grasp file is opened and checked.
 
     An intact file is counted through its MCAP summary
-    (:func:`schemas.recording.summary.glance`: every chunk decompressed and CRC-checked,
+    (:func:`grasplog.schemas.recording.summary.glance`: every chunk decompressed and CRC-checked,
     the messages found by the index); any other is read whole, which says what is wrong.
     ``progress(done, total)`` is called before each grasp file is read."""
     session_dir = Path(session_dir)
@@ -248,9 +247,9 @@ def signature_auc(data) -> dict[str, dict[str, float]]:
     """Held-out AUC of logistic regression on signature prefixes (``info --auc``):
     ``{features: {fraction of T: AUC}}`` for the keys of :data:`AUC_FEATURES`.
 
-    ``data`` is a :class:`~schemas.recording.reader.SessionData`; see
-    :func:`analytics.realism.auc_over_time` (it needs 5 successes and 5 failures)."""
-    from analytics.realism import auc_over_time
+    ``data`` is a :class:`~grasplog.schemas.recording.reader.SessionData`; see
+    :func:`grasplog.analytics.realism.auc_over_time` (it needs 5 successes and 5 failures)."""
+    from grasplog.analytics.realism import auc_over_time
 
     return {
         name: {
@@ -266,6 +265,6 @@ def info_json(doc: dict) -> str:
     infinities as null)."""
     import json
 
-    from replay.artifacts import json_safe
+    from grasplog.replay.artifacts import json_safe
 
     return json.dumps(json_safe(doc), indent=2)

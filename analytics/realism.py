@@ -8,13 +8,12 @@ better at the end of the grasp than early on.
 from __future__ import annotations
 
 import numpy as np
+from grasplog.schemas.ground.errors import DataError
 from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import roc_auc_score
 from sklearn.model_selection import StratifiedKFold, cross_val_predict
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
-
-from schemas.ground.errors import DataError
 
 
 def prefix_auc(

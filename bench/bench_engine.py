@@ -86,11 +86,10 @@ def worker(out: Path, grasps: int, seed: int, trials: int, workers: int) -> None
     """Record, run vision and the trials under this environment's engine; write result.json."""
     import mujoco
     import numpy as np
-
-    from analytics.postgrasp.config import DEFAULT_EPS
-    from analytics.postgrasp.trials import TrialRunner, run_task_trials
-    from recorder.config import TASKS, RecordConfig
-    from recorder.session import record_session
+    from grasplog.analytics.postgrasp.config import DEFAULT_EPS
+    from grasplog.analytics.postgrasp.trials import TrialRunner, run_task_trials
+    from grasplog.recorder.config import TASKS, RecordConfig
+    from grasplog.recorder.session import record_session
 
     session = out / "session"
     t0 = time.perf_counter()
@@ -131,14 +130,14 @@ def worker(out: Path, grasps: int, seed: int, trials: int, workers: int) -> None
 
 # -- the comparison ---------------------------------------------------------------------------
 def _held(session: Path) -> dict[int, int]:
-    from schemas.recording.reader import read_session
+    from grasplog.schemas.recording.reader import read_session
 
     data = read_session(session)
     return {int(g): int(n) for g, n in zip(data.grasp_ids, data.n_markers, strict=True)}
 
 
 def _wilson(k: int, n: int) -> tuple[float, float]:
-    from analytics.stats import wilson_interval
+    from grasplog.analytics.stats import wilson_interval
 
     return wilson_interval(k, n)
 

@@ -34,12 +34,12 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1, help="also on a pool of this many")
     args = ap.parse_args()
 
-    from recorder.config import RecordConfig, SceneParams
-    from recorder.session import record_session
-    from replay.artifacts import load_policy
-    from replay.config import RunConfig
-    from replay.live import ModelPolicy, run_live
-    from schemas.ground.pool import LocalBackend
+    from grasplog.recorder.config import RecordConfig, SceneParams
+    from grasplog.recorder.session import record_session
+    from grasplog.replay.artifacts import load_policy
+    from grasplog.replay.config import RunConfig
+    from grasplog.replay.live import ModelPolicy, run_live
+    from grasplog.schemas.ground.pool import LocalBackend
 
     policy = load_policy(args.policy)
     models = policy.saved["models"]

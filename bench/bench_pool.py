@@ -18,11 +18,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from recorder.config import RecordConfig, SceneParams
-from recorder.scene import settle_bin_pool
-from recorder.session import record_session
-from schemas.ground.pool import LocalBackend, RayBackend, import_ray
+from grasplog.recorder.config import RecordConfig, SceneParams
+from grasplog.recorder.scene import settle_bin_pool
+from grasplog.recorder.session import record_session
+from grasplog.schemas.ground.pool import LocalBackend, RayBackend, import_ray
 
 
 def record_with(backend, params: SceneParams, pool: np.ndarray, grasps: int, seed: int) -> float:

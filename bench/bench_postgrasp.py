@@ -5,7 +5,7 @@ Times, in one run on the same data:
 * fitting the sensing model ``P(x|z)`` (Eq. 2: KDE prior + GP ``mu(x)``, ``sigma(x)``) for
   ``N`` grasps, and the task requirement ``phi`` (GP on ``n`` trial outcomes);
 * building the ``(G, G)`` matrix ``phi(action_error(x_g, p_h))`` with the structured
-  lattice (:func:`analytics.postgrasp.requirement.planar_requirement_matrix`) side by side with the
+  lattice (:func:`grasplog.analytics.postgrasp.requirement.planar_requirement_matrix`) side by side with the
   direct evaluation of ``phi`` on all ``G^2`` pairs, on a grid small enough for the
   direct way; the ratio is printed;
 * deciding one grasp: its posterior on the grid, Eq. 3 for every action ``p`` on the
@@ -27,20 +27,19 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.decision import decide, success_probabilities
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.requirement import TaskRequirement, planar_requirement_matrix
-from analytics.postgrasp.sensing import SensingModel
-from analytics.postgrasp.states import state_grid
-from schemas.ground.inhand import action_error
+from grasplog.analytics.postgrasp.decision import decide, success_probabilities
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.requirement import TaskRequirement, planar_requirement_matrix
+from grasplog.analytics.postgrasp.sensing import SensingModel
+from grasplog.analytics.postgrasp.states import state_grid
+from grasplog.schemas.ground.inhand import action_error
 
 
 def sensing_data(session: Path | None, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     if session is not None:
-        import recorder  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
-        from analytics.postgrasp.states import grasp_states
-        from schemas.recording.reader import read_session
+        import grasplog.recorder  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
+        from grasplog.analytics.postgrasp.states import grasp_states
+        from grasplog.schemas.recording.reader import read_session
 
         s = grasp_states(read_session([session]))
         return s.label[:n], s.z[:n]

@@ -1,12 +1,12 @@
 """Reading a session: mcap's record walk vs the fast one, and the signature matrix (prints).
 
 1. the records of the same grasp files walked by mcap's ``StreamReader`` and by
-   :func:`schemas.recording.records.records`, file by file alternately (same CRC checks);
+   :func:`grasplog.schemas.recording.records.records`, file by file alternately (same CRC checks);
 2. ``read_session`` (the signature matrix) over the whole session with each walk in
    one process, and with the fast walk on ``--workers`` processes (what ``replay``
    does), per grasp and extrapolated to 8000 grasps (target < 15 s);
 3. ``session_info`` (``grasplog info``): every file through its MCAP summary
-   (:mod:`schemas.recording.summary`) against every file read whole, side by side.
+   (:mod:`grasplog.schemas.recording.summary`) against every file read whole, side by side.
 
     .venv/bin/python bench/bench_reader.py sessions/s7
     .venv/bin/python bench/bench_reader.py sessions/s7 sessions/s11 sessions/s13
@@ -18,20 +18,19 @@ import argparse
 import time
 from pathlib import Path
 
+from grasplog.analytics import info as info_mod
+from grasplog.analytics.info import session_info
+from grasplog.schemas.recording import records as mcap_records
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_session
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
-
-from analytics import info as info_mod
-from analytics.info import session_info
-from schemas.recording import records as mcap_records
-from schemas.recording.layout import grasp_files
-from schemas.recording.reader import read_session
 
 
 def _library_records(
     f, record_size_limit: int = mcap_records.RECORD_SIZE_LIMIT, topics=None, skipped=None
 ):
-    """mcap's walk in place of :func:`schemas.recording.records.records`, with the same
+    """mcap's walk in place of :func:`grasplog.schemas.recording.records.records`, with the same
     selection of topics applied to what it yields (mcap builds every record first)."""
     reader = StreamReader(f, validate_crcs=True, record_size_limit=record_size_limit)
     skipped = skipped if skipped is not None else mcap_records.Skipped()

@@ -19,14 +19,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from recorder.config import RecordConfig, SceneParams
-from recorder.grasp import GraspSimulator, mujoco
-from recorder.grasp_file import write_grasp
-from recorder.scene import settle_bin_pool
-from recorder.session import new_session, record_session
-from schemas.recording.layout import grasp_path
-from schemas.recording.writer import encode_jpeg
+from grasplog.recorder.config import RecordConfig, SceneParams
+from grasplog.recorder.grasp import GraspSimulator, mujoco
+from grasplog.recorder.grasp_file import write_grasp
+from grasplog.recorder.scene import settle_bin_pool
+from grasplog.recorder.session import new_session, record_session
+from grasplog.schemas.recording.layout import grasp_path
+from grasplog.schemas.recording.writer import encode_jpeg
 
 
 def bare_steps(sim: GraspSimulator, grasp_id: int) -> None:

@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_replay.py [SESSION ...] [--grasps K] [--seed 0]
 
 Reads the sessions once (default ``sessions/s7`` and ``sessions/s11``: 2000 grasps), then
-times :func:`replay.protocol.run_protocol` on the first ``--grasps`` usable grasps (all by
+times :func:`grasplog.replay.protocol.run_protocol` on the first ``--grasps`` usable grasps (all by
 default) with the abort points of Table I (``--abort-points``, default 1..64), side by
 side in one run:
 
@@ -32,10 +32,9 @@ from sklearn.exceptions import ConvergenceWarning
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_thresholds import format_table, run  # noqa: E402
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.protocol import run_protocol
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
-
-from replay.config import ReplayConfig
-from replay.protocol import run_protocol
 
 TARGET_S = 120.0
 

@@ -26,7 +26,7 @@ over the held-out grasps, of:
     stratified ``--peer-train`` subsample of them when aeon is too slow, said in the
     output).  The signature (K, S, C) is given to aeon as (K, C, S): C channels, S time
     points; ``classification_points`` are the abort points' sample counts
-    ``L_i = floor(i S / n)`` (:func:`replay.models.prefix_length`), so aeon's decision
+    ``L_i = floor(i S / n)`` (:func:`grasplog.replay.models.prefix_length`), so aeon's decision
     points are our t_i and its last point is the full grasp.  Both wrap one base
     classifier per point (``--estimator``, default a 50-tree TimeSeriesForest, the same
     for both); neither looks at tau -- they trade accuracy against earliness.
@@ -61,12 +61,11 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from grasplog.replay.chain import improvement
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.models import prefix_length
+from grasplog.replay.protocol import Evaluation, evaluate_cutoffs, run_protocol
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
-
-from replay.chain import improvement
-from replay.config import ReplayConfig
-from replay.models import prefix_length
-from replay.protocol import Evaluation, evaluate_cutoffs, run_protocol
 
 PEERS = ("threshold", "teaser", "teaser-prefix")
 DEFAULT_PEERS = "threshold,teaser"

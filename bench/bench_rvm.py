@@ -30,9 +30,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from grasplog.replay.rvm import RelevanceVectorClassifier
 from sklearn.svm import SVC
-
-from replay.rvm import RelevanceVectorClassifier
 
 RIPLEY_WIDTH = 0.5
 

@@ -18,10 +18,9 @@ import os
 import time
 
 import numpy as np
-
-from recorder.config import SceneParams
-from recorder.grasp import GraspSimulator, mujoco
-from recorder.scene import settle_bin_pool
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.grasp import GraspSimulator, mujoco
+from grasplog.recorder.scene import settle_bin_pool
 
 NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
 #: (label, solver, iteration cap, sleep tolerance or None): the scene's Newton, CG at the

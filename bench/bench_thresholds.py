@@ -33,10 +33,9 @@ import time
 from collections.abc import Mapping
 
 import numpy as np
-
-from replay.chain import baseline_expected_time, improvement
-from replay.synthetic import synthetic_grasps
-from replay.thresholds import objective, search_evolutionary, search_exact_coordinate
+from grasplog.replay.chain import baseline_expected_time, improvement
+from grasplog.replay.synthetic import synthetic_grasps
+from grasplog.replay.thresholds import objective, search_evolutionary, search_exact_coordinate
 
 
 def columns_for(p, n: int) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Seconds and megabytes to write the Rerun recording of a session (prints; asserts nothing).
 
 For each grasp count (the first N grasps of the session) the recording is written to a
-temporary .rrd with :func:`analytics.view.session.log_session`, once with the vision steps
+temporary .rrd with :func:`grasplog.analytics.view.session.log_session`, once with the vision steps
 computed on the fly (when ``analytics.vision.pipeline`` is importable) and once without, and the
 file is read back with ``rerun.chunk.RrdReader`` to say where the bytes go.
 
@@ -17,11 +17,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import rerun as rr
+from grasplog.analytics.view.session import APP_ID, log_session
+from grasplog.analytics.view.vision_steps import load_vision_pipeline
+from grasplog.schemas.recording.layout import grasp_files
 from rerun.chunk import RrdReader
-
-from analytics.view.session import APP_ID, log_session
-from analytics.view.vision_steps import load_vision_pipeline
-from schemas.recording.layout import grasp_files
 
 GROUPS = {  # entity path prefix -> what it is, for the size breakdown
     "/grasps/camera/frame": "frames (recorded JPEG)",

@@ -3,8 +3,8 @@
     .venv/bin/python bench/bench_vision.py SESSION [--frames 100] [--repeat 3]
 
 Decodes the first --frames recorded palm images of SESSION once (decoding is timed
-apart), then times each step of :mod:`analytics.vision.pipeline` and the whole
-:func:`~analytics.vision.pipeline.run_pipeline` (which also draws the step images) in one
+apart), then times each step of :mod:`grasplog.analytics.vision.pipeline` and the whole
+:func:`~grasplog.analytics.vision.pipeline.run_pipeline` (which also draws the step images) in one
 process, best of --repeat passes.  Prints only.
 """
 
@@ -15,11 +15,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from analytics.vision import pipeline as V
-from analytics.vision.evaluation import frames_of
-from schemas.recording.layout import grasp_files
-from schemas.recording.reader import read_grasp
+from grasplog.analytics.vision import pipeline as V
+from grasplog.analytics.vision.evaluation import frames_of
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_grasp
 
 
 def load(session: Path, n: int):

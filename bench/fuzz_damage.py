@@ -28,13 +28,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from grasplog.analytics.info import session_info
+from grasplog.analytics.view.sources import plan_view, read_views
+from grasplog.schemas.ground.errors import GrasplogError
+from grasplog.schemas.recording.layout import SESSION_FILE, grasp_files
+from grasplog.schemas.recording.reader import read_grasp, read_session
 from helpers import DAMAGE_KINDS, damage, reads_the_same  # noqa: E402
-
-from analytics.info import session_info
-from analytics.view.sources import plan_view, read_views
-from schemas.ground.errors import GrasplogError
-from schemas.recording.layout import SESSION_FILE, grasp_files
-from schemas.recording.reader import read_grasp, read_session
 
 
 def main() -> None:

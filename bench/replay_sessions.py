@@ -10,7 +10,7 @@ import argparse
 import time
 from pathlib import Path
 
-from schemas.recording.reader import SessionData, read_session
+from grasplog.schemas.recording.reader import SessionData, read_session
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSIONS = [ROOT / "sessions" / "s7", ROOT / "sessions" / "s11"]

@@ -2,9 +2,9 @@
 
 Each subcommand lives in its own module under :mod:`grasplog.commands` (registered here
 automatically) and imports the library it wires only when it runs, so ``--help`` stays
-light.  Any :class:`~schemas.ground.errors.GrasplogError` and any usage error is printed
+light.  Any :class:`~grasplog.schemas.ground.errors.GrasplogError` and any usage error is printed
 as one line on stderr with a non-zero exit; a
-:class:`~schemas.ground.errors.ConfigError` is shown with the flag of its setting.
+:class:`~grasplog.schemas.ground.errors.ConfigError` is shown with the flag of its setting.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import warnings
 import click
 
 from grasplog.exits import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_USAGE
-from schemas.ground.errors import ConfigError, GrasplogError
+from grasplog.schemas.ground.errors import ConfigError, GrasplogError
 
 #: settings of the config dataclasses whose flag is not ``--`` + the name with dashes
 FLAG_OF = {

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import click
 
-from analytics.postgrasp.config import LABELS, EvalConfig
-from replay.config import ReplayConfig
-from schemas.ground.errors import GrasplogError
-from schemas.ground.pool import BACKENDS
+from grasplog.analytics.postgrasp.config import LABELS, EvalConfig
+from grasplog.replay.config import ReplayConfig
+from grasplog.schemas.ground.errors import GrasplogError
+from grasplog.schemas.ground.pool import BACKENDS
 
 #: more grasp ids than any session holds (a guard against typos such as 0-10000000000)
 MAX_GRASP_IDS = 10_000_000
@@ -124,7 +124,7 @@ def backend_options(f):
 def ray_pool(backend: str, workers: int, address: str | None):
     """The pool of ``--backend ray`` (or a checked ``--address``); None: the library's own."""
     if backend == "ray" or address:
-        from schemas.ground.pool import make_backend
+        from grasplog.schemas.ground.pool import make_backend
 
         return make_backend(backend, workers, address)
     return None
@@ -195,7 +195,7 @@ def labels_option(help: str, aliases: dict[str, str] | None = None):
 
 
 class Bars:
-    """The progress callback of :mod:`schemas.ground.progress`, drawn as one row per stage.
+    """The progress callback of :mod:`grasplog.schemas.ground.progress`, drawn as one row per stage.
 
     ``bars(done, total, stage="")`` moves the row of ``stage`` (created on first use,
     labelled by ``stage``, or by the command's label for ``""``); :meth:`note` sets the

@@ -1,5 +1,5 @@
 """Layer 2, the simulator: MuJoCo hand, bin scene, grasp state machine, task trials,
-and recording sessions of them (through the MCAP writer of :mod:`schemas.recording`)."""
+and recording sessions of them (through the MCAP writer of :mod:`grasplog.schemas.recording`)."""
 
 from __future__ import annotations
 

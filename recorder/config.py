@@ -1,7 +1,7 @@
 """What a recording is asked to be: :class:`SceneParams` and :class:`RecordConfig`.
 
 The one home of their defaults and limits.  Light on purpose: it imports the standard
-library and :mod:`schemas.ground` only, so ``grasplog record --help`` shows the defaults
+library and :mod:`grasplog.schemas.ground` only, so ``grasplog record --help`` shows the defaults
 without importing MuJoCo or numpy.
 """
 
@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from schemas.ground.errors import ConfigError
+from grasplog.schemas.ground.errors import ConfigError
 
 #: the post-grasp tasks the simulator has stations for (recorder/assets/tasks.xml)
 TASKS = ("place", "drop", "insert")

@@ -7,7 +7,7 @@ settled bin, which of the bin's eight symmetries, and small noise on the approac
 offset, yaw, depth) and on the lighting of the palm camera.
 
 :class:`GraspSimulator` runs grasps and returns :class:`GraspTrace` objects (arrays
-only); writing them to MCAP is :mod:`recorder.grasp_file`'s job.
+only); writing them to MCAP is :mod:`grasplog.recorder.grasp_file`'s job.
 """
 
 from __future__ import annotations
@@ -18,16 +18,15 @@ from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-
-from recorder.config import SceneParams
-from recorder.exact import (
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.exact import (
     QUARTER_TURN_QUATS,
     in_frame,
     min_jerk,
     rot_in_frame,
     rotate_xy_quarter_turns,
 )
-from recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
+from grasplog.recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
 
 STATION_X = 0.38  # metres, x of the palm camera station
 STATION_Z = 0.33  # metres, wrist height over the camera
@@ -177,7 +176,7 @@ class GraspSimulator:
     seed : int
         Session seed; grasp ``i`` draws from ``grasp_rng(seed, i)`` only.
     bin_pool : ndarray, shape (pool, nq)
-        Settled bin states from :func:`recorder.scene.settle_bin_pool`.
+        Settled bin states from :func:`grasplog.recorder.scene.settle_bin_pool`.
     render : bool
         Render the palm-camera frame (off for pure physics benchmarks).
     """

@@ -5,7 +5,7 @@ Layout (see ``schemas/topics.py``): encoders as ``foxglove.JointStates``, wrist 
 ``foxglove.CameraCalibration``, marker ground truth as ``foxglove.PosesInFrame``, and
 grasplog's own ``GraspPhase`` / ``GraspOutcome``.  Times (``log_time``, ``publish_time``
 and the messages' timestamps) are integer nanoseconds of the recorded session start plus
-simulation time from the start of the grasp (:mod:`schemas.timebase`; the origin is the
+simulation time from the start of the grasp (:mod:`grasplog.schemas.timebase`; the origin is the
 metadata's ``time_origin_ns``).
 
 A file is written under ``<dir>/.partial/`` and moved into place only once complete, so
@@ -23,14 +23,19 @@ from foxglove_schemas_protobuf.JointState_pb2 import JointState
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from google.protobuf.message import Message
-
-from recorder.config import SceneParams, session_scene_version
-from recorder.grasp import GraspTrace
-from recorder.scene import SIGNATURE_JOINTS
-from schemas import SCHEMA_VERSION, topics
-from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, HeldMarker, TaskDecision
-from schemas.provenance import machine
-from schemas.recording.writer import (
+from grasplog.recorder.config import SceneParams, session_scene_version
+from grasplog.recorder.grasp import GraspTrace
+from grasplog.recorder.scene import SIGNATURE_JOINTS
+from grasplog.schemas import SCHEMA_VERSION, topics
+from grasplog.schemas.grasplog_pb2 import (
+    AbortDecision,
+    GraspOutcome,
+    GraspPhase,
+    HeldMarker,
+    TaskDecision,
+)
+from grasplog.schemas.provenance import machine
+from grasplog.schemas.recording.writer import (
     camera_calibration,
     compressed_image,
     encode_jpeg,
@@ -39,13 +44,13 @@ from schemas.recording.writer import (
     stamp,
     write_mcap_atomic,
 )
-from schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns
+from grasplog.schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns
 
 
 def _decision(message_type: type[Message], t: float, grasp_id: int, decision) -> Message:
     """A decision message (``AbortDecision``, ``TaskDecision``) stamped at ``t``: every
     field but ``timestamp`` and ``grasp_id`` is the same-named field of ``decision``
-    (:class:`~recorder.grasp.LiveDecision`, :class:`~recorder.grasp.LiveTaskDecision`)."""
+    (:class:`~grasplog.recorder.grasp.LiveDecision`, :class:`~grasplog.recorder.grasp.LiveTaskDecision`)."""
     names = [f.name for f in message_type.DESCRIPTOR.fields]
     fields = {n: getattr(decision, n) for n in names if n not in ("timestamp", "grasp_id")}
     return message_type(timestamp=stamp(t), grasp_id=grasp_id, **fields)

@@ -1,6 +1,6 @@
 """The simulated world: model building and the settled bin pool.
 
-The scene parameters (:class:`~recorder.config.SceneParams`) live in :mod:`recorder.config`.
+The scene parameters (:class:`~grasplog.recorder.config.SceneParams`) live in :mod:`grasplog.recorder.config`.
 
 The MJCF assets in ``recorder/assets`` describe the hand (``p2_hand.xml``) and the bin
 scene (``scene.xml``).  Markers are added here because their number is a parameter.
@@ -9,7 +9,7 @@ Grasps are independent trials (the Markov assumption of Sec. IV), so every grasp
 from a *settled* bin state.  Settling is the expensive part of a reset, so a session
 settles a small pool of bins once (:func:`settle_bin_pool`) and each grasp starts from one
 of them, transformed by one of the eight symmetries of the square bin, with noise on the
-approach (:mod:`recorder.grasp`).
+approach (:mod:`grasplog.recorder.grasp`).
 """
 
 from __future__ import annotations
@@ -19,11 +19,10 @@ from dataclasses import dataclass
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-
-from recorder.config import SceneParams
-from recorder.exact import quat_z
-from schemas.ground.errors import SessionError
-from schemas.ground.geometry import SCENE_XML, bin_geometry
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.exact import quat_z
+from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.ground.geometry import SCENE_XML, bin_geometry
 
 #: Encoder channels of the grasp signature, in order (motor first, as in Sec. III-A).
 SIGNATURE_JOINTS = ("motor", "finger_0", "finger_1", "finger_2", "finger_3")

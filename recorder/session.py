@@ -19,16 +19,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-from recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
-from recorder.scene import settle_bin_pool
-from schemas import SCHEMA_VERSION
-from schemas.ground.errors import SessionError
-from schemas.ground.files import atomic_json, atomic_write
-from schemas.ground.pool import Backend, LocalBackend, WorkerJob
-from schemas.ground.progress import Progress, report
-from schemas.provenance import check_resume, machine, package_versions
-from schemas.recording.layout import (
+from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
+from grasplog.recorder.scene import settle_bin_pool
+from grasplog.schemas import SCHEMA_VERSION
+from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.ground.files import atomic_json, atomic_write
+from grasplog.schemas.ground.pool import Backend, LocalBackend, WorkerJob
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.provenance import check_resume, machine, package_versions
+from grasplog.schemas.recording.layout import (
     BIN_POOL_FILE,
     SESSION_FILE,
     clear_partials,
@@ -98,7 +97,7 @@ def session_to_resume(out: Path) -> dict:
 
     Raises :class:`SessionError` if there is none, or if it was simulated by another scene
     version or engine (continuing it would mix two simulations; see
-    :func:`schemas.provenance.check_resume`, whose notes the caller may show).
+    :func:`grasplog.schemas.provenance.check_resume`, whose notes the caller may show).
     """
     if not (Path(out) / SESSION_FILE).exists():
         raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
@@ -165,10 +164,10 @@ _worker: dict = {}
 
 
 def simulator(params: SceneParams, seed: int, pool: np.ndarray):
-    """``(sim, K, calibration_jpeg)``: a :class:`recorder.grasp.GraspSimulator`, its palm
+    """``(sim, K, calibration_jpeg)``: a :class:`grasplog.recorder.grasp.GraspSimulator`, its palm
     camera's pinhole matrix and its encoded calibration image -- what writes grasp files."""
-    from recorder.grasp import GraspSimulator
-    from schemas.recording.writer import encode_jpeg
+    from grasplog.recorder.grasp import GraspSimulator
+    from grasplog.schemas.recording.writer import encode_jpeg
 
     sim = GraspSimulator(params, seed, pool)
     return sim, sim.intrinsics(), encode_jpeg(sim.render_calibration(), params.jpeg_quality)
@@ -183,7 +182,7 @@ def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
 
 
 def _record_one(grasp_id: int) -> tuple[int, int, float]:
-    from recorder.grasp_file import write_grasp
+    from grasplog.recorder.grasp_file import write_grasp
 
     t0 = time.perf_counter()
     trace = _worker["sim"].run(grasp_id)

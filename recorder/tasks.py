@@ -14,12 +14,11 @@ from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-
-from recorder.config import TASKS
-from recorder.exact import min_jerk, quat_x, quat_z
-from schemas.ground.errors import DataError
-from schemas.ground.geometry import TASKS_XML, task_marker_geometry
-from schemas.ground.inhand import wrap_axis
+from grasplog.recorder.config import TASKS
+from grasplog.recorder.exact import min_jerk, quat_x, quat_z
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.geometry import TASKS_XML, task_marker_geometry
+from grasplog.schemas.ground.inhand import wrap_axis
 
 #: the task marker of tasks.xml (metres): cylinder radius and half its length
 MARKER_RADIUS = task_marker_geometry().radius
@@ -214,7 +213,7 @@ def wrap_axis_error(da: float) -> float:
 def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float, float]:
     """World-frame release errors of the true marker relative to the believed one.
 
-    The action error of :func:`schemas.ground.inhand.action_error` as the release sees it.
+    The action error of :func:`grasplog.schemas.ground.inhand.action_error` as the release sees it.
 
     Returns
     -------

@@ -1,7 +1,7 @@
 """Record post-grasp task trials as MCAP, one self-contained file per trial.
 
 A trial executes the state-parameterised action ``a_p`` on a marker truly at in-hand
-state ``x`` (:func:`recorder.tasks.run_trial`; post-grasp paper Sec. II-B and III). Each
+state ``x`` (:func:`grasplog.recorder.tasks.run_trial`; post-grasp paper Sec. II-B and III). Each
 is written to ``<dir>/trial_<id>.mcap`` with the marker's world pose from the release on
 (``/task/marker``, ``foxglove.FrameTransform``, 100 Hz), one ``grasplog.TaskTrial``
 message with the state, action, error and outcome (``/task/trial``), and a metadata
@@ -21,13 +21,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-
-from schemas import topics
-from schemas.grasplog_pb2 import TaskTrial
-from schemas.ground.errors import DataError
-from schemas.ground.inhand import action_error
-from schemas.ground.progress import Progress, report
-from schemas.recording.trials import (
+from grasplog.schemas import topics
+from grasplog.schemas.grasplog_pb2 import TaskTrial
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.inhand import action_error
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.trials import (
     TRIAL_KINDS,
     TrialSpec,
     task_params_json,
@@ -39,7 +38,7 @@ SAMPLE_RATE = 100.0  # Hz, marker pose samples in a trial file
 
 
 def _messages(spec: TrialSpec, result) -> list:
-    from schemas.recording.writer import frame_transform, stamp
+    from grasplog.schemas.recording.writer import frame_transform, stamp
 
     out = [
         (
@@ -85,7 +84,7 @@ def _messages(spec: TrialSpec, result) -> list:
 
 def execute(spec: TrialSpec, params):
     """Run one trial (no I/O): its ``TrialResult`` with the marker sampled for recording."""
-    from recorder.tasks import run_trial
+    from grasplog.recorder.tasks import run_trial
 
     return run_trial(
         spec.task,
@@ -99,7 +98,7 @@ def execute(spec: TrialSpec, params):
 
 def write_trial(spec: TrialSpec, result, directory: Path, params, versions: dict) -> Path:
     """Write one executed trial to ``directory/trial_<id>.mcap`` atomically."""
-    from schemas.recording.writer import write_mcap_atomic
+    from grasplog.schemas.recording.writer import write_mcap_atomic
 
     return write_mcap_atomic(
         trial_path(directory, spec.trial_id),
@@ -127,8 +126,8 @@ def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
 
 def _stored(path: Path) -> tuple[TrialSpec, str] | None:
     """The spec and task parameters (JSON) of a trial file; None if it is unreadable."""
-    from schemas.ground.errors import RecordingError
-    from schemas.recording.trials import read_trial
+    from grasplog.schemas.ground.errors import RecordingError
+    from grasplog.schemas.recording.trials import read_trial
 
     try:
         trial = read_trial(path)
@@ -192,12 +191,12 @@ def record_trials(
     Returns
     -------
     dict trial_id -> success of the trials run now (re-used ones are read back by
-    :func:`schemas.recording.trials.read_trials`).
+    :func:`grasplog.schemas.recording.trials.read_trials`).
     """
-    from recorder.tasks import TASKS, TaskParams
-    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
-    from schemas.provenance import package_versions
-    from schemas.recording.layout import clear_partial_writes
+    from grasplog.recorder.tasks import TASKS, TaskParams
+    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.provenance import package_versions
+    from grasplog.schemas.recording.layout import clear_partial_writes
 
     params = TaskParams() if params is None else params
     ids = [s.trial_id for s in specs]

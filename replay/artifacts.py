@@ -16,7 +16,7 @@
 ``cutoffs.json`` names the ``models.pkl`` it was tuned with (by checksum) and the
 signature layout, so ``--thresholds`` never applies cut-offs to other models.
 
-Every file is written with :func:`schemas.ground.files.atomic_write`.
+Every file is written with :func:`grasplog.schemas.ground.files.atomic_write`.
 """
 
 from __future__ import annotations
@@ -29,11 +29,10 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-
-from replay.chain import abort_indices
-from replay.protocol import ReplayResult, TableRow
-from schemas.ground.errors import DataError
-from schemas.ground.files import (
+from grasplog.replay.chain import abort_indices
+from grasplog.replay.protocol import ReplayResult, TableRow
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.files import (
     atomic_bytes,
     atomic_write,
     load_versioned_pickle,
@@ -43,7 +42,7 @@ from schemas.ground.files import (
     read_parquet,
     versioned_pickle,
 )
-from schemas.recording.layout import DERIVED as RECORDING_DERIVED
+from grasplog.schemas.recording.layout import DERIVED as RECORDING_DERIVED
 
 DERIVED = Path(RECORDING_DERIVED, "replay")
 MODELS_FILE = "models.pkl"
@@ -147,7 +146,7 @@ class Layout:
 
 
 def layout_of(data) -> Layout:
-    """The :class:`Layout` of a :class:`schemas.recording.reader.SessionData`."""
+    """The :class:`Layout` of a :class:`grasplog.schemas.recording.reader.SessionData`."""
     return Layout(
         scene_version=int(data.scene_version),
         grasp_duration=float(data.grasp_duration),

@@ -1,7 +1,7 @@
 """What a replay and a live run are asked to do: :class:`ReplayConfig`, :class:`RunConfig`.
 
 The one home of their defaults and limits.  Light on purpose: it imports the standard
-library, :mod:`schemas.ground` and :mod:`recorder.config` only, so ``grasplog replay
+library, :mod:`grasplog.schemas.ground` and :mod:`grasplog.recorder.config` only, so ``grasplog replay
 --help`` and ``grasplog run --help`` show the defaults without importing numpy or the
 learning libraries.
 """
@@ -12,9 +12,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from recorder.config import SceneParams
-from schemas.ground.errors import ConfigError
-from schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
+from grasplog.recorder.config import SceneParams
+from grasplog.schemas.ground.errors import ConfigError
+from grasplog.schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
 
 PROTOCOLS = ("crossfit", "paper")
 CLASSIFIERS = ("rvm", "logistic", "hgb")
@@ -48,7 +48,7 @@ class ReplayConfig:
     ``protocol="crossfit"`` (default): a held-out share of the grasps is set aside; every
     other grasp is cross-fitted (``folds`` models per abort point) and gets p_i from a
     model that did not train on it; the policy and its cut-offs are chosen by
-    cross-validation on those grasps (:mod:`replay.policy`).  ``protocol="paper"``:
+    cross-validation on those grasps (:mod:`grasplog.replay.policy`).  ``protocol="paper"``:
     Section V as the paper did it -- ``split`` into train / tune / held-out, one model per
     abort point on the raw prefix, cut-offs searched by ``search`` on the tuning grasps.
     ``split`` and ``search`` belong to the paper protocol: given with ``crossfit`` they

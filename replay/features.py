@@ -14,7 +14,7 @@ Two preparations of the same prefix, both pure functions of a (K, L, C) array:
 * ``"prefix"`` -- the paper's reading: the raw prefix flattened to ``L * C`` numbers,
   compressed by PCA (used by ``--protocol paper``).
 
-Both are consumed by :mod:`replay.models`, offline and in a live loop alike: the same
+Both are consumed by :mod:`grasplog.replay.models`, offline and in a live loop alike: the same
 function gives p_i for a recorded grasp and for one in progress.
 """
 

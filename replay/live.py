@@ -19,21 +19,20 @@ from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
-
-from recorder.config import SCENE_VERSION, SceneParams
-from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from recorder.session import (
+from grasplog.recorder.config import SCENE_VERSION, SceneParams
+from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
+from grasplog.recorder.session import (
     bin_pool_for,
     session_header,
     session_to_resume,
     simulator,
     start_session,
 )
-from replay.config import RunConfig
-from schemas.ground.errors import ConfigError, DataError, SessionError
-from schemas.ground.files import atomic_json
-from schemas.provenance import check_resume
-from schemas.recording.layout import (
+from grasplog.replay.config import RunConfig
+from grasplog.schemas.ground.errors import ConfigError, DataError, SessionError
+from grasplog.schemas.ground.files import atomic_json
+from grasplog.schemas.provenance import check_resume
+from grasplog.schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
     grasp_path,
@@ -58,7 +57,7 @@ class ModelPolicy:
 
 
 def live_policy(policy, abort_points: int | None):
-    """What ``grasplog run`` runs of a replay run's policy (:class:`replay.artifacts.Policy`).
+    """What ``grasplog run`` runs of a replay run's policy (:class:`grasplog.replay.artifacts.Policy`).
 
     Returns ``(ModelPolicy or None, description for session.json, scene, n)``: ``n`` is
     ``abort_points`` or the replay's recommendation; all-zero cut-offs are never aborting
@@ -101,9 +100,9 @@ def load_run_policy(policy: str | Path, abort_points: int | None):
 
     Returns ``(ModelPolicy or None, description for session.json, scene, n, Policy or
     None)`` (see :func:`live_policy`; the last is the loaded
-    :class:`replay.artifacts.Policy`).
+    :class:`grasplog.replay.artifacts.Policy`).
     """
-    from replay.artifacts import load_policy
+    from grasplog.replay.artifacts import load_policy
 
     if str(policy) == "never":
         if abort_points not in (None, 1):
@@ -123,10 +122,10 @@ def refuse_parallel_sequential() -> NoReturn:
 
 
 def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
-    """Where the attempts of a run go (:mod:`schemas.ground.pool`): None for a sequential bin
+    """Where the attempts of a run go (:mod:`grasplog.schemas.ground.pool`): None for a sequential bin
     (:func:`run_live` runs it here), this process for one local worker, else a pool of
     ``workers`` (None or 0: one per core) on ``backend`` (``"local"`` or ``"ray"``)."""
-    from schemas.ground.pool import InProcessBackend, make_backend
+    from grasplog.schemas.ground.pool import InProcessBackend, make_backend
 
     if bin_mode == "sequential":
         if (workers not in (None, 1)) or backend != "local":
@@ -139,7 +138,7 @@ def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: s
 
 def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | None:
     """The replay's held-out ``(p (K, n), success (K,))`` for ``n`` abort points, or None."""
-    from replay.artifacts import read_probabilities
+    from grasplog.replay.artifacts import read_probabilities
 
     try:
         frame = read_probabilities(policy.path.parent, n=n, split="holdout")
@@ -154,8 +153,8 @@ def holdout_probabilities(policy, n: int) -> tuple[np.ndarray, np.ndarray] | Non
 
 def predicted_tau(policy, n: int, R: float, bootstrap: int):
     """Prop. 1 of the abort paper from the replay's held-out p_i with the live abort cost ``R``
-    (units of T), as a :class:`replay.protocol.Evaluation`; None without held-out grasps."""
-    from replay.protocol import evaluate_cutoffs
+    (units of T), as a :class:`grasplog.replay.protocol.Evaluation`; None without held-out grasps."""
+    from grasplog.replay.protocol import evaluate_cutoffs
 
     got = holdout_probabilities(policy, n)
     if got is None:
@@ -253,7 +252,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
 def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], np.ndarray | None]:
     """The attempts already on disk, in order (stopping at the first gap), and the marker
     poses at the end of the last one (for a sequential bin)."""
-    from schemas.recording.reader import read_grasp
+    from grasplog.schemas.recording.reader import read_grasp
 
     attempts: list[Attempt] = []
     rec = None
@@ -317,7 +316,7 @@ def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
 def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
     """A fresh-bin attempt in a worker (it depends only on the seed and ``a``), written
     complete to the run's staging folder; the loop takes it in attempt order."""
-    from recorder.grasp_file import write_grasp
+    from grasplog.recorder.grasp_file import write_grasp
 
     w = _worker
     run, stage = w["run"], w["stage"]
@@ -365,9 +364,9 @@ def run_live(
     """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
 
     ``on_attempt(summary)`` is called at the start and after every attempt counted.
-    ``stage``: an :class:`analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
+    ``stage``: an :class:`grasplog.analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
     every successful grasp is followed by its task and ``cfg.successes`` counts finished
-    tasks. ``backend`` (:mod:`schemas.ground.pool`) runs fresh-bin attempts in parallel: they
+    tasks. ``backend`` (:mod:`grasplog.schemas.ground.pool`) runs fresh-bin attempts in parallel: they
     come back in attempt order and are written and counted here, so the run is the one a
     single process makes; attempts still in flight at the target are dropped. A
     sequential bin runs in this process, one attempt after the other.
@@ -375,9 +374,9 @@ def run_live(
     Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
     (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
     """
-    from recorder.grasp_file import write_grasp
-    from schemas.ground.pool import InProcessBackend, WorkerJob
-    from schemas.recording.trials import trial_path
+    from grasplog.recorder.grasp_file import write_grasp
+    from grasplog.schemas.ground.pool import InProcessBackend, WorkerJob
+    from grasplog.schemas.recording.trials import trial_path
 
     keep = cfg.bin == "sequential"
     if keep and backend is not None and backend.workers > 1:

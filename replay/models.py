@@ -1,7 +1,7 @@
 """Per-abort-point success models M_i: g([0, t_i]) -> p_i (Sections III-C and VI-C).
 
 At each abort point ``t_i = i T / n`` the signature prefix ``g([0, t_i])`` is prepared by
-:func:`replay.features.abort_point_features`, compressed by PCA -- fitted on the training
+:func:`grasplog.replay.features.abort_point_features`, compressed by PCA -- fitted on the training
 grasps only -- and a probabilistic classifier (the Relevance Vector Machine by default,
 as in the paper) maps the components to ``P(success)``.
 
@@ -27,17 +27,16 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+from grasplog.replay.features import FEATURE_SETS, abort_point_features
+from grasplog.replay.rvm import RelevanceVectorClassifier
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.progress import Progress, report
 from sklearn.decomposition import PCA
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
-
-from replay.features import FEATURE_SETS, abort_point_features
-from replay.rvm import RelevanceVectorClassifier
-from schemas.ground.errors import DataError
-from schemas.ground.progress import Progress, report
 
 #: ``rvm`` is the paper's; ``logistic`` a linear alternative; ``hgb`` (scikit-learn's
 #: HistGradientBoostingClassifier) a strong non-paper reference for the information limit.
@@ -234,7 +233,7 @@ class AbortPointModels:
         success : ndarray of bool, shape (K,)
         abort_point_counts : the ``n`` whose abort points need models.
         progress : called with ``(done, total, stage)`` after each fitted model
-            (:mod:`schemas.ground.progress`).
+            (:mod:`grasplog.schemas.ground.progress`).
         folds : ndarray of int, shape (K,), optional
             Cross-fitting fold of each grasp (``0..F-1``): ``F`` models per abort point.
         workers : processes fitting models side by side (0 = one per core).
@@ -266,7 +265,7 @@ class AbortPointModels:
         if workers == 0:
             workers = os.cpu_count() or 1
         if backend is not None:
-            from schemas.ground.pool import WorkerJob
+            from grasplog.schemas.ground.pool import WorkerJob
 
             job = WorkerJob(_fit_task, _fit_setup, (*args, *options))
             results = backend.run(job, tasks)

@@ -4,7 +4,7 @@ A *policy* is a way of turning recorded ``(p, success)`` into cut-offs pi_1..pi_
 
 * ``never`` -- pi = 0: never abort (tau = T / f, Sec. III-B);
 * ``stopping`` -- the one-parameter optimal-stopping family pi_i = (T - t_i) / (c + R),
-  the rule that is optimal when p is calibrated (:func:`replay.thresholds.search_optimal_stopping`);
+  the rule that is optimal when p is calibrated (:func:`grasplog.replay.thresholds.search_optimal_stopping`);
 * ``exact`` -- the free search of Prop. 1 (abort paper), regularised: a cut-off aborts none
   or at least :data:`MIN_SUPPORT` of the grasps that reach it, pair moves only between
   neighbours.
@@ -24,9 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from replay.chain import abort_indices
-from replay.thresholds import search_exact_coordinate, search_optimal_stopping
+from grasplog.replay.chain import abort_indices
+from grasplog.replay.thresholds import search_exact_coordinate, search_optimal_stopping
 
 POLICIES = ("never", "stopping", "exact")
 MIN_SUPPORT = 5  # grasps behind every abort of the regularised free search
@@ -59,7 +58,7 @@ def attempt_outcomes(p: np.ndarray, success: np.ndarray, cutoffs: np.ndarray):
 
     With the P_i of Eq. 5, Prop. 1 (abort paper) equals
     ``(dt * sum(slices) + R * (K - wins)) / wins`` over the grasps (see
-    :mod:`replay.thresholds`), so these two arrays are all a policy's tau on a set of
+    :mod:`grasplog.replay.thresholds`), so these two arrays are all a policy's tau on a set of
     grasps depends on.
     """
     n = p.shape[1]

@@ -5,7 +5,7 @@ test on fresh grasps.
 measuring it once on held-out grasps; ``paper`` splits train / tune / held-out as the paper
 did and searches the cut-offs on Prop. 1 with the P_i of Eq. 5 (abort paper).  Both are
 described in docs/replay.md, "The protocols".  Pure computation on arrays; loading sessions
-and saving artefacts is :mod:`replay.artifacts`.
+and saving artefacts is :mod:`grasplog.replay.artifacts`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-
-from replay.chain import (
+from grasplog.replay.chain import (
     abort_indices,
     baseline_expected_time,
     expected_time,
@@ -24,13 +23,13 @@ from replay.chain import (
     simulate_chain,
     transition_from_reach,
 )
-from replay.config import ReplayConfig
-from replay.information import information_curve
-from replay.models import AbortPointModels
-from replay.policy import choose
-from replay.thresholds import search
-from schemas.ground.errors import DataError
-from schemas.ground.progress import Progress, in_stage, report
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.information import information_curve
+from grasplog.replay.models import AbortPointModels
+from grasplog.replay.policy import choose
+from grasplog.replay.thresholds import search
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.progress import Progress, in_stage, report
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
@@ -306,7 +305,7 @@ def _backend(cfg: ReplayConfig):
     """The Ray backend of ``--backend ray`` (None: joblib's local processes)."""
     if cfg.backend != "ray":
         return None
-    from schemas.ground.pool import make_backend
+    from grasplog.schemas.ground.pool import make_backend
 
     return make_backend("ray", cfg.workers, cfg.address)
 
@@ -474,14 +473,14 @@ class Reapplied:
 
 
 def reapply_policy(data, success: np.ndarray, policy, abort_cost: float, bootstrap: int):
-    """Rule (1) of a replay run's ``policy`` (:class:`replay.artifacts.Policy`) re-applied
+    """Rule (1) of a replay run's ``policy`` (:class:`grasplog.replay.artifacts.Policy`) re-applied
     to the recorded grasps of ``data`` that did not train its models, measured by Prop. 1
     (abort paper) with a bootstrap CI: a :class:`Reapplied`.
 
     Raises :class:`DataError` when the grasps are of another layout than the policy's,
     when every grasp trained the models, or when none of the others succeeded.
     """
-    from replay.artifacts import layout_of
+    from grasplog.replay.artifacts import layout_of
 
     here = layout_of(data)
     if here != policy.layout:

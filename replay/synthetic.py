@@ -10,9 +10,8 @@ outcome the further it goes, most of it late; ``p_i`` is the exact posterior
 from __future__ import annotations
 
 import numpy as np
+from grasplog.replay.chain import abort_points
 from scipy.special import expit, logit
-
-from replay.chain import abort_points
 
 
 def synthetic_grasps(K: int, n: int, rng, f: float = 0.46, information: float = 9.0):

@@ -21,9 +21,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import differential_evolution
-
-from replay.chain import (
+from grasplog.replay.chain import (
     abort_points,
     check_cutoffs,
     check_positive,
@@ -34,6 +32,7 @@ from replay.chain import (
     transition_probabilities,
     validate_grasps,
 )
+from scipy.optimize import differential_evolution
 
 __all__ = [
     "SearchResult",
@@ -128,7 +127,7 @@ def objective(p, success, cutoffs, dt: float, abort_cost: float = 0.0):
     ----------
     p, success, cutoffs
         The recorded grasps and the candidate cut-offs, as in
-        :func:`replay.chain.reach_counts`.
+        :func:`grasplog.replay.chain.reach_counts`.
     dt : float
         Spacing of the abort points, ``T / n``.
     abort_cost : float

@@ -9,7 +9,7 @@ a major version they do not know and read a newer minor one with a warning.
 - 2.0: the version is written as "major.minor"; otherwise as 1, which 2.x reads.
 - 2.1: adds ``/task/decision`` (``grasplog.TaskDecision``) to live runs with a task.
 - 2.2: adds the metadata key ``machine`` (the CPU that simulated the file, see
-  :mod:`schemas.provenance`) to grasp and trial files, and ``machine`` to ``session.json``.
+  :mod:`grasplog.schemas.provenance`) to grasp and trial files, and ``machine`` to ``session.json``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from schemas.ground.errors import RecordingError, SchemaVersionError
+from grasplog.schemas.ground.errors import RecordingError, SchemaVersionError
 
 SCHEMA_VERSION = "2.2"
 #: major versions this grasplog reads

@@ -15,8 +15,8 @@ import hashlib
 import platform
 from collections.abc import Mapping
 
-from schemas.ground.errors import SessionError
-from schemas.ground.geometry import HAND_XML, SCENE_XML
+from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.ground.geometry import HAND_XML, SCENE_XML
 
 #: the packages whose versions every session and grasp file records
 RECORDED_PACKAGES = ("grasplog", "mujoco", "numpy", "mcap", "protobuf", "opencv-python-headless")

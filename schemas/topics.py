@@ -15,8 +15,13 @@ from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.PosesInFrame_pb2 import PosesInFrame
 from google.protobuf.message import Message
-
-from schemas.grasplog_pb2 import AbortDecision, GraspOutcome, GraspPhase, TaskDecision, TaskTrial
+from grasplog.schemas.grasplog_pb2 import (
+    AbortDecision,
+    GraspOutcome,
+    GraspPhase,
+    TaskDecision,
+    TaskTrial,
+)
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,9 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from grasplog.recorder.config import RecordConfig
+from grasplog.recorder.session import record_session
 from helpers import QUICK_SCENE, TINY_SEED  # noqa: E402
-
-from recorder.config import RecordConfig
-from recorder.session import record_session
 
 
 @pytest.fixture(scope="session")
@@ -20,7 +19,7 @@ def tiny_session(tmp_path_factory) -> Path:
     """A recorded session of 6 grasps (seed ``TINY_SEED``), shared read-only by many tests:
     it holds successes and failures of both kinds (else the engine changed the grasps:
     choose another seed, see helpers.TINY_SEED)."""
-    from schemas.recording.reader import read_session
+    from grasplog.schemas.recording.reader import read_session
 
     out = tmp_path_factory.mktemp("sessions") / "tiny"
     record_session(RecordConfig(out=out, grasps=6, seed=TINY_SEED, workers=2, scene=QUICK_SCENE))

@@ -6,9 +6,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-
-from schemas.recording.layout import grasp_files, load_session
-from schemas.recording.reader import read_grasp
+from grasplog.schemas.recording.layout import grasp_files, load_session
+from grasplog.schemas.recording.reader import read_grasp
 
 
 def replay_probability_rows(session: Path, ns, values) -> list[dict]:

@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from recorder.config import SceneParams
-from schemas.ground.errors import RecordingError
+from grasplog.recorder.config import SceneParams
+from grasplog.schemas.ground.errors import RecordingError
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.
 QUICK_SCENE = SceneParams(bin_pool=2)
@@ -131,7 +130,7 @@ def pool_task(item: int) -> tuple[int, int, int, str]:
 
 
 def reads_the_same(a, b) -> bool:
-    """Whether two reads of a grasp (:class:`~schemas.recording.reader.GraspRecord`) yield
+    """Whether two reads of a grasp (:class:`~grasplog.schemas.recording.reader.GraspRecord`) yield
     the same data: signature, markers held, metadata and palm image.
 
     A file whose damage the reader did not notice must read the same as its undamaged

@@ -9,9 +9,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
-from analytics.stats import wilson_interval
-from schemas.ground.errors import DataError
+from grasplog.analytics.stats import wilson_interval
+from grasplog.schemas.ground.errors import DataError
 
 
 def _check_predictions(predicted: np.ndarray, outcomes: np.ndarray) -> tuple[np.ndarray, ...]:

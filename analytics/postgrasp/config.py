@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.errors import ConfigError, DataError
 
 DEFAULT_EPS = {
     "place": (0.02, 0.02, 0.35),
@@ -38,7 +38,7 @@ MIN_GP_SAMPLES = 5
 class EvalConfig:
     """Sizes and seeds of an evaluation: the one place of their defaults.
 
-    See :func:`analytics.postgrasp.evaluation.evaluate_states`.
+    See :func:`grasplog.analytics.postgrasp.evaluation.evaluate_states`.
     """
 
     tasks: tuple[str, ...] = ("place", "drop", "insert")

@@ -13,11 +13,10 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.config import check_probability, session_directories
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.requirement import TaskRequirement, requirement_matrix
-from schemas.ground.errors import DataError
+from grasplog.analytics.postgrasp.config import check_probability, session_directories
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.requirement import TaskRequirement, requirement_matrix
+from grasplog.schemas.ground.errors import DataError
 
 BELIEF = "belief"
 MOST_LIKELY = "most-likely"
@@ -218,7 +217,7 @@ def decide_session(
     threshold, the session and the models are checked before the first grasp is read; a
     grasp file that cannot be read is yielded with its ``problem`` and no decisions.
     """
-    from analytics.postgrasp.files import POSTGRASP_DIR, load_models
+    from grasplog.analytics.postgrasp.files import POSTGRASP_DIR, load_models
 
     check_probability("threshold", threshold)
     (session_dir,) = session_directories(session_dir)
@@ -227,8 +226,8 @@ def decide_session(
 
 
 def _decide_recorded(session_dir: Path, gid: int, models: dict, threshold) -> RecordedDecision:
-    from schemas.recording.layout import grasp_path
-    from schemas.recording.reader import read_usable
+    from grasplog.schemas.recording.layout import grasp_path
+    from grasplog.schemas.recording.reader import read_usable
 
     path = grasp_path(session_dir, gid)
     rec, problem = read_usable(path, images=False)

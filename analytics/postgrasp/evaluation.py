@@ -15,22 +15,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.config import EvalConfig, session_directories
-from analytics.postgrasp.files import config_dict, saved_config
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.sensing import SensingModel
-from analytics.postgrasp.states import (
+from grasplog.analytics.postgrasp.config import EvalConfig, session_directories
+from grasplog.analytics.postgrasp.files import config_dict, saved_config
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.sensing import SensingModel
+from grasplog.analytics.postgrasp.states import (
     GraspStates,
     grasp_states,
     inside_grid,
     split_indices,
     state_grid,
 )
-from analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
-from analytics.postgrasp.validation import TaskEvaluation, validate_task
-from schemas.ground.errors import ConfigError, DataError
-from schemas.ground.progress import Progress, in_stage, report
+from grasplog.analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
+from grasplog.analytics.postgrasp.validation import TaskEvaluation, validate_task
+from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.progress import Progress, in_stage, report
 
 SETTINGS_OF_TRIALS = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width",
                       "grid_shape", "labels", "max_gp_samples")  # fmt: skip
@@ -78,7 +77,7 @@ def evaluate_states(
     runner : TrialRunner, optional
         The task scene and where the task trials run (default: ``TrialRunner()``).
     progress : callable, optional
-        ``progress(done, total, stage)`` (:mod:`schemas.ground.progress`).
+        ``progress(done, total, stage)`` (:mod:`grasplog.schemas.ground.progress`).
     out : Path, optional
         Output directory; trial files go to ``out/trials`` (temporary if not given).
 
@@ -91,7 +90,7 @@ def evaluate_states(
     Post-grasp paper: sensing model Sec. II-A, Eq. 2; requirements Sec. II-B; decisions
     Eq. 3; validation Sec. III, Fig. 4.
     """
-    from recorder.tasks import TASKS
+    from grasplog.recorder.tasks import TASKS
 
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
@@ -172,7 +171,7 @@ def evaluate(
     :func:`evaluate_states`; see there and docs/postgrasp.md for the procedure.  Every
     session must be a directory (a clear error before anything is read).
     """
-    from schemas.recording.reader import read_session
+    from grasplog.schemas.recording.reader import read_session
 
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config

@@ -16,25 +16,24 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from analytics.postgrasp.config import task_eps
-from analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES, decide
-from analytics.postgrasp.requirement import TaskRequirement
-from schemas.ground.errors import DataError, GrasplogError
-from schemas.ground.files import (
+from grasplog.analytics.postgrasp.config import task_eps
+from grasplog.analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES, decide
+from grasplog.analytics.postgrasp.requirement import TaskRequirement
+from grasplog.schemas.ground.errors import DataError, GrasplogError
+from grasplog.schemas.ground.files import (
     atomic_text,
     atomic_write,
     load_versioned_pickle,
     read_json,
     save_versioned_pickle,
 )
-from schemas.ground.inhand import ERROR_NAMES
-from schemas.recording.layout import DERIVED, load_session
+from grasplog.schemas.ground.inhand import ERROR_NAMES
+from grasplog.schemas.recording.layout import DERIVED, load_session
 
 if TYPE_CHECKING:
-    from analytics.postgrasp.config import EvalConfig
-    from analytics.postgrasp.evaluation import PostgraspEvaluation
-    from analytics.postgrasp.validation import RuleResult
+    from grasplog.analytics.postgrasp.config import EvalConfig
+    from grasplog.analytics.postgrasp.evaluation import PostgraspEvaluation
+    from grasplog.analytics.postgrasp.validation import RuleResult
 
 POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
 RESULT_FILE = "postgrasp.json"
@@ -42,7 +41,7 @@ MODELS_FILE = "models.pkl"
 GRIDS_FILE = "postgrasp_grids.npz"
 MODELS_FORMAT = 2
 RULE_KEY = {BELIEF: "belief", MOST_LIKELY: "most_likely"}
-"""The key in postgrasp.json of each rule of :data:`analytics.postgrasp.decision.RULES`."""
+"""The key in postgrasp.json of each rule of :data:`grasplog.analytics.postgrasp.decision.RULES`."""
 POSTGRASP_RULES = tuple(RULE_KEY[rule] for rule in RULES)  # the rules' keys, in RULES order
 RULE_LABELS = {RULE_KEY[BELIEF]: "belief (Eq. 3)", RULE_KEY[MOST_LIKELY]: "most-likely pose"}
 """How figures and tables name each rule key of :data:`POSTGRASP_RULES`."""
@@ -97,9 +96,9 @@ def save_models(ev: PostgraspEvaluation, out: Path) -> Path:
 #: classes of models.pkl that lived in the single module analytics/postgrasp.py before
 #: the package was split: files fitted then still load
 MOVED_CLASSES = {
-    ("analytics.postgrasp", "StateGrid"): "analytics.postgrasp.grid",
-    ("analytics.postgrasp", "SensingModel"): "analytics.postgrasp.sensing",
-    ("analytics.postgrasp", "TaskRequirement"): "analytics.postgrasp.requirement",
+    ("analytics.postgrasp", "StateGrid"): "grasplog.analytics.postgrasp.grid",
+    ("analytics.postgrasp", "SensingModel"): "grasplog.analytics.postgrasp.sensing",
+    ("analytics.postgrasp", "TaskRequirement"): "grasplog.analytics.postgrasp.requirement",
 }
 
 

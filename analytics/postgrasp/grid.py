@@ -9,9 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from analytics.postgrasp.config import MIN_SAMPLES
-from schemas.ground.errors import DataError
+from grasplog.analytics.postgrasp.config import MIN_SAMPLES
+from grasplog.schemas.ground.errors import DataError
 
 """Fewest training samples any model here accepts."""
 

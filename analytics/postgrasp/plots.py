@@ -1,12 +1,12 @@
 """Figures of the post-grasp evaluation (post-grasp paper, Figs. 2-4) as PNG files.
 
 :func:`write_plots` reads what ``grasplog postgrasp run`` saved (checked by
-:func:`analytics.postgrasp.files.read_postgrasp_results`) and draws ``prior.png``,
+:func:`grasplog.analytics.postgrasp.files.read_postgrasp_results`) and draws ``prior.png``,
 ``posterior_example.png`` (Fig. 2), ``requirement_<task>.png`` (Fig. 3) and
 ``calibration.png`` (Fig. 4) into ``<out>/plots/`` (docs/postgrasp.md lists what each
 shows). Pure plotting on Matplotlib's Agg canvas; lengths in mm, angles in degrees;
-``theta`` is the in-hand axis angle of :mod:`schemas.ground.inhand` and ``r`` the paper's
-axis offset (:func:`~schemas.ground.inhand.perpendicular_offset`), not the polar
+``theta`` is the in-hand axis angle of :mod:`grasplog.schemas.ground.inhand` and ``r`` the paper's
+axis offset (:func:`~grasplog.schemas.ground.inhand.perpendicular_offset`), not the polar
 coordinates ``HeldMarker.r`` / ``HeldMarker.theta`` of the recording.
 """
 
@@ -15,13 +15,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
-from analytics.postgrasp.decision import BELIEF, MOST_LIKELY
-from analytics.postgrasp.files import (
+from grasplog.analytics.postgrasp.decision import BELIEF, MOST_LIKELY
+from grasplog.analytics.postgrasp.files import (
     ERROR_INDEX,
     PHI_SLICES,
     POSTGRASP_RULES,
@@ -32,8 +27,12 @@ from analytics.postgrasp.files import (
     read_postgrasp_results,
     rejection_points,
 )
-from schemas.ground.files import atomic_write
-from schemas.ground.inhand import perpendicular_offset
+from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.ground.inhand import perpendicular_offset
+from matplotlib import colormaps
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 PLOTS_DIR = "plots"
 DPI = 100

@@ -10,13 +10,12 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from analytics.postgrasp.config import task_eps
-from analytics.postgrasp.decision import MOST_LIKELY
+from grasplog.analytics.postgrasp.config import task_eps
+from grasplog.analytics.postgrasp.decision import MOST_LIKELY
 
 if TYPE_CHECKING:
-    from analytics.postgrasp.evaluation import PostgraspEvaluation
-    from analytics.postgrasp.validation import RuleResult
+    from grasplog.analytics.postgrasp.evaluation import PostgraspEvaluation
+    from grasplog.analytics.postgrasp.validation import RuleResult
 
 
 def _f(v: float, spec: str = ".3f") -> str:

@@ -11,12 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from grasplog.analytics.postgrasp.gp import fit_gp, new_gp, subsample
+from grasplog.analytics.postgrasp.grid import StateGrid, as_states, check_count
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.inhand import action_error, wrap_axis
 from sklearn.gaussian_process import GaussianProcessRegressor
-
-from analytics.postgrasp.gp import fit_gp, new_gp, subsample
-from analytics.postgrasp.grid import StateGrid, as_states, check_count
-from schemas.ground.errors import DataError
-from schemas.ground.inhand import action_error, wrap_axis
 
 
 @dataclass
@@ -42,7 +41,7 @@ class TaskRequirement:
         How the error of action ``p`` for state ``x`` is formed in Eq. 3: the
         coordinate difference ``x - p`` (the paper's), or, for the planar in-hand state
         ``(x_palm, y_palm, theta)``, the true marker seen from the believed one
-        (:func:`schemas.ground.inhand.action_error`). The trials' ``errors`` must be formed
+        (:func:`grasplog.schemas.ground.inhand.action_error`). The trials' ``errors`` must be formed
         the same way.
     """
 
@@ -175,7 +174,7 @@ def planar_requirement_matrix(
 ) -> np.ndarray:
     """``Phi[g, h] = phi(action_error(x_g, p_h))`` on the planar in-hand grid (float32).
 
-    The error of :func:`schemas.ground.inhand.action_error` depends on the cell-index
+    The error of :func:`grasplog.schemas.ground.inhand.action_error` depends on the cell-index
     differences in ``x`` and ``y``, rotated by the action's angle ``theta_h``, and on the
     (periodic) index difference in ``theta``: so ``phi`` is evaluated on
     ``n_t (2 n_x - 1)(2 n_y - 1) n_t`` points (:func:`planar_lattice`) and the matrix

@@ -10,12 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from grasplog.analytics.postgrasp.gp import fit_gp, new_gp, out_of_fold_residuals, subsample
+from grasplog.analytics.postgrasp.grid import StateGrid, as_states, check_count
+from grasplog.schemas.ground.errors import DataError
 from scipy.special import digamma
 from scipy.stats import gaussian_kde
-
-from analytics.postgrasp.gp import fit_gp, new_gp, out_of_fold_residuals, subsample
-from analytics.postgrasp.grid import StateGrid, as_states, check_count
-from schemas.ground.errors import DataError
 
 _LOG_CHI2_1_MEAN = float(digamma(0.5) + np.log(2.0))  # E[log(eps^2)], eps ~ N(0, 1)
 

@@ -1,7 +1,7 @@
 """Grasp states ``x``, their labels and sensor readings ``z`` (post-grasp paper, Sec. II-A).
 
 For every recorded grasp that holds exactly one marker, ``x = (x_palm, y_palm, theta)``
-is the in-hand state of :mod:`schemas.ground.inhand` (``theta``: the direction of the
+is the in-hand state of :mod:`grasplog.schemas.ground.inhand` (``theta``: the direction of the
 marker's axis in the palm plane, *not* the polar angle ``HeldMarker.theta`` of the
 recording) and ``z`` the five hand encoders at the end of the grasp. Also the state grid
 over those states and the seeded sensing / validation split.
@@ -15,10 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.config import LABELS, MIN_SAMPLES, EvalConfig, check_at_least
-from analytics.postgrasp.grid import StateGrid
-from schemas.ground.errors import ConfigError, DataError
+from grasplog.analytics.postgrasp.config import LABELS, MIN_SAMPLES, EvalConfig, check_at_least
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.schemas.ground.errors import ConfigError, DataError
 
 MIN_SINGLE_GRASPS = 2 * MIN_SAMPLES
 """Fewest single-marker grasps an evaluation needs (sensing and validation)."""
@@ -63,14 +62,14 @@ class GraspStates:
 def inhand_state(held) -> np.ndarray:
     """The state ``x = (x_palm, y_palm, theta)`` of one held marker (a recorded
     ``HeldPose`` or the simulator's ``HeldMarker``): its centre in the palm plane and the
-    direction of its axis there, ``theta = held.axis_angle`` (:mod:`schemas.ground.inhand`;
+    direction of its axis there, ``theta = held.axis_angle`` (:mod:`grasplog.schemas.ground.inhand`;
     not ``held.theta``, the polar angle of the marker centre)."""
     return np.array([held.position[0], held.position[1], held.axis_angle], dtype=float)
 
 
 def _vision_poses(session_dirs: Sequence[Path]) -> dict[tuple[str, int], tuple[int, list]]:
     """(session_id, grasp_id) -> (vision count, [(x, y, axis angle), ...])."""
-    from analytics.vision.files import load_vision_labels
+    from grasplog.analytics.vision.files import load_vision_labels
 
     out = {}
     for d in session_dirs:

@@ -13,15 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.config import check_probability
-from schemas.ground.errors import ConfigError, DataError
+from grasplog.analytics.postgrasp.config import check_probability
+from grasplog.schemas.ground.errors import ConfigError, DataError
 
 TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
 
 
 def task_duration(task: str, params) -> float:
-    """Seconds of simulated motion of an executed task (:func:`recorder.tasks.run_trial`)."""
+    """Seconds of simulated motion of an executed task (:func:`grasplog.recorder.tasks.run_trial`)."""
     D = float(getattr(params, f"{task}_duration"))
     return D + float(params.push_duration) if task == "insert" else D
 
@@ -48,7 +47,7 @@ class TaskStage:
 
     def decide(self, z: np.ndarray):
         """Eq. 3 for the end-of-grasp encoders ``z``: a ``GraspDecision`` of this task."""
-        from analytics.postgrasp.decision import decide_grasp
+        from grasplog.analytics.postgrasp.decision import decide_grasp
 
         return decide_grasp(self.models, z, self.threshold, tasks=(self.task,))[self.task]
 
@@ -59,11 +58,11 @@ class TaskStage:
         Returns ``(LiveTaskDecision, trial)``: ``trial`` is ``(TrialSpec, TrialResult)`` for
         :meth:`write`, or None when the task was aborted.
         """
-        from analytics.postgrasp.decision import BELIEF
-        from analytics.postgrasp.states import inhand_state
-        from analytics.postgrasp.trials import trial_spec
-        from recorder.grasp import LiveTaskDecision
-        from recorder.trials import execute
+        from grasplog.analytics.postgrasp.decision import BELIEF
+        from grasplog.analytics.postgrasp.states import inhand_state
+        from grasplog.analytics.postgrasp.trials import trial_spec
+        from grasplog.recorder.grasp import LiveTaskDecision
+        from grasplog.recorder.trials import execute
 
         d = self.decide(trace.position[-1])
         action = tuple(float(v) for v in d.p_best)
@@ -102,7 +101,7 @@ class TaskStage:
 
     def write(self, trial, directory: Path, versions: dict) -> Path:
         """Write an executed trial of :meth:`act` as ``directory/trial_<attempt>.mcap``."""
-        from recorder.trials import write_trial
+        from grasplog.recorder.trials import write_trial
 
         spec, result = trial
         return write_trial(spec, result, Path(directory), self.params, versions)
@@ -113,9 +112,9 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
     (also for a sensing model that reads another number of encoders than the hand has)."""
     import hashlib
 
-    from analytics.postgrasp.files import MODELS_FILE, load_models
-    from recorder.scene import SIGNATURE_JOINTS
-    from recorder.tasks import TASKS, TaskParams
+    from grasplog.analytics.postgrasp.files import MODELS_FILE, load_models
+    from grasplog.recorder.scene import SIGNATURE_JOINTS
+    from grasplog.recorder.tasks import TASKS, TaskParams
 
     if task not in TASKS:
         raise ConfigError("task", f"must be one of {', '.join(TASKS)} (got {task!r})")
@@ -171,7 +170,7 @@ def predicted_task_tau(
     """:func:`expected_task_time` with ``a`` and ``s`` from the validation grasps at the
     stage's threshold and ``tau_g`` from the replay's held-out grasps; a 95% CI from
     resampling both sets of grasps (``tau_g_boot``: the replay's bootstrap of ``tau_g``)."""
-    from analytics.postgrasp.files import read_validation
+    from grasplog.analytics.postgrasp.files import read_validation
 
     # the belief rule's predicted probabilities and outcomes on the validation grasps
     got = read_validation(stage.directory, stage.task)
@@ -202,14 +201,14 @@ def predicted_task_tau(
 
 def stage_for_run(task: str, threshold: float, directory: Path | None, policy) -> TaskStage:
     """The task stage of a live run: its models from ``directory``, or from the
-    ``postgrasp`` folder beside the replay run of ``policy`` (a :class:`replay.artifacts.Policy`).
+    ``postgrasp`` folder beside the replay run of ``policy`` (a :class:`grasplog.replay.artifacts.Policy`).
 
     Raises
     ------
     ConfigError
         No ``directory`` and no replay run to find the models beside.
     """
-    from analytics.postgrasp.files import POSTGRASP_DIR
+    from grasplog.analytics.postgrasp.files import POSTGRASP_DIR
 
     if directory is None:
         if policy is None:
@@ -245,9 +244,9 @@ def task_run_report(attempts, stage: TaskStage, policy, n: int, T: float, R: flo
     ``policy`` (the replay run, or None for never aborting) and ``n`` give the held-out
     grasps of the prediction; ``T`` the grasp duration, ``R`` the abort cost in units of T.
     """
-    from analytics.stats import wilson_interval
-    from replay.live import ABORT_COST, holdout_probabilities, measured_tau
-    from replay.protocol import evaluate_cutoffs, tau_bootstrap
+    from grasplog.analytics.stats import wilson_interval
+    from grasplog.replay.live import ABORT_COST, holdout_probabilities, measured_tau
+    from grasplog.replay.protocol import evaluate_cutoffs, tau_bootstrap
 
     tasks = [a.task for a in attempts if a.task is not None]
     executed = [t for t in tasks if t["execute"]]

@@ -1,7 +1,7 @@
 """The perturbed task trials and the fit of ``phi`` on them (post-grasp paper, Sec. II-B).
 
 Each trial executes ``a_p`` with ``p = x + eps`` on a state drawn from the sensing
-grasps, in MuJoCo (:mod:`recorder.trials`), recorded as ``trial_*.mcap``; identical
+grasps, in MuJoCo (:mod:`grasplog.recorder.trials`), recorded as ``trial_*.mcap``; identical
 trials already recorded are re-used (docs/postgrasp.md: the perturbation box).
 """
 
@@ -14,14 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.config import DEFAULT_EPS, task_eps
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.requirement import TaskRequirement
-from analytics.postgrasp.states import GraspStates
-from schemas.ground.errors import ConfigError, DataError
-from schemas.ground.inhand import action_error, action_for_error
-from schemas.ground.progress import Progress, in_stage
+from grasplog.analytics.postgrasp.config import DEFAULT_EPS, task_eps
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.requirement import TaskRequirement
+from grasplog.analytics.postgrasp.states import GraspStates
+from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.inhand import action_error, action_for_error
+from grasplog.schemas.ground.progress import Progress, in_stage
 
 PERTURBED = "perturbed"
 """The kind of the recorded Sec. II-B trials (beside the validation rules' kinds)."""
@@ -64,10 +63,10 @@ class TaskTrials:
 
 
 def trial_spec(trial_id, task: str, kind: str, state, action, seed, grasp_id, **probabilities):
-    """The :class:`~schemas.recording.trials.TrialSpec` of one trial: ``action`` executed on
+    """The :class:`~grasplog.schemas.recording.trials.TrialSpec` of one trial: ``action`` executed on
     the true ``state`` of grasp ``grasp_id = (session id, grasp id)``; ``probabilities``:
     ``predicted`` and ``belief_probability`` of a validation trial."""
-    from schemas.recording.trials import TrialSpec
+    from grasplog.schemas.recording.trials import TrialSpec
 
     return TrialSpec(
         trial_id=int(trial_id),
@@ -113,9 +112,9 @@ class TrialRunner:
     def record_and_read(self, directory: Path, specs, progress, stage: str) -> list:
         """Record the trials (re-using identical ones already there) and read them back;
         ``progress(done, total, stage)`` as they finish."""
-        from recorder.trials import record_trials
-        from schemas.recording.trials import read_trials
-        from schemas.recording.writer import remove_empty_partial
+        from grasplog.recorder.trials import record_trials
+        from grasplog.schemas.recording.trials import read_trials
+        from grasplog.schemas.recording.writer import remove_empty_partial
 
         record_trials(
             directory,
@@ -163,7 +162,7 @@ def run_task_trials(
     runner : TrialRunner, optional
         The task scene and where the trials run (default: ``TrialRunner()``).
     progress : callable, optional
-        ``progress(done, n_trials, task)`` (:mod:`schemas.ground.progress`).
+        ``progress(done, n_trials, task)`` (:mod:`grasplog.schemas.ground.progress`).
     directory : Path, optional
         Where the trial files go (a temporary directory if not given).
 
@@ -172,7 +171,7 @@ def run_task_trials(
     TaskTrials
         Read back from the recorded files.
     """
-    from recorder.tasks import TASKS
+    from grasplog.recorder.tasks import TASKS
 
     if task not in TASKS:
         raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")

@@ -1,6 +1,6 @@
 """Validation of the decision rules on held-out grasps (post-grasp paper, Sec. III, Fig. 4).
 
-Every validation grasp is decided by both rules of :data:`~analytics.postgrasp.decision.RULES`
+Every validation grasp is decided by both rules of :data:`~grasplog.analytics.postgrasp.decision.RULES`
 (Eq. 3 of the post-grasp paper, and the most-likely-pose baseline), executed on its true
 state, recorded, and each rule is scored with its own predicted probabilities.
 """
@@ -12,20 +12,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from analytics.postgrasp.calibration import (
+from grasplog.analytics.postgrasp.calibration import (
     CalibrationTable,
     RejectionCurve,
     calibration_table,
     rejection_curve,
 )
-from analytics.postgrasp.config import EvalConfig
-from analytics.postgrasp.decision import RULES, decide, success_probabilities
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.requirement import TaskRequirement
-from analytics.postgrasp.states import GraspStates
-from analytics.postgrasp.trials import TaskTrials, TrialRunner, trial_directory, trial_spec
-from schemas.ground.progress import Progress
+from grasplog.analytics.postgrasp.config import EvalConfig
+from grasplog.analytics.postgrasp.decision import RULES, decide, success_probabilities
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.requirement import TaskRequirement
+from grasplog.analytics.postgrasp.states import GraspStates
+from grasplog.analytics.postgrasp.trials import TaskTrials, TrialRunner, trial_directory, trial_spec
+from grasplog.schemas.ground.progress import Progress
 
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
 """Fractions of the lowest-predicted validation grasps rejected (Fig. 4 right)."""
@@ -38,7 +37,7 @@ class RuleResult:
     Attributes
     ----------
     rule : str
-        One of :data:`~analytics.postgrasp.decision.RULES`.
+        One of :data:`~grasplog.analytics.postgrasp.decision.RULES`.
     predicted : array, shape (n,)
         The success probability the rule claims for its action (Eq. 3 for ``belief``,
         ``phi(0)`` for ``most-likely``).
@@ -120,7 +119,7 @@ def validate_task(
     -------
     belief, most_likely : RuleResult
     """
-    from recorder.tasks import TASKS
+    from grasplog.recorder.tasks import TASKS
 
     runner = TrialRunner() if runner is None else runner
     n = len(validation)

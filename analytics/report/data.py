@@ -12,14 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-
-from analytics.postgrasp.files import POSTGRASP_DIR, PostgraspResults, load_postgrasp
-from analytics.report.settled import HeldTrace, read_held_trace
-from analytics.vision.files import read_vision_report
-from replay.artifacts import derived_dir, read_information, read_probabilities, read_table
-from schemas.ground.errors import GrasplogError, SessionError
-from schemas.ground.progress import Progress, report
-from schemas.recording.layout import grasp_files, load_session
+from grasplog.analytics.postgrasp.files import POSTGRASP_DIR, PostgraspResults, load_postgrasp
+from grasplog.analytics.report.settled import HeldTrace, read_held_trace
+from grasplog.analytics.vision.files import read_vision_report
+from grasplog.replay.artifacts import derived_dir, read_information, read_probabilities, read_table
+from grasplog.schemas.ground.errors import GrasplogError, SessionError
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.layout import grasp_files, load_session
 
 
 @dataclass(frozen=True)
@@ -33,7 +32,7 @@ class Missing:
 
 @dataclass
 class ReportData:
-    """Everything :mod:`analytics.report.page` draws, read from one session directory."""
+    """Everything :mod:`grasplog.analytics.report.page` draws, read from one session directory."""
 
     session_dir: Path
     session: dict
@@ -104,7 +103,7 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
     if not traces:
         raise SessionError(f"{session_dir}: every attempt was aborted; no outcome to report")
     scene = session.get("scene", {})
-    from recorder.config import SceneParams, session_scene_version
+    from grasplog.recorder.config import SceneParams, session_scene_version
 
     T = SceneParams.from_dict(scene).signature_duration(session_scene_version(session))
     data = ReportData(

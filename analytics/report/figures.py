@@ -1,6 +1,6 @@
 """The figures of ``grasplog report``, each with the numbers it draws (matplotlib, Agg).
 
-Every function takes what :mod:`analytics.report.data` read and returns a
+Every function takes what :mod:`grasplog.analytics.report.data` read and returns a
 :class:`Panel`: a figure and the table of its numbers, so the report prints both side by
 side.  Pure plotting: nothing is fitted here.  Times are in seconds of the grasp;
 tau is in units of T as in Table I of *Abort and Retry in Grasping*.
@@ -13,12 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
+from grasplog.analytics.report.settled import settled_fraction
+from grasplog.replay.protocol import information_n
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator
-
-from analytics.report.settled import settled_fraction
-from replay.protocol import information_n
 
 DPI = 100
 SUCCESS = "#1f77b4"
@@ -460,8 +459,8 @@ def vision_panel(report: dict) -> Panel:
 
 def postgrasp_panel(res) -> Panel:
     """Calibration and success-vs-rejection per task and rule (post-grasp paper, Fig. 4)."""
-    from analytics.postgrasp.files import POSTGRASP_RULES, RULE_LABELS, rejection_points
-    from analytics.postgrasp.plots import calibration_figure
+    from grasplog.analytics.postgrasp.files import POSTGRASP_RULES, RULE_LABELS, rejection_points
+    from grasplog.analytics.postgrasp.plots import calibration_figure
 
     fig = calibration_figure(res)
     rows = []

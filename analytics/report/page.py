@@ -11,12 +11,12 @@ import html
 import io
 from pathlib import Path
 
-from analytics.report import figures as rf
-from analytics.report.data import ReportData, read_report_data
-from analytics.stats import wilson_interval
-from schemas.ground.errors import ConfigError
-from schemas.ground.files import atomic_text
-from schemas.ground.progress import Progress
+from grasplog.analytics.report import figures as rf
+from grasplog.analytics.report.data import ReportData, read_report_data
+from grasplog.analytics.stats import wilson_interval
+from grasplog.schemas.ground.errors import ConfigError
+from grasplog.schemas.ground.files import atomic_text
+from grasplog.schemas.ground.progress import Progress
 
 REPORT_FILE = Path("derived") / "report.html"
 

@@ -11,12 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
-from schemas.ground.errors import GrasplogError
-from schemas.ground.geometry import bin_geometry, compose, quat_to_matrix
-from schemas.recording.damage import READ_ERRORS
-from schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
+from grasplog.recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
+from grasplog.schemas.ground.errors import GrasplogError
+from grasplog.schemas.ground.geometry import bin_geometry, compose, quat_to_matrix
+from grasplog.schemas.recording.damage import READ_ERRORS
+from grasplog.schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 
 import polars as pl
-
-from analytics.view.sources import GraspView, vision_poses
-from analytics.view.vision_steps import VisionRun
+from grasplog.analytics.view.sources import GraspView, vision_poses
+from grasplog.analytics.view.vision_steps import VisionRun
 
 
 def _pose_row(label: str, x: float, y: float, angle: float) -> str:

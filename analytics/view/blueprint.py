@@ -6,15 +6,14 @@ Panels appear only for what the session has (see docs/view.md, "Layout").
 from __future__ import annotations
 
 import rerun.blueprint as rrb
+from grasplog.analytics.postgrasp.files import PostgraspResults
+from grasplog.analytics.view import grasp_plots as gp
+from grasplog.analytics.view import paths
+from grasplog.analytics.view.sources import ViewPlan
+from grasplog.analytics.view.style import CALIBRATION_SCALE
+from grasplog.analytics.view.timelines import GRASP, GRASP_TIME
+from grasplog.analytics.view.vision_steps import STEP_KEYS
 from rerun.blueprint.components import AbsoluteTimeRange
-
-from analytics.postgrasp.files import PostgraspResults
-from analytics.view import grasp_plots as gp
-from analytics.view import paths
-from analytics.view.sources import ViewPlan
-from analytics.view.style import CALIBRATION_SCALE
-from analytics.view.timelines import GRASP, GRASP_TIME
-from analytics.view.vision_steps import STEP_KEYS
 
 WORLD_EYE = (0.19, -0.7, 0.6)  # metres: 3D eye in front of the bin and the camera
 WORLD_TARGET = (0.19, 0.0, 0.15)  # metres: between the bin and the presenting pose
@@ -35,7 +34,7 @@ def _whole_session() -> rrb.TimeAxis:
 def _grasp_plots(plan: ViewPlan) -> rrb.Container:
     """Signature and p(t) of the grasp on screen.
 
-    Several grasps: the per-grasp 2D plots of :mod:`analytics.view.grasp_plots`, one row
+    Several grasps: the per-grasp 2D plots of :mod:`grasplog.analytics.view.grasp_plots`, one row
     per grasp like the frame, so every panel shows the same grasp at any time.  One grasp:
     time-series plots on its own clock ``grasp_time`` (hover, zoom), the whole grasp shown.
     """

@@ -9,13 +9,12 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 import rerun as rr
-
-from analytics.view import grasp_plots as gp
-from analytics.view import paths
-from analytics.view.images import decode_rgb
-from analytics.view.shapes import xyzw
-from analytics.view.sources import SLOT_MARGIN, GraspView, ViewPlan
-from analytics.view.style import (
+from grasplog.analytics.view import grasp_plots as gp
+from grasplog.analytics.view import paths
+from grasplog.analytics.view.images import decode_rgb
+from grasplog.analytics.view.shapes import xyzw
+from grasplog.analytics.view.sources import SLOT_MARGIN, GraspView, ViewPlan
+from grasplog.analytics.view.style import (
     ABORT_COLOUR,
     CUTOFF_COLOUR,
     P_COLOUR,
@@ -24,9 +23,9 @@ from analytics.view.style import (
     channel_colours,
     channel_name,
 )
-from analytics.view.timelines import at_event, event_indexes, indexes, trace_indexes
-from analytics.view.vision_steps import STEP_KEYS, VisionRun
-from schemas.recording.reader import GraspRecord
+from grasplog.analytics.view.timelines import at_event, event_indexes, indexes, trace_indexes
+from grasplog.analytics.view.vision_steps import STEP_KEYS, VisionRun
+from grasplog.schemas.recording.reader import GraspRecord
 
 
 def _series(
@@ -330,5 +329,5 @@ def log_plot_axes(plan: ViewPlan, first: GraspRecord, rec) -> tuple[gp.PlotFrame
 
 
 def log_annotation(text: str, rec) -> None:
-    """The grasp's markdown (:func:`analytics.view.annotations.annotation`)."""
+    """The grasp's markdown (:func:`grasplog.analytics.view.annotations.annotation`)."""
     rr.log(paths.ANNOTATIONS, rr.TextDocument(text, media_type="text/markdown"), recording=rec)

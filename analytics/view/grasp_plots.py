@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import rerun as rr
-
-from analytics.view.paths import PROBABILITY_PLOT, SIGNATURE_PLOT
+from grasplog.analytics.view.paths import PROBABILITY_PLOT, SIGNATURE_PLOT
 
 PX_PER_S = 100.0  # pixels per second of grasp time
 HEIGHT = 200.0  # pixels of the value range

@@ -8,12 +8,17 @@ import math
 
 import numpy as np
 import rerun as rr
-
-from analytics.view import paths
-from analytics.view.sources import GraspView, ViewPlan
-from analytics.view.style import ABORT_COLOUR, CUTOFF_COLOUR, P_COLOUR, TRUTH_COLOUR, VISION_COLOUR
-from analytics.view.timelines import indexes
-from schemas.recording.layout import grasp_files
+from grasplog.analytics.view import paths
+from grasplog.analytics.view.sources import GraspView, ViewPlan
+from grasplog.analytics.view.style import (
+    ABORT_COLOUR,
+    CUTOFF_COLOUR,
+    P_COLOUR,
+    TRUTH_COLOUR,
+    VISION_COLOUR,
+)
+from grasplog.analytics.view.timelines import indexes
+from grasplog.schemas.recording.layout import grasp_files
 
 
 def log_outcome_styles(rec) -> None:

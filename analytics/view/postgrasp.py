@@ -9,18 +9,17 @@ import math
 
 import numpy as np
 import rerun as rr
-
-from analytics.postgrasp.files import (
+from grasplog.analytics.postgrasp.files import (
     POSTGRASP_RULES,
     RULE_LABELS,
     PostgraspResults,
     calibration_points,
     rejection_points,
 )
-from analytics.view import paths
-from analytics.view.images import colormap, grid_image, grid_pixel
-from analytics.view.overview import fmt, value
-from analytics.view.style import (
+from grasplog.analytics.view import paths
+from grasplog.analytics.view.images import colormap, grid_image, grid_pixel
+from grasplog.analytics.view.overview import fmt, value
+from grasplog.analytics.view.style import (
     ABORT_COLOUR,
     AXES_COLOUR,
     CALIBRATION_SCALE,

@@ -3,7 +3,7 @@
 :class:`ViewConfig` says where the session goes (the native viewer, an .rrd file, the
 web viewer, or several .rrd files); :func:`run_view` opens those sinks (the viewer
 executable, the ``rerun --serve-web`` server bound to localhost) and calls
-:func:`analytics.view.session.log_session` or :func:`~analytics.view.session.log_parts`.
+:func:`grasplog.analytics.view.session.log_session` or :func:`~grasplog.analytics.view.session.log_parts`.
 Nothing here prints: :class:`ViewRun` says what was done.
 """
 
@@ -16,8 +16,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from schemas.ground.errors import ConfigError, GrasplogError
-from schemas.ground.progress import Progress, report
+from grasplog.schemas.ground.errors import ConfigError, GrasplogError
+from grasplog.schemas.ground.progress import Progress, report
 
 
 class ViewerError(GrasplogError):
@@ -70,7 +70,7 @@ class ViewRun:
 
     def left_out(self, session: Path) -> list[tuple[Path, str]]:
         """The grasp files left out as unreadable, with the reason."""
-        from schemas.recording.layout import grasp_path
+        from grasplog.schemas.recording.layout import grasp_path
 
         return [(grasp_path(session, gid), why) for gid, why in self.summary.skipped]
 
@@ -186,9 +186,8 @@ def run_view(cfg: ViewConfig, progress: Progress | None = None) -> ViewRun:
     the recording stays connected: keep the returned :class:`ViewRun` while serving.
     """
     import rerun as rr
-
-    from analytics.view.session import APP_ID, log_parts, log_session
-    from analytics.view.sources import plan_view
+    from grasplog.analytics.view.session import APP_ID, log_parts, log_session
+    from grasplog.analytics.view.sources import plan_view
 
     started = time.perf_counter()
     plan = plan_view(cfg.session, cfg.grasps, cfg.abort_points, cfg.vision_steps, cfg.world)

@@ -13,29 +13,28 @@ from pathlib import Path
 
 import polars as pl
 import rerun as rr
-
-from analytics.view import grasp
-from analytics.view import grasp_plots as gp
-from analytics.view.annotations import annotation
-from analytics.view.blueprint import build_blueprint
-from analytics.view.overview import (
+from grasplog.analytics.view import grasp
+from grasplog.analytics.view import grasp_plots as gp
+from grasplog.analytics.view.annotations import annotation
+from grasplog.analytics.view.blueprint import build_blueprint
+from grasplog.analytics.view.overview import (
     log_histogram,
     log_outcome_styles,
     log_outcomes,
     log_summary,
     log_tau,
 )
-from analytics.view.postgrasp import log_postgrasp
-from analytics.view.shapes import HandShape, truth_segments, vision_segments
-from analytics.view.sources import GraspView, ViewPlan, plan_view, read_views
-from analytics.view.style import channel_colours
-from analytics.view.timelines import at_event
-from analytics.view.vision_steps import VisionRunner
-from analytics.view.world import log_world, log_world_static
-from schemas.ground.errors import ConfigError, SessionError
-from schemas.ground.files import atomic_write
-from schemas.ground.geometry import marker_geometry
-from schemas.ground.progress import Progress, report
+from grasplog.analytics.view.postgrasp import log_postgrasp
+from grasplog.analytics.view.shapes import HandShape, truth_segments, vision_segments
+from grasplog.analytics.view.sources import GraspView, ViewPlan, plan_view, read_views
+from grasplog.analytics.view.style import channel_colours
+from grasplog.analytics.view.timelines import at_event
+from grasplog.analytics.view.vision_steps import VisionRunner
+from grasplog.analytics.view.world import log_world, log_world_static
+from grasplog.schemas.ground.errors import ConfigError, SessionError
+from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.ground.geometry import marker_geometry
+from grasplog.schemas.ground.progress import Progress, report
 
 APP_ID = "grasplog"
 
@@ -114,9 +113,9 @@ def log_session(
     recording : the stream to log to; None uses the current recording.
     vision_steps : run the vision pipeline on the frames to show its step images.
     world : log the hand and markers in 3D.
-    send_blueprint : send :func:`~analytics.view.blueprint.build_blueprint` as the layout.
+    send_blueprint : send :func:`~grasplog.analytics.view.blueprint.build_blueprint` as the layout.
     progress : called as ``progress(grasps done, grasps to do)``.
-    plan : an already made :func:`~analytics.view.sources.plan_view` of the same
+    plan : an already made :func:`~grasplog.analytics.view.sources.plan_view` of the same
         arguments (callers that check the session before opening a viewer).
 
     Raises
@@ -199,7 +198,7 @@ def log_parts(
     A large session is never one long wait, and any part (or, with ``part_size`` 1, any
     grasp on its own clock ``grasp_time``, 0..T) opens alone.  The session's derived
     results are read once; each file is written atomically
-    (:func:`schemas.ground.files.atomic_write`).  Returns what was logged and the files
+    (:func:`grasplog.schemas.ground.files.atomic_write`).  Returns what was logged and the files
     written.
 
     Raises

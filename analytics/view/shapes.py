@@ -1,6 +1,6 @@
 """Geometry the view draws: the hand's shapes, finger and marker capsules, projections.
 
-Marker sizes come from :func:`schemas.ground.geometry.marker_geometry` (the scene model),
+Marker sizes come from :func:`grasplog.schemas.ground.geometry.marker_geometry` (the scene model),
 the hand's from ``recorder/assets/p2_hand.xml`` through MuJoCo.
 """
 
@@ -9,10 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from analytics.view.sources import vision_poses
-from schemas.ground.geometry import HAND_XML, MarkerGeometry, quat_to_matrix
-from schemas.recording.reader import GraspRecord
+from grasplog.analytics.view.sources import vision_poses
+from grasplog.schemas.ground.geometry import HAND_XML, MarkerGeometry, quat_to_matrix
+from grasplog.schemas.recording.reader import GraspRecord
 
 
 def xyzw(q_wxyz: np.ndarray) -> np.ndarray:

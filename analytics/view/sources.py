@@ -13,14 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-
-from analytics.postgrasp.files import PostgraspResults, load_postgrasp
-from analytics.view.vision_steps import VisionPipeline, load_vision_pipeline
-from analytics.vision.files import load_vision_table
-from replay.artifacts import load_probabilities, load_tau_table
-from schemas.ground.errors import RecordingError, SessionError
-from schemas.recording.layout import grasp_files, grasp_id_of, load_session
-from schemas.recording.reader import (
+from grasplog.analytics.postgrasp.files import PostgraspResults, load_postgrasp
+from grasplog.analytics.view.vision_steps import VisionPipeline, load_vision_pipeline
+from grasplog.analytics.vision.files import load_vision_table
+from grasplog.replay.artifacts import load_probabilities, load_tau_table
+from grasplog.schemas.ground.errors import RecordingError, SessionError
+from grasplog.schemas.recording.layout import grasp_files, grasp_id_of, load_session
+from grasplog.schemas.recording.reader import (
     POSE_TOPICS,
     GraspRecord,
     marker_poses,

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import rerun as rr
-
-from analytics.view.sources import GraspView
+from grasplog.analytics.view.sources import GraspView
 
 GRASP = "grasp"  # sequence timeline: grasp id
 GRASP_TIME = "grasp_time"  # duration timeline: seconds within the grasp

@@ -1,6 +1,6 @@
 """The vision pipeline run on the fly for its step images (Fig. 8 (b)-(e) of the abort paper).
 
-The pipeline (:mod:`analytics.vision.pipeline`, OpenCV) is optional: when it cannot be
+The pipeline (:mod:`grasplog.analytics.vision.pipeline`, OpenCV) is optional: when it cannot be
 imported its panels are left out, and a grasp it fails on is counted, never raised.
 """
 
@@ -13,10 +13,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from analytics.view.images import decode_rgb
-from schemas.recording.reader import GraspRecord
-from schemas.recording.writer import encode_jpeg
+from grasplog.analytics.view.images import decode_rgb
+from grasplog.schemas.recording.reader import GraspRecord
+from grasplog.schemas.recording.writer import encode_jpeg
 
 STEP_KEYS = ("background", "colour", "edges", "markers")  # abort paper, Fig. 8 (b)-(e)
 STEP_JPEG_QUALITY = 70  # JPEG quality of the vision step images

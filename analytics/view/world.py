@@ -1,20 +1,19 @@
 """The 3D world of ``grasplog view``: the bin, the hand at its recorded pose, the markers.
 
-Sizes: the bin and markers from :mod:`schemas.ground.geometry` (the scene model), the
-hand from :func:`analytics.view.shapes.hand_shape`.  Decimated: hand 10 Hz, markers 2 Hz.
+Sizes: the bin and markers from :mod:`grasplog.schemas.ground.geometry` (the scene model), the
+hand from :func:`grasplog.analytics.view.shapes.hand_shape`.  Decimated: hand 10 Hz, markers 2 Hz.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import rerun as rr
-
-from analytics.view import paths
-from analytics.view.shapes import HandShape, finger_capsules, hand_shape, xyzw
-from analytics.view.sources import GraspView
-from analytics.view.style import BIN_COLOUR, CHANNEL_COLOURS, HAND_COLOUR, MARKER_COLOUR
-from analytics.view.timelines import trace_indexes
-from schemas.ground.geometry import bin_geometry, marker_geometry, quat_to_matrix
+from grasplog.analytics.view import paths
+from grasplog.analytics.view.shapes import HandShape, finger_capsules, hand_shape, xyzw
+from grasplog.analytics.view.sources import GraspView
+from grasplog.analytics.view.style import BIN_COLOUR, CHANNEL_COLOURS, HAND_COLOUR, MARKER_COLOUR
+from grasplog.analytics.view.timelines import trace_indexes
+from grasplog.schemas.ground.geometry import bin_geometry, marker_geometry, quat_to_matrix
 
 
 def log_world_static(rec) -> HandShape:

@@ -1,7 +1,7 @@
 """Run the vision system (abort paper, Sec. VI-B) over a recorded session and measure it.
 
-The I/O edge of :mod:`analytics.vision.pipeline`: read each grasp's MCAP file, decode the palm
-frame and the calibration image, run :func:`analytics.vision.pipeline.run_pipeline`, and
+The I/O edge of :mod:`grasplog.analytics.vision.pipeline`: read each grasp's MCAP file, decode the palm
+frame and the calibration image, run :func:`grasplog.analytics.vision.pipeline.run_pipeline`, and
 
 - write the derived table ``<session>/derived/vision/grasps.parquet`` (one row per
   grasp: vision count, marker poses in the palm frame, confidence, and the simulator's
@@ -24,16 +24,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import polars as pl
-
-from analytics.stats import wilson_interval
-from analytics.vision import pipeline as vision
-from analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
-from schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
-from schemas.ground.files import atomic_bytes
-from schemas.ground.geometry import bin_geometry, quat_to_matrix
-from schemas.ground.progress import Progress, report
-from schemas.recording.layout import grasp_files, grasp_path, load_session
-from schemas.recording.reader import GraspRecord, marker_array, read_usable
+from grasplog.analytics.stats import wilson_interval
+from grasplog.analytics.vision import pipeline as vision
+from grasplog.analytics.vision.files import STEPS_DIR, TABLE_SCHEMA, vision_dir
+from grasplog.schemas.ground.errors import DataError, GrasplogError, RecordingError, SessionError
+from grasplog.schemas.ground.files import atomic_bytes
+from grasplog.schemas.ground.geometry import bin_geometry, quat_to_matrix
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.layout import grasp_files, grasp_path, load_session
+from grasplog.schemas.recording.reader import GraspRecord, marker_array, read_usable
 
 #: The paper's figures (Sec. VI-B): correct / images.
 PAPER_012 = (265, 266)
@@ -389,7 +388,7 @@ def run_session(
     workers : worker processes; 0 means one per core.
     progress : called with (done, total) after each grasp.
     grasp_ids : only these grasps (default: all).
-    backend : a :class:`schemas.ground.pool.Backend` (default: a local pool of ``workers``).
+    backend : a :class:`grasplog.schemas.ground.pool.Backend` (default: a local pool of ``workers``).
     """
     import time
 
@@ -407,7 +406,7 @@ def run_session(
             f"{session_dir}: no grasp recordings; record some with "
             f"'grasplog record --out {session_dir}'"
         )
-    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
 
     if backend is None:
         n_workers = (os.cpu_count() or 1) if workers == 0 else max(1, workers)

@@ -7,9 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import polars as pl
-
-from schemas.ground.errors import DataError
-from schemas.ground.files import (
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.files import (
     atomic_json,
     atomic_write,
     missing_columns,
@@ -17,10 +16,10 @@ from schemas.ground.files import (
     read_json,
     read_parquet,
 )
-from schemas.recording.layout import DERIVED, load_session
+from grasplog.schemas.recording.layout import DERIVED, load_session
 
 if TYPE_CHECKING:
-    from analytics.vision.evaluation import SessionVision, VisionReport
+    from grasplog.analytics.vision.evaluation import SessionVision, VisionReport
 
 VISION_DIR = Path(DERIVED, "vision")
 TABLE_FILE = "grasps.parquet"

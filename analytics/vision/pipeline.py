@@ -16,9 +16,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
-from schemas.ground.errors import DataError
-from schemas.ground.geometry import marker_geometry, quat_to_matrix
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.geometry import marker_geometry, quat_to_matrix
 
 #: The bin marker (scene.xml, class "marker"): diameter and length, caps included (metres).
 MARKER_DIAMETER = marker_geometry().diameter

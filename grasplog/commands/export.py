@@ -1,6 +1,6 @@
 """``grasplog export``: grasp signatures and outcomes of sessions as parquet or CSV tables.
 
-A thin entry point: it parses the options and calls :func:`analytics.export.export_sessions`.
+A thin entry point: it parses the options and calls :func:`grasplog.analytics.export.export_sessions`.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from grasplog.options import out_option, progress_bar, quiet_option
 @quiet_option
 def command(sessions: tuple[Path, ...], fmt: str, out: Path, quiet: bool) -> None:
     """Export the signature table (one row per grasp and sample) and the outcome table."""
-    from analytics.export import export_sessions
+    from grasplog.analytics.export import export_sessions
 
     started = time.perf_counter()
     with progress_bar("exporting", quiet=quiet) as bars:

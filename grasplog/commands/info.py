@@ -1,4 +1,4 @@
-"""``grasplog info``: a recorded session summarised (over :mod:`analytics.info`)."""
+"""``grasplog info``: a recorded session summarised (over :mod:`grasplog.analytics.info`)."""
 
 from __future__ import annotations
 
@@ -20,15 +20,21 @@ def command(session, auc, as_json) -> None:
 
     Damaged files are listed with what is wrong; the exit status stays 0.
     """
-    from analytics.info import AUC_FEATURES, info_dict, info_json, render_info, session_info
+    from grasplog.analytics.info import (
+        AUC_FEATURES,
+        info_dict,
+        info_json,
+        render_info,
+        session_info,
+    )
 
     with progress_bar("checking") as bars:
         summary = session_info(session, progress=bars)
     if not as_json:
         click.echo(render_info(summary))
     if auc:
-        from analytics.info import signature_auc
-        from schemas.recording.reader import read_session
+        from grasplog.analytics.info import signature_auc
+        from grasplog.schemas.recording.reader import read_session
 
         scores = signature_auc(read_session(session, workers=0))
     if as_json:

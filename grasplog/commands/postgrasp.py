@@ -2,7 +2,7 @@
 
 ``run`` fits P(x|z) (Eq. 2) and phi (Sec. II-B) from recorded grasps and recorded task
 trials, chooses actions by Eq. 3 and validates them like Fig. 4; ``decide`` applies the
-fitted models to recorded grasps. Thin entry points over :mod:`analytics.postgrasp.evaluation`.
+fitted models to recorded grasps. Thin entry points over :mod:`grasplog.analytics.postgrasp.evaluation`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
+from grasplog.analytics.postgrasp.config import DEFAULT_EPS, QUICK, EvalConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out, notes
 from grasplog.options import (
     backend_options,
@@ -29,8 +29,8 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
-from recorder.config import TASKS
-from schemas.ground.errors import DataError
+from grasplog.recorder.config import TASKS
+from grasplog.schemas.ground.errors import DataError
 
 _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEFAULT_EPS.items())
 
@@ -153,13 +153,18 @@ def run(
 ) -> None:  # fmt: skip
     """Fit P(x|z) (Eq. 2) and phi (Sec. II-B) on recorded grasps and MuJoCo task trials
     (recorded as MCAP), choose actions by Eq. 3, validate them (Fig. 4) and plot."""
-    from analytics.postgrasp.config import session_directories
-    from analytics.postgrasp.evaluation import evaluate
-    from analytics.postgrasp.files import POSTGRASP_DIR, save_evaluation, save_grids, save_models
-    from analytics.postgrasp.report import render_report
-    from analytics.postgrasp.trials import TrialRunner
-    from schemas.provenance import engine_notes
-    from schemas.recording.layout import load_session
+    from grasplog.analytics.postgrasp.config import session_directories
+    from grasplog.analytics.postgrasp.evaluation import evaluate
+    from grasplog.analytics.postgrasp.files import (
+        POSTGRASP_DIR,
+        save_evaluation,
+        save_grids,
+        save_models,
+    )
+    from grasplog.analytics.postgrasp.report import render_report
+    from grasplog.analytics.postgrasp.trials import TrialRunner
+    from grasplog.schemas.provenance import engine_notes
+    from grasplog.schemas.recording.layout import load_session
 
     names = parse_tasks(tasks)
     config = EvalConfig.sized(
@@ -176,7 +181,7 @@ def run(
     click.echo(render_report(result))
     paths = [save_evaluation(result, out), save_models(result, out), save_grids(result, out)]
     if not no_plots:
-        from analytics.postgrasp.plots import write_plots
+        from grasplog.analytics.postgrasp.plots import write_plots
 
         paths += write_plots(out)
     click.echo(f"wrote {len(paths)} files to {out} (trials under {out / 'trials'})")
@@ -199,7 +204,7 @@ def run(
 @threshold_option()
 def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
-    from analytics.postgrasp.decision import decide_session
+    from grasplog.analytics.postgrasp.decision import decide_session
 
     ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
     damaged = []

@@ -1,6 +1,6 @@
 """``grasplog record``: a session of simulated grasps, one MCAP file per grasp.
 
-A thin entry point over :func:`recorder.session.record_session`.
+A thin entry point over :func:`grasplog.recorder.session.record_session`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from grasplog.options import (
     seed_option,
     workers_option,
 )
-from recorder.config import RecordConfig, SceneParams
+from grasplog.recorder.config import RecordConfig, SceneParams
 
 
 @click.command("record")
@@ -41,9 +41,9 @@ from recorder.config import RecordConfig, SceneParams
 @quiet_option
 def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
-    from recorder.session import prepare_session, record_config, record_session
-    from schemas.provenance import check_resume
-    from schemas.recording.lock import writer_lock
+    from grasplog.recorder.session import prepare_session, record_config, record_session
+    from grasplog.schemas.provenance import check_resume
+    from grasplog.schemas.recording.lock import writer_lock
 
     cfg = record_config(
         out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume

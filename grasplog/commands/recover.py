@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from grasplog.options import out_option
-from schemas.ground.errors import GrasplogError
+from grasplog.schemas.ground.errors import GrasplogError
 
 
 def _line(src: Path, salvage) -> str:
@@ -34,7 +34,7 @@ def command(target, out, in_place) -> None:
     overwritten unless --in-place, which keeps it under .damaged/ beside it.  A grasp
     whose outcome was lost stays listed as damaged by 'grasplog info'.
     """
-    from schemas.recording.recover import recover_file, recover_session
+    from grasplog.schemas.recording.recover import recover_file, recover_session
 
     if out is not None and in_place:
         raise GrasplogError("give --out or --in-place, not both")

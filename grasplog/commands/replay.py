@@ -23,7 +23,7 @@ from grasplog.options import (
     seed_option,
     workers_option,
 )
-from replay.config import (
+from grasplog.replay.config import (
     CALIBRATIONS,
     CLASSIFIERS,
     FEATURE_SETS,
@@ -33,7 +33,7 @@ from replay.config import (
     SEARCHES,
     ReplayConfig,
 )
-from schemas.ground.errors import DataError
+from grasplog.schemas.ground.errors import DataError
 
 #: how the tables name the --labels (the simulator's truth was "sim" when they were drawn)
 LABELS_SHOWN = {"truth": "sim", "vision": "vision"}
@@ -127,7 +127,7 @@ def _print_paper_table(result, labels: str, success) -> None:
 def _print_crossfit_table(result, labels: str, success) -> None:
     from rich.table import Table
 
-    from replay.policy import CONFIDENCE, EXACT_MAX_N, MIN_GAIN, MIN_SUPPORT
+    from grasplog.replay.policy import CONFIDENCE, EXACT_MAX_N, MIN_GAIN, MIN_SUPPORT
 
     cfg = result.config
     split = result.split
@@ -192,7 +192,7 @@ def _print_crossfit_table(result, labels: str, success) -> None:
 def _print_information(result, console) -> None:
     from rich.table import Table
 
-    from replay.protocol import information_n
+    from grasplog.replay.protocol import information_n
 
     n = information_n(result.config.abort_points)
     info = result.information.get(n)
@@ -305,12 +305,12 @@ def command(
 
     With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
-    from replay.artifacts import derived_dir, layout_of, load_policy, save_replay
-    from replay.config import check_abort_cost, check_bootstrap
-    from replay.protocol import reapply_policy, run_protocol
-    from schemas.provenance import engine_notes
-    from schemas.recording.layout import load_session
-    from schemas.recording.reader import read_session
+    from grasplog.replay.artifacts import derived_dir, layout_of, load_policy, save_replay
+    from grasplog.replay.config import check_abort_cost, check_bootstrap
+    from grasplog.replay.protocol import reapply_policy, run_protocol
+    from grasplog.schemas.provenance import engine_notes
+    from grasplog.schemas.recording.layout import load_session
+    from grasplog.schemas.recording.reader import read_session
 
     out = out or derived_dir(sessions[0])
     # check every argument before the (long) read of the sessions
@@ -356,7 +356,7 @@ def command(
             )
         success = data.success
         if labels == "vision":
-            from analytics.vision.files import vision_success
+            from grasplog.analytics.vision.files import vision_success
 
             success = vision_success(sessions, data.session_ids, data.grasp_ids)
         if thresholds is not None:

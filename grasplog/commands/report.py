@@ -1,6 +1,6 @@
 """``grasplog report``: a session and its derived results as one self-contained HTML page.
 
-A thin entry point: it parses the options and calls :func:`analytics.report.page.write_report`.
+A thin entry point: it parses the options and calls :func:`grasplog.analytics.report.page.write_report`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from grasplog.options import out_option, progress_bar, quiet_option
 @quiet_option
 def command(session: Path, out: Path | None, open_browser: bool, quiet: bool) -> None:
     """Write an HTML report of SESSION: outcomes, Table I, p(t), vision, post-grasp."""
-    from analytics.report.page import write_report
+    from grasplog.analytics.report.page import write_report
 
     started = time.perf_counter()
     with progress_bar("reading grasps", quiet=quiet) as bars:

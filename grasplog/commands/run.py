@@ -20,13 +20,13 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
-from recorder.config import TASKS
-from replay.config import BIN_MODES, RunConfig
+from grasplog.recorder.config import TASKS
+from grasplog.replay.config import BIN_MODES, RunConfig
 
 
 def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) -> None:
     """The closing lines of a run with a post-grasp task: measured against predicted."""
-    from analytics.postgrasp.task_stage import task_run_report
+    from grasplog.analytics.postgrasp.task_stage import task_run_report
 
     r = task_run_report(summary.attempts, stage, policy, n, T, R, bootstrap, seed)
     click.echo(
@@ -118,8 +118,8 @@ def command(
     successful grasp is followed by the post-grasp decision (execute the Eq. 3 action or
     abort the task) and the loop counts finished tasks.
     """
-    from replay.config import check_bootstrap
-    from replay.live import (
+    from grasplog.replay.config import check_bootstrap
+    from grasplog.replay.live import (
         ABORT_COST,
         attempt_backend,
         describe,
@@ -129,13 +129,13 @@ def command(
         prepare_run,
         run_live,
     )
-    from schemas.provenance import check_resume
-    from schemas.recording.lock import writer_lock
+    from grasplog.schemas.provenance import check_resume
+    from grasplog.schemas.recording.lock import writer_lock
 
     check_bootstrap(bootstrap)
     live, desc, scene, n, policy = load_run_policy(policy_arg, abort_points)
     if task:
-        from analytics.postgrasp.task_stage import stage_for_run
+        from grasplog.analytics.postgrasp.task_stage import stage_for_run
 
         stage = stage_for_run(task, task_threshold, postgrasp_dir, policy)
     else:

@@ -1,6 +1,6 @@
 """``grasplog view``: open a session in the Rerun viewer, save it as .rrd, or serve it on the web.
 
-A thin entry point: it parses the options, calls :func:`analytics.view.run.run_view`
+A thin entry point: it parses the options, calls :func:`grasplog.analytics.view.run.run_view`
 (which opens the sinks and logs the session) and prints what was shown.
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from analytics.view.run import ViewConfig
+from grasplog.analytics.view.run import ViewConfig
 from grasplog.exits import LEFT_OUT_HELP, left_out
 from grasplog.options import (
     abort_points_option,
@@ -102,7 +102,7 @@ def command(
     grpc_port,
 ) -> None:
     """Open SESSION in the Rerun viewer: signature, frames, vision steps, p(t), overview."""
-    from analytics.view.run import run_view
+    from grasplog.analytics.view.run import run_view
 
     if more_grasps and not grasp_specs:
         raise click.UsageError(f"unexpected argument(s) {' '.join(more_grasps)}")

@@ -1,7 +1,7 @@
 """``grasplog vision``: run the vision system (Sec. VI-B) on a session and measure it.
 
-A thin entry point: it parses the options and calls :mod:`analytics.vision.evaluation`, which
-reads the grasps, runs :func:`analytics.vision.pipeline.run_pipeline` and writes the results.
+A thin entry point: it parses the options and calls :mod:`grasplog.analytics.vision.evaluation`, which
+reads the grasps, runs :func:`grasplog.analytics.vision.pipeline.run_pipeline` and writes the results.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
     writes SESSION/derived/vision/grasps.parquet (labels for replay and analytics).
     With --grasp, saves the intermediate images of those grasps as PNG instead.
     """
-    from analytics.vision import evaluation as ve
-    from analytics.vision import files as vision_files
+    from grasplog.analytics.vision import evaluation as ve
+    from grasplog.analytics.vision import files as vision_files
 
     if grasps:
         for png, row in ve.save_step_images(session, parse_grasp_ids(grasps) or (), save_dir):

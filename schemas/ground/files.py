@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from schemas.ground.errors import DataError
+from grasplog.schemas.ground.errors import DataError
 
 if TYPE_CHECKING:
     import polars as pl
@@ -73,6 +73,16 @@ def save_versioned_pickle(path: Path, payload: dict, version: int) -> Path:
     return atomic_bytes(path, versioned_pickle(payload, version))
 
 
+#: the top-level packages grasplog installed before everything moved under ``grasplog.``
+OLD_TOP_LEVEL = ("recorder", "replay", "analytics", "schemas")
+
+
+def current_module(module: str) -> str:
+    """The name today of a module named ``module`` in a file written before the namespace
+    move (``analytics.postgrasp.grid``: ``grasplog.analytics.postgrasp.grid``)."""
+    return f"grasplog.{module}" if module.split(".")[0] in OLD_TOP_LEVEL else module
+
+
 class _Unpickler(pickle.Unpickler):
     """Finds classes that moved to another module since the file was written."""
 
@@ -81,7 +91,7 @@ class _Unpickler(pickle.Unpickler):
         self.moved = moved
 
     def find_class(self, module, name):
-        return super().find_class(self.moved.get((module, name), module), name)
+        return super().find_class(current_module(self.moved.get((module, name), module)), name)
 
 
 def load_versioned_pickle(
@@ -97,7 +107,8 @@ def load_versioned_pickle(
     ``what`` names the file for the messages ("fitted replay models") and ``remedy`` says
     how to make a new one ("run 'grasplog replay SESSION'"). ``moved`` maps the
     ``(module, class)`` of a class that has moved since to its module now, so files
-    written before the move still load.  ``data``: the file's bytes, already read by the
+    written before the move still load; so do files that name grasplog's modules by
+    their names before the namespace move (:func:`current_module`).  ``data``: the file's bytes, already read by the
     caller (``path`` then only names the file in the messages).
 
     Raises

@@ -38,6 +38,7 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 # -- the scene's fixed sizes, read from the MJCF models ---------------------------------
 #: the MuJoCo models of the hand, the bin scene and the task stations
+# grasplog/schemas/ground -> grasplog/recorder/assets, in the repository and installed alike
 ASSETS = Path(__file__).resolve().parents[2] / "recorder" / "assets"
 SCENE_XML = ASSETS / "scene.xml"
 HAND_XML = ASSETS / "p2_hand.xml"

@@ -16,7 +16,7 @@ not of coordinates)::
     e_lateral = (c_x - c_p) . v(theta_p)      v = (-sin, cos): across it
     e_tilt    = wrap(theta_x - theta_p)       into [-pi/2, pi/2)
 
-This is what the task physics responds to (:func:`recorder.tasks.release_errors`: the
+This is what the task physics responds to (:func:`grasplog.recorder.tasks.release_errors`: the
 action turns ``u(theta_p)`` to point down, so ``e_axial`` is a lower release and
 ``e_lateral`` a sideways shift), and it makes ``phi`` a function of ``e`` alone, as the
 paper assumes. When ``theta_p = 0`` it equals the coordinate difference.

@@ -17,7 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
-from schemas.ground.errors import ConfigError, GrasplogError
+from grasplog.schemas.ground.errors import ConfigError, GrasplogError
 
 #: where worker tasks run (:func:`make_backend`); ``record``, ``replay`` and the rest take it
 BACKENDS = ("local", "ray")

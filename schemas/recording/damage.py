@@ -16,12 +16,11 @@ from collections.abc import Collection
 from pathlib import Path
 
 from google.protobuf.message import DecodeError
+from grasplog.schemas import check_schema_version, topics
+from grasplog.schemas.recording import records as mcap_records
 from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from zstandard import ZstdError
-
-from schemas import check_schema_version, topics
-from schemas.recording import records as mcap_records
 
 #: Exceptions that mean "the bytes are damaged", never "grasplog has a bug".  lz4 raises
 #: a bare RuntimeError on a corrupt frame; numpy raises ValueError on a bad reshape.
@@ -89,14 +88,14 @@ def stream_records(
     """One streaming pass over an MCAP file, CRCs checked.
 
     With ``wanted`` topics, only their messages are yielded and the rest are counted in
-    ``skipped`` (:func:`schemas.recording.records.records`); the counts yielded at the
+    ``skipped`` (:func:`grasplog.schemas.recording.records.records`); the counts yielded at the
     end cover both.
 
     Yields ``(metadata, None, None)`` for the grasplog metadata record,
     ``(None, topic, message)`` for each message and ``(None, None, schema_counts)`` once,
     when the data section ended intact (CRC checked), with ``{topic: (schema name,
     message count)}``; just before that, the schema version is checked
-    (:func:`schemas.check_schema_version`, which raises ``SchemaVersionError``), so that a
+    (:func:`grasplog.schemas.check_schema_version`, which raises ``SchemaVersionError``), so that a
     damaged version field reads as damage, not as an unknown version.  Damage raises one
     of :data:`READ_ERRORS` at the point where it is met; everything yielded before it is
     intact.

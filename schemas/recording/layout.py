@@ -14,8 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from schemas import check_version
-from schemas.ground.errors import SessionError
+from grasplog.schemas import check_version
+from grasplog.schemas.ground.errors import SessionError
 
 DERIVED = "derived"
 

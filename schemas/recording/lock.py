@@ -18,7 +18,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from schemas.ground.errors import SessionError
+from grasplog.schemas.ground.errors import SessionError
 
 LOCK_FILE = ".writer.lock"
 

@@ -7,7 +7,7 @@ a session's grasps into a :class:`SessionData` with a (K, S, C) signature array.
 Damaged files never crash a read: a truncated file yields whatever it holds completely
 (``complete=False`` with the reason), and :func:`read_session` lists such files apart
 from the usable grasps.  Files of an unknown schema version are refused with
-:class:`~schemas.ground.errors.SchemaVersionError`.
+:class:`~grasplog.schemas.ground.errors.SchemaVersionError`.
 """
 
 from __future__ import annotations
@@ -19,20 +19,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from schemas import topics
-from schemas.grasplog_pb2 import GraspOutcome
-from schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
-from schemas.ground.geometry import compose
-from schemas.ground.progress import Progress, report
-from schemas.recording.damage import READ_ERRORS, describe, stream_records
-from schemas.recording.layout import (
+from grasplog.schemas import topics
+from grasplog.schemas.grasplog_pb2 import GraspOutcome
+from grasplog.schemas.ground.errors import RecordingError, SchemaVersionError, SessionError
+from grasplog.schemas.ground.geometry import compose
+from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.damage import READ_ERRORS, describe, stream_records
+from grasplog.schemas.recording.layout import (
     grasp_files,
     grasp_id_of,
     load_session,
 )
-from schemas.recording.records import Skipped
-from schemas.timebase import origin_of
+from grasplog.schemas.recording.records import Skipped
+from grasplog.schemas.timebase import origin_of
 
 
 @dataclass
@@ -170,7 +169,7 @@ def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> G
     A file damaged part-way (truncated, a corrupt chunk, a checksum mismatch) yields what
     precedes the damage with ``complete=False`` and ``problem`` saying what is wrong;
     a file that yields nothing usable raises :class:`RecordingError`.  No exception of
-    the MCAP library or its codecs escapes (:data:`schemas.recording.damage.READ_ERRORS`).
+    the MCAP library or its codecs escapes (:data:`grasplog.schemas.recording.damage.READ_ERRORS`).
 
     Parameters
     ----------
@@ -540,7 +539,7 @@ def _read_task(item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None,
 def _read_files(items: list, workers: int) -> Iterator[tuple[GraspRecord | None, str]]:
     """:func:`read_usable` of each ``(path, images, session_id)``, in order; on a pool of
     ``workers`` processes when there are enough files to pay for starting them."""
-    from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
 
     n = workers or os.cpu_count() or 1
     job = WorkerJob(task=_read_task)
@@ -560,7 +559,7 @@ def read_session(
     Damaged or incomplete files are left out of the arrays and listed in
     ``SessionData.damaged``.  Sessions must share the signature layout (T, rate, channels).
     With ``workers`` > 1 (0: one per core), a large session is read by that many worker
-    processes (:mod:`schemas.ground.pool`); the result is the same.
+    processes (:mod:`grasplog.schemas.ground.pool`); the result is the same.
 
     Raises
     ------

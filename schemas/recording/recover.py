@@ -19,16 +19,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zstandard
+from grasplog.schemas import topics
+from grasplog.schemas.ground.errors import ConfigError, RecordingError, SessionError
+from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
+from grasplog.schemas.recording.records import MAGIC
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
-
-from schemas import topics
-from schemas.ground.errors import ConfigError, RecordingError, SessionError
-from schemas.ground.files import atomic_write
-from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
-from schemas.recording.records import MAGIC
 
 _PIECE = 4096  # compressed bytes fed to the decompressor at a time
 _TYPES = {t.name: t.message_type for t in (*topics.GRASP_TOPICS, *topics.TRIAL_TOPICS)}
@@ -294,9 +293,9 @@ def recover_session(
     """
     import shutil
 
-    from schemas.recording.layout import GRASP_DIR, grasp_files, load_session
-    from schemas.recording.reader import read_usable
-    from schemas.recording.summary import glance
+    from grasplog.schemas.recording.layout import GRASP_DIR, grasp_files, load_session
+    from grasplog.schemas.recording.reader import read_usable
+    from grasplog.schemas.recording.summary import glance
 
     session_dir = Path(session_dir)
     session_id = load_session(session_dir).get("session_id")

@@ -12,7 +12,7 @@ byte before it and the summary's own CRC (``Footer``) over the summary, so a cha
 anywhere is still found.  Only a file that is provably intact *and* usable is answered
 here; for anything else -- a missing or damaged summary, no CRCs, damage, another
 session's file, an unfinished grasp -- :func:`glance` returns None and the caller reads
-the file whole (:func:`schemas.recording.reader.read_usable`), which says what is wrong
+the file whole (:func:`grasplog.schemas.recording.reader.read_usable`), which says what is wrong
 in the same words as everywhere else.
 """
 
@@ -24,6 +24,12 @@ from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
+from grasplog.schemas import check_schema_version, topics
+from grasplog.schemas.ground.errors import RecordingError, SchemaVersionError
+from grasplog.schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
+from grasplog.schemas.recording.reader import check_metadata, signature_grid
+from grasplog.schemas.recording.records import HEAD, MAGIC, chunk_bytes, parse_chunk, parse_message
+from grasplog.schemas.timebase import origin_of
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -34,13 +40,6 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-
-from schemas import check_schema_version, topics
-from schemas.ground.errors import RecordingError, SchemaVersionError
-from schemas.recording.damage import READ_ERRORS, RECOVERED_NAME
-from schemas.recording.reader import check_metadata, signature_grid
-from schemas.recording.records import HEAD, MAGIC, chunk_bytes, parse_chunk, parse_message
-from schemas.timebase import origin_of
 
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, CRC
 _DATA_END = struct.Struct("<BQI")  # opcode, length, data section CRC
@@ -67,7 +66,7 @@ class Glance:
 
     @classmethod
     def of_record(cls, record) -> Glance:
-        """The same of a file read whole (a :class:`~schemas.recording.reader.GraspRecord`)."""
+        """The same of a file read whole (a :class:`~grasplog.schemas.recording.reader.GraspRecord`)."""
         return cls(
             metadata=record.metadata,
             n_markers=record.n_markers,
@@ -80,9 +79,9 @@ class Glance:
 def glance(path: Path, session_id: str | None = None) -> Glance | None:
     """The :class:`Glance` of a grasp file, or None where it must be read whole.
 
-    Agrees with :func:`schemas.recording.reader.read_usable` on every file it answers
+    Agrees with :func:`grasplog.schemas.recording.reader.read_usable` on every file it answers
     for (tests/recorder/test_summary.py).  An unknown schema version raises
-    :class:`~schemas.ground.errors.SchemaVersionError`, as there.
+    :class:`~grasplog.schemas.ground.errors.SchemaVersionError`, as there.
     """
     try:
         data = Path(path).read_bytes()

@@ -1,4 +1,4 @@
-"""Read post-grasp task-trial files (``trial_*.mcap``, :mod:`recorder.trials`) back.
+"""Read post-grasp task-trial files (``trial_*.mcap``, :mod:`grasplog.recorder.trials`) back.
 
 :func:`read_trial` gives one :class:`TrialRecord`; :func:`read_trials` reads a directory
 and :func:`trial_arrays` stacks states, actions, errors and outcomes for fitting
@@ -13,11 +13,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from schemas import SCHEMA_VERSION, topics
-from schemas.ground.errors import RecordingError, SchemaVersionError
-from schemas.provenance import machine
-from schemas.recording.damage import READ_ERRORS, describe, stream_records
+from grasplog.schemas import SCHEMA_VERSION, topics
+from grasplog.schemas.ground.errors import RecordingError, SchemaVersionError
+from grasplog.schemas.provenance import machine
+from grasplog.schemas.recording.damage import READ_ERRORS, describe, stream_records
 
 
 @dataclass
@@ -127,7 +126,7 @@ FILE_KIND = "task_trial"
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """Everything that determines one trial (with :class:`~recorder.tasks.TaskParams`).
+    """Everything that determines one trial (with :class:`~grasplog.recorder.tasks.TaskParams`).
 
     Attributes
     ----------
@@ -139,7 +138,7 @@ class TrialSpec:
     state, action : tuple of 3 float
         True ``x`` and believed ``p`` (``x_palm`` m, ``y_palm`` m, ``theta`` rad).
     seed : int
-        Release-noise seed of :func:`~recorder.tasks.run_trial`.
+        Release-noise seed of :func:`~grasplog.recorder.tasks.run_trial`.
     source_session : str
         Session id of the grasp that gave ``x`` ("" if none).
     source_grasp : int

@@ -20,13 +20,12 @@ from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.message import Message
 from google.protobuf.timestamp_pb2 import Timestamp
+from grasplog.schemas import topics
+from grasplog.schemas.descriptors import file_descriptor_set
+from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.recording.layout import PARTIAL_DIR
+from grasplog.schemas.timebase import shift_timestamps
 from mcap.writer import CompressionType, Writer
-
-from schemas import topics
-from schemas.descriptors import file_descriptor_set
-from schemas.ground.files import atomic_write
-from schemas.recording.layout import PARTIAL_DIR
-from schemas.timebase import shift_timestamps
 
 
 def _ns(t: float) -> int:

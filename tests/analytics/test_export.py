@@ -8,10 +8,9 @@ import shutil
 import numpy as np
 import polars as pl
 import pytest
+from grasplog.schemas.recording.layout import grasp_files, load_session
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
-
-from schemas.recording.layout import grasp_files, load_session
-from schemas.recording.reader import read_grasp
 
 
 @pytest.fixture(scope="module")

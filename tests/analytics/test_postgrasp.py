@@ -2,19 +2,22 @@
 
 import numpy as np
 import pytest
-from scipy.stats import vonmises
-
-from analytics.postgrasp.calibration import calibration_table, rejection_curve
-from analytics.postgrasp.decision import decide, most_likely_decision, success_probabilities
-from analytics.postgrasp.grid import StateGrid
-from analytics.postgrasp.requirement import (
+from grasplog.analytics.postgrasp.calibration import calibration_table, rejection_curve
+from grasplog.analytics.postgrasp.decision import (
+    decide,
+    most_likely_decision,
+    success_probabilities,
+)
+from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.requirement import (
     TaskRequirement,
     planar_requirement_matrix,
     requirement_matrix,
 )
-from analytics.postgrasp.sensing import SensingModel, kde_prior
-from analytics.stats import wilson_interval
-from schemas.ground.errors import DataError
+from grasplog.analytics.postgrasp.sensing import SensingModel, kde_prior
+from grasplog.analytics.stats import wilson_interval
+from grasplog.schemas.ground.errors import DataError
+from scipy.stats import vonmises
 
 TWO_PI = 2 * np.pi
 
@@ -149,7 +152,7 @@ def test_requirement_matrix_equals_direct_evaluation():
 
 def test_planar_requirement_matrix_equals_direct_evaluation():
     """Phi[g, h] = phi(action_error(x_g, p_h)) on the in-hand grid (x, y, theta)."""
-    from schemas.ground.inhand import action_error
+    from grasplog.schemas.ground.inhand import action_error
 
     grid = StateGrid((-0.02, -0.03, 0.0), (0.03, 0.02, np.pi), (4, 5, 6), (False, False, True))
 
@@ -323,7 +326,7 @@ def test_posterior_rejects_readings_of_the_wrong_length(ring):
 
 def test_posterior_credible_intervals_cover_held_out_states():
     """Calibrated belief: ~90% intervals of P(x|z) contain the true x of new grasps."""
-    from analytics.postgrasp.sensing import SensingModel
+    from grasplog.analytics.postgrasp.sensing import SensingModel
 
     rng = np.random.default_rng(4)
     grid = StateGrid((0.0,), (1.0,), (80,))

@@ -7,25 +7,24 @@ import shutil
 
 import numpy as np
 import pytest
-from helpers import run_cli
-
-from analytics.postgrasp.config import EvalConfig
-from analytics.postgrasp.decision import decide_grasp
-from analytics.postgrasp.evaluation import evaluate_states
-from analytics.postgrasp.files import (
+from grasplog.analytics.postgrasp.config import EvalConfig
+from grasplog.analytics.postgrasp.decision import decide_grasp
+from grasplog.analytics.postgrasp.evaluation import evaluate_states
+from grasplog.analytics.postgrasp.files import (
     grids_dict,
     load_models,
     save_evaluation,
     save_grids,
     save_models,
 )
-from analytics.postgrasp.report import render_report
-from analytics.postgrasp.states import GraspStates, grasp_states
-from analytics.postgrasp.trials import run_task_trials
-from schemas.ground.errors import ConfigError, DataError
-from schemas.ground.inhand import action_error, wrap_axis
-from schemas.recording.reader import read_session
-from schemas.recording.trials import read_trials
+from grasplog.analytics.postgrasp.report import render_report
+from grasplog.analytics.postgrasp.states import GraspStates, grasp_states
+from grasplog.analytics.postgrasp.trials import run_task_trials
+from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.inhand import action_error, wrap_axis
+from grasplog.schemas.recording.reader import read_session
+from grasplog.schemas.recording.trials import read_trials
+from helpers import run_cli
 
 
 def test_grasp_states_keeps_single_marker_grasps_with_their_pose(tiny_session):
@@ -214,7 +213,7 @@ def test_cli_decide_prints_best_action_per_task(tiny_session, tmp_path):
 
 
 def test_split_follows_grasp_ids_so_overlapping_runs_validate_on_the_same_grasps():
-    from analytics.postgrasp.states import split_indices
+    from grasplog.analytics.postgrasp.states import split_indices
 
     ids = [("s", i) for i in range(60)]
     sen, val = split_indices(ids, 30, 10, seed=3)

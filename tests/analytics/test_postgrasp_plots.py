@@ -1,7 +1,7 @@
-"""The post-grasp figures (:mod:`analytics.postgrasp.plots`) drawn from synthetic artifacts.
+"""The post-grasp figures (:mod:`grasplog.analytics.postgrasp.plots`) drawn from synthetic artifacts.
 
 The artifacts are small files written to the contract of ``grasplog postgrasp run``
-(``postgrasp.json`` as :func:`analytics.postgrasp.files.to_dict` writes it, and
+(``postgrasp.json`` as :func:`grasplog.analytics.postgrasp.files.to_dict` writes it, and
 ``postgrasp_grids.npz``); the figures are read back as images with OpenCV.
 """
 
@@ -13,9 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
-from analytics.postgrasp.plots import write_plots
-from schemas.ground.errors import DataError
+from grasplog.analytics.postgrasp.plots import write_plots
+from grasplog.schemas.ground.errors import DataError
 
 TASKS = ("place", "drop")
 GRID_LOWER = (-0.03, -0.02, 0.0)  # m, m, rad

@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-
-from analytics.realism import auc_over_time, prefix_auc
-from schemas.ground.errors import DataError
+from grasplog.analytics.realism import auc_over_time, prefix_auc
+from grasplog.schemas.ground.errors import DataError
 
 
 def test_auc_grows_when_the_outcome_shows_late():

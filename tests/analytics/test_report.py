@@ -20,13 +20,12 @@ import numpy as np
 import polars as pl
 import pytest
 from derived_results import replay_probability_rows, write_postgrasp_results
+from grasplog.analytics.report.figures import fmt, tau_panel
+from grasplog.analytics.report.settled import held_count, read_held_trace
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
 from PIL import Image
-
-from analytics.report.figures import fmt, tau_panel
-from analytics.report.settled import held_count, read_held_trace
-from schemas.recording.layout import grasp_files
-from schemas.recording.reader import read_grasp
 
 SECTIONS = ("summary", "outcomes", "information", "fans", "table1", "vision", "postgrasp")
 

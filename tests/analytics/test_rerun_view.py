@@ -23,19 +23,19 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 from derived_results import replay_probability_rows, write_postgrasp_results
+from grasplog.analytics.postgrasp.files import load_postgrasp
+from grasplog.analytics.view.session import APP_ID, log_session
+from grasplog.analytics.view.shapes import marker_segments_palm, palm_to_world, project
+from grasplog.analytics.view.sources import select_grasp_files
+from grasplog.schemas.ground.errors import DataError, GrasplogError, SessionError
+from grasplog.schemas.ground.geometry import marker_geometry as marker_shape
+from grasplog.schemas.ground.geometry import quat_to_matrix
+from grasplog.schemas.recording.layout import grasp_files, load_session
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import rerun_cli, run_cli
 from rerun.chunk import RrdReader
 
-from analytics.postgrasp.files import load_postgrasp
-from analytics.view.session import APP_ID, log_session
-from analytics.view.shapes import marker_segments_palm, palm_to_world, project
-from analytics.view.sources import select_grasp_files
 from grasplog.options import parse_grasp_ids
-from schemas.ground.errors import DataError, GrasplogError, SessionError
-from schemas.ground.geometry import marker_geometry as marker_shape
-from schemas.ground.geometry import quat_to_matrix
-from schemas.recording.layout import grasp_files, load_session
-from schemas.recording.reader import read_grasp
 
 RERUN = rerun_cli()
 VISION_STEPS = ("background", "colour", "edges", "markers")
@@ -471,7 +471,7 @@ def test_frame_and_plots_at_the_same_index_belong_to_the_same_grasp(
     """Every panel is a latest-at query at the grasp's index: frame, signature and p(t)
     logged at the same (grasp, session_time) are those of one grasp, and no per-grasp row
     sits on grasp_time, where several grasps would share a time."""
-    from analytics.view import grasp_plots as gp
+    from grasplog.analytics.view import grasp_plots as gp
 
     install_vision(monkeypatch, None)
     write_replay_results(session_copy, ns=(4,))
@@ -535,7 +535,7 @@ def test_view_of_one_grasp_of_a_thousand_reads_only_its_file(tiny_session, tmp_p
     import builtins
     import io
 
-    from analytics.view.run import ViewConfig, run_view
+    from grasplog.analytics.view.run import ViewConfig, run_view
 
     session = tmp_path / "big"
     shutil.copytree(tiny_session, session)

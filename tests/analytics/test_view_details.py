@@ -7,12 +7,11 @@ import types
 
 import numpy as np
 from derived_results import write_postgrasp_results
-
-from analytics.postgrasp.files import PHI_SLICES, read_postgrasp_results
-from analytics.postgrasp.plots import prior_figure
-from analytics.view.images import NO_DATA_RGB, colormap
-from analytics.vision.evaluation import LABEL_HEIGHT, MARKER_LEGEND, step_montage
-from schemas.recording.layout import load_session
+from grasplog.analytics.postgrasp.files import PHI_SLICES, read_postgrasp_results
+from grasplog.analytics.postgrasp.plots import prior_figure
+from grasplog.analytics.view.images import NO_DATA_RGB, colormap
+from grasplog.analytics.vision.evaluation import LABEL_HEIGHT, MARKER_LEGEND, step_montage
+from grasplog.schemas.recording.layout import load_session
 
 
 def test_montage_labels_sit_above_the_tiles_and_the_colours_have_a_legend():

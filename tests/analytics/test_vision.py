@@ -9,14 +9,13 @@ import cv2
 import numpy as np
 import polars as pl
 import pytest
+from grasplog.analytics.vision import evaluation as VE
+from grasplog.analytics.vision import files as VF
+from grasplog.analytics.vision import pipeline as V
+from grasplog.schemas.ground.errors import DataError, RecordingError
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
-
-from analytics.vision import evaluation as VE
-from analytics.vision import files as VF
-from analytics.vision import pipeline as V
-from schemas.ground.errors import DataError, RecordingError
-from schemas.recording.layout import grasp_files
-from schemas.recording.reader import read_grasp
 
 # -- a synthetic camera: palm plane fronto-parallel, 0.2 m in front of the camera ------------
 

@@ -18,18 +18,31 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: bottom to top; a module belongs to the layer of the longest prefix that names it
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("ground", ("schemas.ground",)),
-    ("format", ("schemas",)),
-    ("simulator", ("recorder",)),
-    ("paper A", ("replay",)),
-    ("statistics", ("analytics", "analytics.stats", "analytics.realism")),
-    ("vision", ("analytics.vision",)),
-    ("post-grasp", ("analytics.postgrasp",)),
-    ("view", ("analytics.view",)),
-    ("tools", ("analytics.report", "analytics.info", "analytics.export")),
+    ("ground", ("grasplog.schemas.ground",)),
+    ("format", ("grasplog.schemas",)),
+    ("simulator", ("grasplog.recorder",)),
+    ("paper A", ("grasplog.replay",)),
+    (
+        "statistics",
+        ("grasplog.analytics", "grasplog.analytics.stats", "grasplog.analytics.realism"),
+    ),
+    ("vision", ("grasplog.analytics.vision",)),
+    ("post-grasp", ("grasplog.analytics.postgrasp",)),
+    ("view", ("grasplog.analytics.view",)),
+    (
+        "tools",
+        ("grasplog.analytics.report", "grasplog.analytics.info", "grasplog.analytics.export"),
+    ),
     ("cli", ("grasplog",)),
 ]
-PACKAGES = ("schemas", "recorder", "replay", "analytics", "grasplog")
+#: the folders of the repository, and the package each installs as (pyproject.toml)
+FOLDERS = {
+    "schemas": "grasplog.schemas",
+    "recorder": "grasplog.recorder",
+    "replay": "grasplog.replay",
+    "analytics": "grasplog.analytics",
+    "grasplog": "grasplog",
+}
 
 
 def layer_of(module: str) -> int | None:
@@ -42,8 +55,19 @@ def layer_of(module: str) -> int | None:
 
 
 def module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    """The installed name of a file of the repository (``recorder/x.py``: ``grasplog.recorder.x``)."""
+    folder, *parts = path.relative_to(ROOT).with_suffix("").parts
+    parts = parts[:-1] if parts and parts[-1] == "__init__" else parts
+    return ".".join([FOLDERS[folder], *parts])
+
+
+def module_path(module: str) -> Path | None:
+    """The file or package folder of an installed module name, if it is grasplog's."""
+    for folder, package in sorted(FOLDERS.items(), key=lambda kv: -len(kv[1])):
+        if module == package or module.startswith(package + "."):
+            rest = module[len(package) :].lstrip(".")
+            return ROOT / folder / Path(*rest.split(".")) if rest else ROOT / folder
+    return None
 
 
 def imported_modules(path: Path):
@@ -57,15 +81,16 @@ def imported_modules(path: Path):
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             for alias in node.names:
                 sub = f"{node.module}.{alias.name}"
-                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists() or (
-                    ROOT / Path(*sub.split(".")) / "__init__.py"
-                ).exists()
+                where = module_path(sub)
+                is_module = where is not None and (
+                    where.with_suffix(".py").exists() or (where / "__init__.py").exists()
+                )
                 yield node.lineno, sub if is_module else node.module
 
 
 def source_files() -> list[Path]:
     return sorted(
-        p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py") if not p.name.endswith("_pb2.py")
+        p for pkg in FOLDERS for p in (ROOT / pkg).rglob("*.py") if not p.name.endswith("_pb2.py")
     )
 
 
@@ -133,7 +158,8 @@ def test_help_imports_no_heavy_library(heavy):
 
 
 @pytest.mark.parametrize(
-    "module", ["recorder.config", "replay.config", "analytics.postgrasp.config"]
+    "module",
+    ["grasplog.recorder.config", "grasplog.replay.config", "grasplog.analytics.postgrasp.config"],
 )
 def test_config_modules_are_light(module):
     """The config dataclasses whose defaults ``--help`` shows import no numpy (nor worse)."""

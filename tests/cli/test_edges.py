@@ -10,16 +10,16 @@ import sys
 import time
 
 import pytest
+from grasplog.analytics.postgrasp.config import EvalConfig
+from grasplog.analytics.postgrasp.evaluation import check_out
+from grasplog.analytics.postgrasp.files import RESULT_FILE, config_dict
+from grasplog.schemas import topics
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.recording.layout import PARTIAL_DIR
+from grasplog.schemas.recording.writer import remove_empty_partial, write_mcap_atomic
 from helpers import run_cli, start_cli, wait_for_grasp_files
 
-from analytics.postgrasp.config import EvalConfig
-from analytics.postgrasp.evaluation import check_out
-from analytics.postgrasp.files import RESULT_FILE, config_dict
 from grasplog.cli import resume_hint
-from schemas import topics
-from schemas.ground.errors import DataError
-from schemas.recording.layout import PARTIAL_DIR
-from schemas.recording.writer import remove_empty_partial, write_mcap_atomic
 
 
 @pytest.mark.parametrize(

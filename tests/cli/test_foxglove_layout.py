@@ -6,9 +6,8 @@ import json
 import re
 from pathlib import Path
 
+from grasplog.schemas import topics
 from mcap.reader import make_reader
-
-from schemas import topics
 
 LAYOUT = Path(__file__).resolve().parents[2] / "schemas" / "foxglove_layout.json"
 

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import json
 
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
-
-from schemas.recording.layout import grasp_files
-from schemas.recording.reader import read_grasp
 
 
 def test_info_json_matches_the_files(tiny_session):
@@ -45,8 +44,7 @@ def test_info_auc_of_too_few_grasps_is_one_line_and_no_half_json(tiny_session):
 
 def test_signature_auc_sees_what_separates_successes():
     import numpy as np
-
-    from analytics.info import AUC_FEATURES, signature_auc
+    from grasplog.analytics.info import AUC_FEATURES, signature_auc
 
     class Data:  # the two fields signature_auc reads of a SessionData
         rng = np.random.default_rng(0)

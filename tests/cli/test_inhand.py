@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-
-from schemas.ground.inhand import action_error, action_for_error, perpendicular_offset, wrap_axis
+from grasplog.schemas.ground.inhand import (
+    action_error,
+    action_for_error,
+    perpendicular_offset,
+    wrap_axis,
+)
 
 
 def test_action_error_is_the_true_marker_seen_from_the_believed_one():

@@ -7,10 +7,10 @@ from dataclasses import dataclass, field
 import click
 import pytest
 from click.testing import CliRunner
+from grasplog.schemas.ground.errors import ConfigError
 
 from grasplog import options
 from grasplog.cli import cli, config_message, main
-from schemas.ground.errors import ConfigError
 
 
 def test_a_config_error_is_shown_with_the_flag_of_its_setting():
@@ -107,7 +107,7 @@ def test_defaults_come_from_the_config_dataclass():
 
 
 def test_list_options_parse_with_one_line_errors():
-    from schemas.ground.errors import GrasplogError
+    from grasplog.schemas.ground.errors import GrasplogError
 
     assert options.parse_numbers("1,2, 4", "--abort-points", int) == (1, 2, 4)
     with pytest.raises(GrasplogError, match="--split: expected numbers like"):

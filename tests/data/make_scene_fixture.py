@@ -16,8 +16,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from recorder.config import SCENE_VERSION, RecordConfig, SceneParams
-from recorder.session import record_session
+from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams
+from grasplog.recorder.session import record_session
 
 #: small on disk: one settled bin, a 64 x 48 palm image
 FIXTURE_SCENE = dataclasses.replace(SceneParams(), bin_pool=1, image_width=64, image_height=48)

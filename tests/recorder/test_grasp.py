@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from recorder.config import SceneParams
-from recorder.grasp import GraspSimulator
-from recorder.scene import settle_bin_pool
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.grasp import GraspSimulator
+from grasplog.recorder.scene import settle_bin_pool
 
 PARAMS = SceneParams(bin_pool=2)
 

@@ -6,15 +6,14 @@ import os
 import signal
 
 import pytest
+from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.recording.lock import LOCK_FILE, writer_lock
 from helpers import run_cli, start_cli, wait_for_grasp_files
-
-from schemas.ground.errors import SessionError
-from schemas.recording.lock import LOCK_FILE, writer_lock
 
 
 def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_path):
     out = tmp_path / "s"
-    first = start_cli("record", "--grasps", "30", "-j", "1", "-q", "--out", str(out),
+    first = start_cli("record", "--grasps", "300", "-j", "1", "-q", "--out", str(out),
                       new_session=True)  # fmt: skip
     try:
         wait_for_grasp_files(out, 1, first)
@@ -26,6 +25,7 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_pa
         before = sorted(p.name for p in (out / "grasps").glob("grasp_*.mcap"))
         assert before, "the first writer keeps going"
         run = run_cli("run", "--policy", "never", "--successes", "1", "--out", str(out))
+        assert first.poll() is None, "the first writer must still hold the lock here"
         assert run.returncode == 1 and f"pid {first.pid}" in run.stderr
     finally:
         os.killpg(first.pid, signal.SIGKILL)  # dies holding the lock

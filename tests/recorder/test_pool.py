@@ -6,10 +6,9 @@ import os
 import sys
 
 import pytest
+from grasplog.schemas.ground.errors import GrasplogError
+from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob, make_backend
 from helpers import pool_setup, pool_task
-
-from schemas.ground.errors import GrasplogError
-from schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob, make_backend
 
 JOB = WorkerJob(pool_task, pool_setup, ("t",))
 

@@ -6,10 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import run_cli
-
-from schemas.ground.errors import SessionError
-from schemas.provenance import (
+from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.provenance import (
     check_resume,
     engine,
     engine_notes,
@@ -17,6 +15,7 @@ from schemas.provenance import (
     mixed_engines,
     package_versions,
 )
+from helpers import run_cli
 
 V4_SESSION = Path(__file__).resolve().parents[1] / "data" / "scene_v4"
 

@@ -11,17 +11,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from grasplog.recorder.config import RecordConfig
+from grasplog.recorder.session import record_session
+from grasplog.schemas.ground.errors import GrasplogError
+from grasplog.schemas.recording.layout import pending_grasps
+from grasplog.schemas.recording.reader import read_grasp, read_session
 from helpers import QUICK_SCENE, TINY_SEED, run_cli
-
-from recorder.config import RecordConfig
-from recorder.session import record_session
-from schemas.ground.errors import GrasplogError
-from schemas.recording.layout import pending_grasps
-from schemas.recording.reader import read_grasp, read_session
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'grasplog[ray]')")
 
-from schemas.ground.pool import RayBackend, WorkerJob, make_backend  # noqa: E402
+from grasplog.schemas.ground.pool import RayBackend, WorkerJob, make_backend  # noqa: E402
 
 TASK_TITLE = "ray::_ray_task"  # the process title of a Ray worker running a pool task
 
@@ -133,7 +132,7 @@ def test_backend_options_are_checked_in_one_line(tmp_path):
 
 
 def test_vision_on_ray_gives_the_local_rows(tiny_session, ray_backend):
-    from analytics.vision.evaluation import run_session
+    from grasplog.analytics.vision.evaluation import run_session
 
     local = run_session(tiny_session, workers=1)
     remote = run_session(tiny_session, backend=ray_backend)
@@ -141,8 +140,8 @@ def test_vision_on_ray_gives_the_local_rows(tiny_session, ray_backend):
 
 
 def test_task_trials_on_ray_are_the_in_process_trials(tmp_path, ray_backend):
-    from recorder.trials import record_trials
-    from schemas.recording.trials import TrialSpec, read_trials
+    from grasplog.recorder.trials import record_trials
+    from grasplog.schemas.recording.trials import TrialSpec, read_trials
 
     rng = np.random.default_rng(0)
     specs = [
@@ -157,7 +156,7 @@ def test_task_trials_on_ray_are_the_in_process_trials(tmp_path, ray_backend):
 
 
 def test_model_fits_on_ray_are_the_local_fits(ray_backend):
-    from replay.models import AbortPointModels
+    from grasplog.replay.models import AbortPointModels
 
     rng = np.random.default_rng(1)
     success = rng.random(120) < 0.4

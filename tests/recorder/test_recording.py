@@ -12,6 +12,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from grasplog.recorder.config import RecordConfig
+from grasplog.recorder.grasp import GraspSimulator
+from grasplog.recorder.grasp_file import write_grasp
+from grasplog.recorder.scene import settle_bin_pool
+from grasplog.recorder.session import prepare_session, record_session
+from grasplog.schemas import SCHEMA_VERSION, SchemaMinorWarning, parse_schema_version, topics
+from grasplog.schemas.ground.errors import SchemaVersionError, SessionError
+from grasplog.schemas.recording.layout import grasp_path, load_session, pending_grasps
+from grasplog.schemas.recording.reader import read_grasp, read_session
+from grasplog.schemas.recording.writer import encode_jpeg
 from helpers import (
     QUICK_SCENE,
     TINY_SEED,
@@ -23,17 +33,6 @@ from helpers import (
 )
 from mcap.reader import make_reader
 from mcap.writer import Writer
-
-from recorder.config import RecordConfig
-from recorder.grasp import GraspSimulator
-from recorder.grasp_file import write_grasp
-from recorder.scene import settle_bin_pool
-from recorder.session import prepare_session, record_session
-from schemas import SCHEMA_VERSION, SchemaMinorWarning, parse_schema_version, topics
-from schemas.ground.errors import SchemaVersionError, SessionError
-from schemas.recording.layout import grasp_path, load_session, pending_grasps
-from schemas.recording.reader import read_grasp, read_session
-from schemas.recording.writer import encode_jpeg
 
 
 def test_write_read_round_trip(tmp_path):
@@ -99,7 +98,7 @@ def test_every_file_stands_alone_with_metadata(tiny_session):
 
 
 def test_a_session_read_by_worker_processes_is_the_same(tiny_session, tmp_path, monkeypatch):
-    from schemas.recording import reader
+    from grasplog.schemas.recording import reader
 
     copy = tmp_path / "s"
     shutil.copytree(tiny_session, copy)
@@ -256,8 +255,8 @@ def test_sigkill_keeps_completed_grasps_and_resume_completes_without_duplicates(
 
 def test_reader_recovers_palm_pose_at_imaging_time(tiny_session):
     """Palm pose composed from /tf/wrist and /tf/static equals the simulator's."""
-    from recorder.grasp import GraspSimulator
-    from recorder.scene import settle_bin_pool
+    from grasplog.recorder.grasp import GraspSimulator
+    from grasplog.recorder.scene import settle_bin_pool
 
     rec = read_grasp(tiny_session / "grasps" / "grasp_000001.mcap")
     sim = GraspSimulator(QUICK_SCENE, TINY_SEED, settle_bin_pool(QUICK_SCENE, TINY_SEED))

@@ -5,10 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-
-from recorder.config import SceneParams
-from recorder.scene import ModelIndex, build_model, settle_bin_pool
-from schemas.ground.geometry import HAND_XML, SCENE_XML
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.scene import ModelIndex, build_model, settle_bin_pool
+from grasplog.schemas.ground.geometry import HAND_XML, SCENE_XML
 
 
 def _step_and_check(model: mujoco.MjModel, n: int = 400) -> mujoco.MjData:
@@ -70,8 +69,8 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     import json
     from types import SimpleNamespace
 
-    from recorder.config import SCENE_VERSION, SceneParams, session_scene_version
-    from recorder.grasp_file import grasp_metadata
+    from grasplog.recorder.config import SCENE_VERSION, SceneParams, session_scene_version
+    from grasplog.recorder.grasp_file import grasp_metadata
 
     p = SceneParams()
     assert SCENE_VERSION == 4

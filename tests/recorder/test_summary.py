@@ -5,14 +5,13 @@ from __future__ import annotations
 import shutil
 
 import pytest
+from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
+from grasplog.replay.config import RunConfig
+from grasplog.replay.live import run_live
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.recording.reader import read_usable
+from grasplog.schemas.recording.summary import Glance, glance
 from helpers import QUICK_SCENE
-
-from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from replay.config import RunConfig
-from replay.live import run_live
-from schemas.ground.errors import DataError
-from schemas.recording.reader import read_usable
-from schemas.recording.summary import Glance, glance
 
 DATA_FILES = ("tests/data/scene_v2", "tests/data/v1_session")
 

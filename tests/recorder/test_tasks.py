@@ -5,8 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-
-from recorder.tasks import (
+from grasplog.recorder.tasks import (
     TASKS,
     TASKS_XML,
     TaskParams,
@@ -16,7 +15,7 @@ from recorder.tasks import (
     station_geoms,
     wrap_axis_error,
 )
-from schemas.ground.errors import DataError
+from grasplog.schemas.ground.errors import DataError
 
 STATES = [
     np.array([0.0, 0.0, 0.0]),
@@ -121,7 +120,7 @@ def test_release_errors_map_palm_errors_to_world() -> None:
 def test_release_errors_are_the_in_hand_action_error() -> None:
     """The release computes :func:`action_error` in scalar arithmetic (CPU-independent);
     the two agree (to rounding) on random states and actions."""
-    from schemas.ground.inhand import action_error
+    from grasplog.schemas.ground.inhand import action_error
 
     rng = np.random.default_rng(4)
     for _ in range(50):

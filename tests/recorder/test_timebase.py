@@ -6,19 +6,18 @@ import datetime as dt
 
 import numpy as np
 import pytest
+from grasplog.recorder.config import RecordConfig
+from grasplog.recorder.grasp import GraspSimulator
+from grasplog.recorder.grasp_file import write_grasp
+from grasplog.recorder.scene import settle_bin_pool
+from grasplog.recorder.session import prepare_session
+from grasplog.schemas import topics
+from grasplog.schemas.recording.layout import grasp_files, grasp_path, load_session
+from grasplog.schemas.recording.reader import read_grasp
+from grasplog.schemas.recording.writer import encode_jpeg, write_mcap_atomic
+from grasplog.schemas.timebase import GRASP_SPACING_S, TIME_ORIGIN_KEY, shift_timestamps
 from helpers import QUICK_SCENE, rerun_mcap_check
 from mcap.reader import make_reader
-
-from recorder.config import RecordConfig
-from recorder.grasp import GraspSimulator
-from recorder.grasp_file import write_grasp
-from recorder.scene import settle_bin_pool
-from recorder.session import prepare_session
-from schemas import topics
-from schemas.recording.layout import grasp_files, grasp_path, load_session
-from schemas.recording.reader import read_grasp
-from schemas.recording.writer import encode_jpeg, write_mcap_atomic
-from schemas.timebase import GRASP_SPACING_S, TIME_ORIGIN_KEY, shift_timestamps
 
 
 def _messages(path):

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from grasplog.recorder.trials import record_trials
+from grasplog.schemas import topics
+from grasplog.schemas.ground.errors import DataError, RecordingError
+from grasplog.schemas.ground.inhand import action_error
+from grasplog.schemas.recording.trials import (
+    TrialSpec,
+    read_trial,
+    read_trials,
+    trial_arrays,
+    trial_path,
+)
 from helpers import assert_refuses_non_mcap_and_missing, rerun_mcap_check
-
-from recorder.trials import record_trials
-from schemas import topics
-from schemas.ground.errors import DataError, RecordingError
-from schemas.ground.inhand import action_error
-from schemas.recording.trials import TrialSpec, read_trial, read_trials, trial_arrays, trial_path
 
 
 def _specs(n: int = 3, task: str = "drop") -> list[TrialSpec]:

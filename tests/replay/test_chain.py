@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-
-from replay import chain
-from replay.chain import (
+from grasplog.replay import chain
+from grasplog.replay.chain import (
     abort_indices,
     abort_points,
     baseline_expected_time,
@@ -15,7 +14,7 @@ from replay.chain import (
     simulate_chain,
     transition_probabilities,
 )
-from replay.synthetic import synthetic_grasps
+from grasplog.replay.synthetic import synthetic_grasps
 
 # --------------------------------------------------------------------------- Eq. (2)
 

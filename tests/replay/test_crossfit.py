@@ -6,13 +6,12 @@ import json
 
 import numpy as np
 import pytest
-
-from replay.artifacts import Layout, load_policy, save_replay
-from replay.chain import baseline_expected_time
-from replay.config import ReplayConfig
-from replay.policy import attempt_outcomes, choose, cross_validate, pooled_tau
-from replay.protocol import evaluate_cutoffs, run_protocol
-from schemas.ground.errors import DataError
+from grasplog.replay.artifacts import Layout, load_policy, save_replay
+from grasplog.replay.chain import baseline_expected_time
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.policy import attempt_outcomes, choose, cross_validate, pooled_tau
+from grasplog.replay.protocol import evaluate_cutoffs, run_protocol
+from grasplog.schemas.ground.errors import DataError
 
 LAYOUT = Layout(
     scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")
@@ -139,7 +138,7 @@ def test_infinite_tau_is_written_as_null_with_a_reason(early, tmp_path):
 
 def test_calibration_shrinks_an_uninformative_prefix_to_the_base_rate():
     """Before the signal's onset p should say "no idea": the base rate, not noise."""
-    from replay.models import AbortPointModels
+    from grasplog.replay.models import AbortPointModels
 
     sig, success = early_signal(K=300, seed=4, onset=0.8)
     folds = np.arange(300) % 5

@@ -6,12 +6,11 @@ import random
 import shutil
 
 import pytest
+from grasplog.analytics.info import session_info
+from grasplog.analytics.view.sources import plan_view, read_views
+from grasplog.analytics.vision.evaluation import run_session
+from grasplog.schemas.recording.reader import read_grasp, read_session, read_usable
 from helpers import DAMAGE_KINDS, damage, reads_the_same, run_cli
-
-from analytics.info import session_info
-from analytics.view.sources import plan_view, read_views
-from analytics.vision.evaluation import run_session
-from schemas.recording.reader import read_grasp, read_session, read_usable
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,12 @@ import signal
 
 import numpy as np
 import pytest
+from grasplog.recorder.config import SceneParams
+from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
+from grasplog.replay.config import RunConfig
+from grasplog.replay.live import ABORT_COST, measured_tau, run_live
+from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.recording.reader import read_grasp, read_session
 from helpers import (
     QUICK_SCENE,
     TINY_SEED,
@@ -16,13 +22,6 @@ from helpers import (
     start_cli,
     wait_for_grasp_files,
 )
-
-from recorder.config import SceneParams
-from recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
-from replay.config import RunConfig
-from replay.live import ABORT_COST, measured_tau, run_live
-from schemas.ground.errors import ConfigError, DataError
-from schemas.recording.reader import read_grasp, read_session
 
 
 class FixedPolicy:
@@ -112,7 +111,7 @@ def test_a_run_is_not_resumed_under_another_engine(tmp_path):
 
 
 def test_measured_tau_is_total_time_over_successes():
-    from replay.live import Attempt
+    from grasplog.replay.live import Attempt
 
     T, R = 3.4, ABORT_COST
     attempts = [Attempt(0, 1.0, 0.34, False, 0), Attempt(1, 3.4, None, False, 2)]
@@ -141,9 +140,9 @@ def test_kill_9_and_resume_lose_and_double_nothing(tmp_path):
 
 
 def test_a_policy_of_another_scene_version_is_refused(tmp_path):
-    from replay.artifacts import Layout, save_replay
-    from replay.config import ReplayConfig
-    from replay.protocol import run_protocol
+    from grasplog.replay.artifacts import Layout, save_replay
+    from grasplog.replay.config import ReplayConfig
+    from grasplog.replay.protocol import run_protocol
 
     rng = np.random.default_rng(0)
     success = rng.random(120) < 0.4
@@ -159,8 +158,8 @@ def test_a_policy_of_another_scene_version_is_refused(tmp_path):
 
 def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
     """The probability rule (1) saw live is the one replay computes from the file."""
-    from replay.live import ModelPolicy
-    from replay.models import AbortPointModels
+    from grasplog.replay.live import ModelPolicy
+    from grasplog.replay.models import AbortPointModels
 
     rng = np.random.default_rng(1)
     sig = rng.normal(0, 0.3, (80, 340, 5)).cumsum(axis=1) * 0.01
@@ -188,8 +187,8 @@ def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
 
 def test_a_run_refuses_options_that_do_not_go_together():
     """--policy never takes no abort points; a sequential bin runs in this process only."""
-    from replay.live import attempt_backend, load_run_policy
-    from schemas.ground.pool import InProcessBackend
+    from grasplog.replay.live import attempt_backend, load_run_policy
+    from grasplog.schemas.ground.pool import InProcessBackend
 
     with pytest.raises(ConfigError, match="^policy never has no abort points") as e:
         load_run_policy("never", 4)

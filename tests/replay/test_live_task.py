@@ -4,24 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import QUICK_SCENE, TINY_SEED, rerun_mcap_check, run_cli
-
-from analytics.postgrasp.config import EvalConfig
-from analytics.postgrasp.decision import decide_grasp
-from analytics.postgrasp.evaluation import evaluate_states
-from analytics.postgrasp.files import read_validation, save_evaluation, save_models
-from analytics.postgrasp.states import GraspStates, inhand_state
-from analytics.postgrasp.task_stage import (
+from grasplog.analytics.postgrasp.config import EvalConfig
+from grasplog.analytics.postgrasp.decision import decide_grasp
+from grasplog.analytics.postgrasp.evaluation import evaluate_states
+from grasplog.analytics.postgrasp.files import read_validation, save_evaluation, save_models
+from grasplog.analytics.postgrasp.states import GraspStates, inhand_state
+from grasplog.analytics.postgrasp.task_stage import (
     expected_task_time,
     load_task_stage,
     predicted_task_tau,
     task_duration,
 )
-from replay.config import RunConfig
-from replay.live import ABORT_COST, _recorded_attempts, measured_tau, run_live
-from schemas.ground.errors import DataError
-from schemas.recording.reader import read_grasp
-from schemas.recording.trials import read_trials, trial_path
+from grasplog.replay.config import RunConfig
+from grasplog.replay.live import ABORT_COST, _recorded_attempts, measured_tau, run_live
+from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.recording.reader import read_grasp
+from grasplog.schemas.recording.trials import read_trials, trial_path
+from helpers import QUICK_SCENE, TINY_SEED, rerun_mcap_check, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -103,8 +102,8 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(never_abort_run):
 
 
 def test_the_rerun_annotation_tells_the_task_decision(never_abort_run):
-    from analytics.view.annotations import annotation
-    from analytics.view.sources import GraspView
+    from grasplog.analytics.view.annotations import annotation
+    from grasplog.analytics.view.sources import GraspView
 
     _, out, error = never_abort_run
     with pytest.raises(DataError):
@@ -181,7 +180,7 @@ def test_expected_task_time_matches_a_simulated_robot():
 
 
 def test_measured_tau_counts_finished_tasks():
-    from replay.live import Attempt
+    from grasplog.replay.live import Attempt
 
     T, R = 3.4, ABORT_COST
     done = {"execute": True, "success": True, "duration": 0.8}
@@ -235,7 +234,7 @@ def _run_caught(cfg, stage, backend=None):
 def test_attempts_on_two_workers_are_the_attempts_of_one_process(drop_models, tmp_path, task):
     """Fresh-bin attempts on a pool come back in order and are written by the loop: the
     same files as one process, nothing of the attempts still in flight at the target."""
-    from schemas.ground.pool import LocalBackend
+    from grasplog.schemas.ground.pool import LocalBackend
 
     stage = load_task_stage(drop_models, "drop", 0.0) if task else None
     runs = {}

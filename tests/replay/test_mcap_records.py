@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from grasplog.schemas.recording.records import records
 from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-
-from schemas.recording.records import records
 
 
 def _library(path):
@@ -55,10 +54,9 @@ def test_damage_inside_a_chunk_fails_as_mcap_fails(tiny_session, tmp_path, where
 
 def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
     import numpy as np
-
-    from schemas.ground.geometry import compose
-    from schemas.recording.layout import grasp_files
-    from schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
+    from grasplog.schemas.ground.geometry import compose
+    from grasplog.schemas.recording.layout import grasp_files
+    from grasplog.schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
 
     rec = read_grasp(grasp_files(tiny_session)[0], images=False, keep=POSE_TOPICS)
     t, wrist = wrist_poses(rec)
@@ -75,8 +73,8 @@ def test_pose_decoders_give_the_recorded_wrist_and_marker_poses(tiny_session):
 
 
 def test_a_walk_of_some_topics_yields_theirs_and_accounts_for_the_rest(tiny_session):
-    from schemas import topics
-    from schemas.recording.records import Skipped
+    from grasplog.schemas import topics
+    from grasplog.schemas.recording.records import Skipped
 
     path = sorted((tiny_session / "grasps").glob("*.mcap"))[0]
     library = _library(path)
@@ -106,10 +104,9 @@ def test_a_walk_of_some_topics_yields_theirs_and_accounts_for_the_rest(tiny_sess
 
 def test_encoder_messages_decoded_together_equal_one_by_one(tiny_session):
     import numpy as np
-
-    from schemas import topics
-    from schemas.recording.layout import grasp_files
-    from schemas.recording.reader import joint_states, read_grasp
+    from grasplog.schemas import topics
+    from grasplog.schemas.recording.layout import grasp_files
+    from grasplog.schemas.recording.reader import joint_states, read_grasp
 
     rec = read_grasp(grasp_files(tiny_session)[0], images=False, keep=(topics.ENCODERS.name,))
     raw = [data for _, data in rec.raw[topics.ENCODERS.name]]

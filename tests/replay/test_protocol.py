@@ -6,14 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from grasplog.replay.artifacts import Layout, load_models, load_thresholds, save_replay
+from grasplog.replay.chain import abort_indices, baseline_expected_time
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.models import AbortPointModels, prefix_features, prefix_length
+from grasplog.replay.protocol import evaluate_cutoffs, run_protocol, split_crossfit, split_grasps
+from grasplog.schemas.ground.errors import ConfigError, DataError
 from helpers import run_cli
-
-from replay.artifacts import Layout, load_models, load_thresholds, save_replay
-from replay.chain import abort_indices, baseline_expected_time
-from replay.config import ReplayConfig
-from replay.models import AbortPointModels, prefix_features, prefix_length
-from replay.protocol import evaluate_cutoffs, run_protocol, split_crossfit, split_grasps
-from schemas.ground.errors import ConfigError, DataError
 
 LAYOUT = Layout(
     scene_version=2, grasp_duration=0.4, n_samples=40, channels=("m", "a", "b", "c", "d")
@@ -218,9 +217,8 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
     import shutil
 
     import polars as pl
-
-    from analytics.vision.files import vision_success
-    from schemas.recording.reader import read_session
+    from grasplog.analytics.vision.files import vision_success
+    from grasplog.schemas.recording.reader import read_session
 
     out = run_cli("replay", str(tiny_session), "--labels", "vision")
     assert out.returncode != 0 and "grasplog vision" in out.stderr
@@ -269,7 +267,7 @@ def test_the_same_session_twice_is_refused(tiny_session, tmp_path):
 def test_paper_protocol_is_the_papers_procedure(replayed):
     """--protocol paper: one raw-prefix PCA + RVM per abort point on the train split, the
     exact search on the tune split; rebuilt here from those pieces, the table is the same."""
-    from replay.thresholds import search
+    from grasplog.replay.thresholds import search
 
     sig, success, cfg, result = replayed
     s = result.split
@@ -285,7 +283,7 @@ def test_paper_protocol_is_the_papers_procedure(replayed):
 
 def test_split_and_search_belong_to_the_paper_protocol():
     """Not given, they are the paper's; given with crossfit, a ConfigError names the first."""
-    from replay.config import PAPER_SEARCH, PAPER_SPLIT
+    from grasplog.replay.config import PAPER_SEARCH, PAPER_SPLIT
 
     for protocol in ("crossfit", "paper"):
         cfg = ReplayConfig(protocol=protocol)

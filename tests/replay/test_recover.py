@@ -7,12 +7,11 @@ import random
 import shutil
 
 import pytest
+from grasplog.schemas.ground.errors import RecordingError
+from grasplog.schemas.recording.reader import read_grasp, read_usable
+from grasplog.schemas.recording.recover import recover_file, salvage_bytes
 from helpers import damage, rerun_mcap_check, run_cli
 from mcap.reader import make_reader
-
-from schemas.ground.errors import RecordingError
-from schemas.recording.reader import read_grasp, read_usable
-from schemas.recording.recover import recover_file, salvage_bytes
 
 
 def _messages(data: bytes) -> list[tuple[str, int, int, bytes]]:

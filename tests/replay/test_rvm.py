@@ -7,12 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from grasplog.replay.rvm import RelevanceVectorClassifier
 from scipy.special import expit
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.svm import SVC
 from sklearn.utils.estimator_checks import parametrize_with_checks
-
-from replay.rvm import RelevanceVectorClassifier
 
 RIPLEY_DIR = Path(__file__).resolve().parents[1] / "data" / "ripley"
 #: Tipping's Gaussian width for Ripley's data, K = exp(-d^2 / r^2).

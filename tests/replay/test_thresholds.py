@@ -4,16 +4,15 @@ import itertools
 
 import numpy as np
 import pytest
-
-from replay.chain import (
+from grasplog.replay.chain import (
     abort_indices,
     baseline_expected_time,
     expected_time,
     improvement,
     transition_probabilities,
 )
-from replay.synthetic import synthetic_grasps
-from replay.thresholds import (
+from grasplog.replay.synthetic import synthetic_grasps
+from grasplog.replay.thresholds import (
     SearchResult,
     _abort_order,
     _coordinate_taus,
