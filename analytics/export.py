@@ -47,8 +47,8 @@ class ExportSummary:
     skipped: list[tuple[str, str]]  # (file, why)
 
 
-def _frames(record, session_id: str, name: str, split: str | None):
-    """(signature rows, outcome row) of one grasp record."""
+def signature_frame(record, session_id: str, name: str, split: str | None) -> pl.DataFrame:
+    """The rows of ``signatures.<fmt>`` of one grasp record: one per signature sample."""
     S = len(record.t)
     sig = {
         "session_id": [session_id] * S,
@@ -63,7 +63,12 @@ def _frames(record, session_id: str, name: str, split: str | None):
         "success": np.full(S, record.success),
         "split": [split] * S,
     }
-    out = {
+    return pl.DataFrame(sig, schema_overrides={"split": pl.Utf8})
+
+
+def outcome_row(record, session_id: str, name: str, split: str | None) -> dict:
+    """The row of ``outcomes.<fmt>`` of one grasp record (:data:`OUTCOME_SCHEMA`)."""
+    return {
         "session_id": session_id,
         "session": name,
         "grasp_id": record.grasp_id,
@@ -74,7 +79,6 @@ def _frames(record, session_id: str, name: str, split: str | None):
         "grasp_duration": record.grasp_duration,
         "scene_version": record.scene_version,
     }
-    return pl.DataFrame(sig, schema_overrides={"split": pl.Utf8}), out
 
 
 OUTCOME_SCHEMA = {
@@ -126,9 +130,10 @@ def _write_parts(
                     "export sessions of one signature layout together"
                 )
             sid = str(meta[session]["session_id"])
-            sig, out = _frames(record, sid, session.name, splits[session].get(record.grasp_id))
+            split = splits[session].get(record.grasp_id)
+            sig = signature_frame(record, sid, session.name, split)
             sig_batch.append(sig)
-            out_batch.append(out)
+            out_batch.append(outcome_row(record, sid, session.name, split))
             grasps, rows = grasps + 1, rows + sig.height
             if len(out_batch) == BATCH:
                 flush()

@@ -206,8 +206,12 @@ class Bars:
         self._progress = progress
         self._labels = {"": label, **(stages or {})}
         self._rows: dict[str, int] = {}
+        self.started = False
 
     def _row(self, stage: str, total) -> int:
+        if not self.started:  # drawn from the first report on: an error before shows none
+            self._progress.start()
+            self.started = True
         if stage not in self._rows:
             label = self._labels.get(stage, stage)
             self._rows[stage] = self._progress.add_task(label, total=total, note="")
@@ -238,7 +242,8 @@ def progress_bar(
     ``label`` names the row of stage ``""``; ``stages`` the rows of named stages (a stage
     not in it is shown by its name).  ``quiet``: draw nothing; ``keep``: leave the last
     state on screen, also when stderr is not a terminal (else the bar is removed when
-    done, and not drawn off a terminal); ``width``: pad the labels to this.
+    done, and not drawn off a terminal); ``width``: pad the labels to this. Nothing is
+    drawn until the first report, so an error raised before it is the only output.
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -253,5 +258,9 @@ def progress_bar(
     console = Console(stderr=True)
     # off a terminal a bar that is removed when done would leave only a blank line
     off = quiet or (not keep and not console.is_terminal)
-    with Progress(*columns, console=console, disable=off, transient=not keep) as bar:
-        yield Bars(bar, label, stages)
+    bars = Bars(Progress(*columns, console=console, disable=off, transient=not keep), label, stages)
+    try:
+        yield bars
+    finally:
+        if bars.started:
+            bars.stop()

@@ -219,6 +219,7 @@ def record_session(
     todo = pending_grasps(out, session["grasps"])
     already = session["grasps"] - len(todo)
     summary = {"session": session, "recorded": 0, "skipped": already, "partials": n_partial}
+    report(progress, already, session["grasps"])
     if not todo:
         return summary
     pool = bin_pool_for(out, session)

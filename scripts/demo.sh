@@ -23,7 +23,7 @@ $GL postgrasp run "$OUT" --sensing 100 --trials 100 --validation 10 -q
 # time, since its policy is the replay just run
 rm -rf "$OUT/runs/live"
 $GL run --policy "$OUT/derived/replay" --successes 3 --seed 3 --out "$OUT/runs/live" -q
-$GL report "$OUT"
+$GL report "$OUT" --figures "$OUT/derived/figures"
 if $GL view --help >/dev/null 2>&1; then
   $GL view "$OUT" --save "$OUT/derived/session.rrd"
   echo "open it with: .venv/bin/rerun $OUT/derived/session.rrd"

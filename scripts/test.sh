@@ -14,6 +14,9 @@ fi
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
+.venv/bin/mypy  # the public API and the examples ([tool.mypy] in pyproject.toml)
+# the documentation site, strict: a broken reference or link fails (nothing is downloaded)
+.venv/bin/mkdocs build --strict -q --site-dir "$(mktemp -d)"
 set +e
 # one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process
 .venv/bin/python -m pytest -n "${PYTEST_WORKERS:-auto}" "$@"

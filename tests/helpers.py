@@ -142,3 +142,21 @@ def reads_the_same(a, b) -> bool:
         and a.metadata == b.metadata
         and a.image_jpeg == b.image_jpeg
     )
+
+
+#: the folders of the repository, and the package each installs as (pyproject.toml)
+FOLDERS = {
+    "schemas": "grasplog.schemas",
+    "recorder": "grasplog.recorder",
+    "replay": "grasplog.replay",
+    "analytics": "grasplog.analytics",
+    "grasplog": "grasplog",
+}
+REPO = Path(__file__).resolve().parents[1]
+
+
+def module_name(path: Path) -> str:
+    """The installed name of a file of the repository (``recorder/x.py``: ``grasplog.recorder.x``)."""
+    folder, *parts = path.relative_to(REPO).with_suffix("").parts
+    parts = parts[:-1] if parts and parts[-1] == "__init__" else parts
+    return ".".join([FOLDERS[folder], *parts])

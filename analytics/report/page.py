@@ -15,7 +15,7 @@ from grasplog.analytics.report import figures as rf
 from grasplog.analytics.report.data import ReportData, read_report_data
 from grasplog.analytics.stats import wilson_interval
 from grasplog.schemas.ground.errors import ConfigError
-from grasplog.schemas.ground.files import atomic_text
+from grasplog.schemas.ground.files import atomic_bytes, atomic_text
 from grasplog.schemas.ground.progress import Progress
 
 REPORT_FILE = Path("derived") / "report.html"
@@ -37,10 +37,14 @@ td:first-child, th:first-child { text-align: left; }
 """
 
 
-def _png(fig) -> str:
+def _png_bytes(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=rf.DPI)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return buf.getvalue()
+
+
+def _png(fig) -> str:
+    return base64.b64encode(_png_bytes(fig)).decode("ascii")
 
 
 def _table(columns: list[str], rows: list[list[str]], cls: str = "") -> str:
@@ -145,17 +149,26 @@ def write_report(
     session_dir: Path,
     out: Path | None = None,
     progress: Progress | None = None,
+    figures: Path | None = None,
 ) -> tuple[Path, ReportData]:
     """Read ``session_dir``, write its report to ``out`` atomically; returns (path, data).
 
     ``out`` defaults to ``SESSION/derived/report.html`` and must name an HTML file
     (``ConfigError`` before anything is read); ``progress(grasps read, grasp files)`` is
-    called while the grasps are read.
+    called while the grasps are read. ``figures``: also write each figure of the page
+    as ``<figures>/<section>.png`` (``outcomes``, ``information``, ``fans``, ``table1``,
+    ``vision``, ``postgrasp``: those the session has results for).
     """
     if out is not None and Path(out).suffix.lower() not in (".html", ".htm"):
         raise ConfigError("out", f"writes an HTML page: name it *.html (got {out})")
+    if figures is not None and Path(figures).exists() and not Path(figures).is_dir():
+        raise ConfigError("figures", f"names a directory for the PNGs; {figures} is a file")
     session_dir = Path(session_dir)
     data = read_report_data(session_dir, progress)
     page = render_html(data)
     out = Path(out) if out is not None else session_dir / REPORT_FILE
+    if figures is not None:
+        Path(figures).mkdir(parents=True, exist_ok=True)
+        for key, panel in _panels(data):
+            atomic_bytes(Path(figures) / f"{key}.png", _png_bytes(panel.figure))
     return atomic_text(out, page), data

@@ -25,11 +25,11 @@ def command(session, auc, as_json) -> None:
         info_dict,
         info_json,
         render_info,
-        session_info,
     )
+    from grasplog.api import open_session
 
     with progress_bar("checking") as bars:
-        summary = session_info(session, progress=bars)
+        summary = open_session(session).info(progress=bars)
     if not as_json:
         click.echo(render_info(summary))
     if auc:

@@ -1,6 +1,6 @@
 """``grasplog record``: a session of simulated grasps, one MCAP file per grasp.
 
-A thin entry point over :func:`grasplog.recorder.session.record_session`.
+A thin entry point over :func:`grasplog.api.record`.
 """
 
 from __future__ import annotations
@@ -41,44 +41,30 @@ from grasplog.recorder.config import RecordConfig, SceneParams
 @quiet_option
 def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
-    from grasplog.recorder.session import prepare_session, record_config, record_session
-    from grasplog.schemas.provenance import check_resume
-    from grasplog.schemas.recording.lock import writer_lock
+    from grasplog.api import record
+    from grasplog.recorder.session import record_config
 
     cfg = record_config(
         out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume
     )
-    pool = ray_pool(backend, workers, address)  # None: record_session's own local pool
-    with writer_lock(out, "record") as stale:
-        if stale:
-            took_over(stale)
-        session = prepare_session(cfg, resume)  # errors before the progress bar appears
-        if resume:
-            notes(check_resume(out, session))
-        hist = [0, 0, 0]
-        with progress_bar("recording", quiet=quiet, keep=True) as bars:
+    pool = ray_pool(backend, workers, address)  # None: the library's own local pool
+    hist = [0, 0, 0]
+    with progress_bar("recording", quiet=quiet, keep=True) as bars:
 
-            def on_grasp(grasp_id: int, n_markers: int) -> None:
-                hist[min(n_markers, 2)] += 1
-                n = sum(hist)
-                bars.note(f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})")
+        def on_grasp(grasp_id: int, n_markers: int) -> None:
+            hist[min(n_markers, 2)] += 1
+            n = sum(hist)
+            bars.note(f"success {hist[1] / n:.2f} (0: {hist[0]}, 1: {hist[1]}, 2+: {hist[2]})")
 
-            bars(0, cfg.grasps)
-            summary = record_session(
-                cfg,
-                resume=resume,
-                progress=bars,
-                on_grasp=on_grasp,
-                session=session,
-                backend=pool,
-            )
-    s = summary["session"]
-    msg = f"{out}: {summary['recorded']} grasps recorded"
-    if summary["skipped"]:
-        msg += f", {summary['skipped']} already there"
-    if summary["partials"]:
-        msg += f", {summary['partials']} interrupted writes discarded"
-    if summary.get("seconds"):
-        rate = summary["recorded"] / summary["seconds"]
-        msg += f" in {summary['seconds']:.1f} s ({rate:.2f} grasps/s)"
-    click.echo(msg + f" [session {s['session_id']}, seed {s['seed']}]")
+        result = record(cfg, resume=resume, backend=pool, progress=bars, on_grasp=on_grasp)
+    if result.stale_lock:
+        took_over(result.stale_lock)
+    notes(result.notes)
+    msg = f"{out}: {result.recorded} grasps recorded"
+    if result.skipped:
+        msg += f", {result.skipped} already there"
+    if result.partials:
+        msg += f", {result.partials} interrupted writes discarded"
+    if result.seconds:
+        msg += f" in {result.seconds:.1f} s ({result.recorded / result.seconds:.2f} grasps/s)"
+    click.echo(msg + f" [session {result.session.id}, seed {result.session.seed}]")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -305,85 +304,60 @@ def command(
 
     With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
-    from grasplog.replay.artifacts import derived_dir, layout_of, load_policy, save_replay
+    from grasplog.api import apply_policy, replay_sessions
+    from grasplog.replay.artifacts import load_policy
     from grasplog.replay.config import check_abort_cost, check_bootstrap
-    from grasplog.replay.protocol import reapply_policy, run_protocol
-    from grasplog.schemas.provenance import engine_notes
-    from grasplog.schemas.recording.layout import load_session
-    from grasplog.schemas.recording.reader import read_session
 
-    out = out or derived_dir(sessions[0])
     # check every argument before the (long) read of the sessions
     check_bootstrap(bootstrap)
     check_abort_cost(abort_cost)
-    if thresholds is not None:
-        policy = load_policy(thresholds)
-        R = abort_cost if abort_cost or policy.abort_cost is None else float(policy.abort_cost)
-    else:
-        if out.exists() and not out.is_dir():
-            raise DataError(f"--out {out} exists and is not a directory")
-        reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
-        points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
-        cfg = ReplayConfig(
-            abort_points=tuple(sorted(set(points))),
-            abort_cost=abort_cost,
-            split=parse_numbers(split_text, "--split") if split_text else None,
-            search=search_method,
-            classifier=classifier,
-            variance=variance,
-            seed=seed,
-            bootstrap=bootstrap,
-            protocol=protocol,
-            features=features,
-            holdout=holdout,
-            folds=folds,
-            compare=reference,
-            calibration=calibration,
-            workers=workers,
-            backend=backend,
-            address=address,
-        )
     stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
-    with progress_bar("reading", width=11, stages=stages) as bars:
-        data = read_session(list(sessions), progress=bars, workers=workers)
-        notes(engine_notes({str(d): load_session(d) for d in sessions}))
-        if data.aborted:
-            click.echo(
-                f"note: {len(data.aborted)} live attempts aborted before T left out (their "
-                "signature stops at the abort); the rest survived a policy, so they are not "
-                "a random sample of grasps",
-                err=True,
-            )
-        success = data.success
-        if labels == "vision":
-            from grasplog.analytics.vision.files import vision_success
-
-            success = vision_success(sessions, data.session_ids, data.grasp_ids)
-        if thresholds is not None:
-            reapplied = reapply_policy(data, success, policy, R, bootstrap)
-            bars.stop()
-            _print_reapplied(policy, reapplied)
-            left_out(data.damaged, "the replay")
-            return
-        result = run_protocol(data.signature, success, cfg, progress=bars, rate=data.rate)
-    slow = result.models.unconverged()
-    if slow:
-        click.echo(
-            f"note: {slow} of the fitted RVMs stopped at max_iter before their marginal "
-            "likelihood fully converged (they are still usable)",
-            err=True,
-        )
-    scene = json.loads(data.records[0].metadata.get("scene", "null"))
-    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data), scene)
-    if cfg.protocol == "paper":
-        _print_paper_table(result, LABELS_SHOWN[labels], success)
-    else:
-        _print_crossfit_table(result, LABELS_SHOWN[labels], success)
-    click.echo(
-        f"artefacts: {out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet"
-        + (", information.json)" if result.information else ")")
+    if thresholds is not None:
+        load_policy(thresholds)  # a bad path fails before the read
+        with progress_bar("reading", width=11, stages=stages) as bars:
+            applied = apply_policy(
+                sessions, thresholds, abort_cost=abort_cost or None, bootstrap=bootstrap,
+                labels=labels, workers=workers, progress=bars,
+            )  # fmt: skip
+        notes(applied.notes)
+        _print_reapplied(applied.policy, applied.reapplied)
+        left_out(applied.data.damaged, "the replay")
+        return
+    if out is not None and out.exists() and not out.is_dir():
+        raise DataError(f"--out {out} exists and is not a directory")
+    reference = ("rvm" if classifier == "hgb" else "hgb") if compare else None
+    points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
+    cfg = ReplayConfig(
+        abort_points=tuple(sorted(set(points))),
+        abort_cost=abort_cost,
+        split=parse_numbers(split_text, "--split") if split_text else None,
+        search=search_method,
+        classifier=classifier,
+        variance=variance,
+        seed=seed,
+        bootstrap=bootstrap,
+        protocol=protocol,
+        features=features,
+        holdout=holdout,
+        folds=folds,
+        compare=reference,
+        calibration=calibration,
+        workers=workers,
+        backend=backend,
+        address=address,
     )
-    left_out(data.damaged, "the replay")
+    with progress_bar("reading", width=11, stages=stages) as bars:
+        done = replay_sessions(sessions, cfg, out=out, labels=labels, progress=bars)
+    notes(done.notes)
+    if cfg.protocol == "paper":
+        _print_paper_table(done.result, LABELS_SHOWN[labels], done.success)
+    else:
+        _print_crossfit_table(done.result, LABELS_SHOWN[labels], done.success)
+    click.echo(
+        f"artefacts: {done.out}/ (table.json, cutoffs.json, models.pkl, probabilities.parquet"
+        + (", information.json)" if done.result.information else ")")
+    )
+    left_out(done.data.damaged, "the replay")
 
 
 def _print_reapplied(policy, reapplied) -> None:

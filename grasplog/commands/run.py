@@ -118,53 +118,32 @@ def command(
     successful grasp is followed by the post-grasp decision (execute the Eq. 3 action or
     abort the task) and the loop counts finished tasks.
     """
+    from grasplog.api import run
     from grasplog.replay.config import check_bootstrap
-    from grasplog.replay.live import (
-        ABORT_COST,
-        attempt_backend,
-        describe,
-        load_run_policy,
-        measured_tau,
-        predicted_tau,
-        prepare_run,
-        run_live,
-    )
-    from grasplog.schemas.provenance import check_resume
-    from grasplog.schemas.recording.lock import writer_lock
+    from grasplog.replay.live import ABORT_COST, describe, measured_tau, predicted_tau
 
     check_bootstrap(bootstrap)
-    live, desc, scene, n, policy = load_run_policy(policy_arg, abort_points)
-    if task:
-        from grasplog.analytics.postgrasp.task_stage import stage_for_run
+    label = "finished tasks" if task else "successes"
+    with progress_bar(label, quiet=quiet, keep=True) as bars:
 
-        stage = stage_for_run(task, task_threshold, postgrasp_dir, policy)
-    else:
-        stage = None
-    cfg = RunConfig(
-        out=out, successes=successes, seed=seed, scene=scene, policy=desc, bin=bin_mode,
-        max_attempts=max_attempts, task=stage.describe() if stage is not None else None,
-    )  # fmt: skip
-    pool = attempt_backend(bin_mode, workers, backend, address)
-    with writer_lock(out, "run") as stale:  # one writer per run directory
-        if stale:
-            took_over(stale)
-        run = prepare_run(cfg, resume)
-        if resume:
-            notes(check_resume(out, run))
-        T = scene.grasp_duration
-        label = "finished tasks" if stage else "successes"
-        with progress_bar(label, quiet=quiet, keep=True) as bars:
-            bars(0, successes)
+        def on_attempt(summary, config) -> None:  # after each attempt: the run so far
+            bars(summary.successes, config.successes)
+            bars.note(describe(summary, config.scene.grasp_duration, ABORT_COST))
 
-            def on_attempt(summary) -> None:  # run_live reports its RunSummary
-                bars(summary.successes, successes)
-                bars.note(describe(summary, T, ABORT_COST))
-
-            summary = run_live(
-                cfg, live, resume=resume, on_attempt=on_attempt, run=run, stage=stage, backend=pool
-            )
+        done = run(
+            out, policy_arg, abort_points=abort_points, successes=successes, seed=seed,
+            bin=bin_mode, task=task, task_threshold=task_threshold, postgrasp=postgrasp_dir,
+            max_attempts=max_attempts, workers=workers, backend=backend, address=address,
+            resume=resume, on_attempt=on_attempt,
+        )  # fmt: skip
+    if done.stale_lock:
+        took_over(done.stale_lock)
+    notes(done.notes)
+    summary, stage, n, policy = done.summary, done.stage, done.n, done.policy
+    desc, T = done.config.policy, done.config.scene.grasp_duration
     R = ABORT_COST / T
-    name = "never abort" if live is None else f"n = {n}, {desc.get('name') or 'cut-offs'}"
+    never = desc.get("kind") == "never"
+    name = "never abort" if never else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     if stage is not None:
         _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed)
         return

@@ -134,7 +134,7 @@ def reported(tiny_session, tmp_path_factory):
     write_replay_artefacts(session)
     write_postgrasp_results(session, tasks=("place", "insert"))
     html = session / "derived" / "report.html"
-    out = run_cli("report", str(session), "-q")
+    out = run_cli("report", str(session), "-q", "--figures", str(session / "figures"))
     assert out.returncode == 0, out.stderr
     assert str(html) in out.stdout
     return session, html, Page(html.read_text())
@@ -152,6 +152,19 @@ def test_report_holds_every_section_and_each_image_is_a_png(reported):
         assert page.sections[key]["tables"], f"{key}: no table of numbers"
     text = html.read_text()
     assert "http://" not in text and "https://" not in text and "<script" not in text
+
+
+def test_report_figures_are_the_pages_images_as_files(reported):
+    """``--figures DIR``: each figure of the page also as DIR/<section>.png, the same bytes."""
+    session, _, page = reported
+    written = sorted(p.stem for p in (session / "figures").glob("*.png"))
+    assert written == sorted(SECTIONS[1:])  # every section but the summary has a figure
+    for key in SECTIONS[1:]:
+        (src,) = page.sections[key]["images"]
+        assert (
+            base64.b64decode(src.split(",", 1)[1])
+            == (session / "figures" / f"{key}.png").read_bytes()
+        )
 
 
 def test_report_numbers_equal_the_artefacts(reported):

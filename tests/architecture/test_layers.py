@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import FOLDERS, module_name
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,16 +34,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
         "tools",
         ("grasplog.analytics.report", "grasplog.analytics.info", "grasplog.analytics.export"),
     ),
+    ("api", ("grasplog.api",)),
     ("cli", ("grasplog",)),
 ]
-#: the folders of the repository, and the package each installs as (pyproject.toml)
-FOLDERS = {
-    "schemas": "grasplog.schemas",
-    "recorder": "grasplog.recorder",
-    "replay": "grasplog.replay",
-    "analytics": "grasplog.analytics",
-    "grasplog": "grasplog",
-}
 
 
 def layer_of(module: str) -> int | None:
@@ -52,13 +46,6 @@ def layer_of(module: str) -> int | None:
             if (module == p or module.startswith(p + ".")) and len(p) > best:
                 best, level = len(p), i
     return level
-
-
-def module_name(path: Path) -> str:
-    """The installed name of a file of the repository (``recorder/x.py``: ``grasplog.recorder.x``)."""
-    folder, *parts = path.relative_to(ROOT).with_suffix("").parts
-    parts = parts[:-1] if parts and parts[-1] == "__init__" else parts
-    return ".".join([FOLDERS[folder], *parts])
 
 
 def module_path(module: str) -> Path | None:

@@ -60,6 +60,13 @@ def test_labels_take_truth_or_vision_and_old_words_as_aliases():
 class _FakeProgress:
     def __init__(self):
         self.rows: dict[int, dict] = {}
+        self.running = False
+
+    def start(self):
+        self.running = True
+
+    def stop(self):
+        self.running = False
 
     def add_task(self, description, total=None, **fields):
         self.rows[len(self.rows)] = {"description": description, "total": total, **fields}
@@ -72,7 +79,9 @@ class _FakeProgress:
 def test_one_progress_callback_draws_one_row_per_stage():
     fake = _FakeProgress()
     bars = options.Bars(fake, "reading", {"fit": "fitting M_i"})
+    assert not fake.running  # nothing is drawn before the first report
     bars(3, 10)
+    assert fake.running
     bars(1, 4, "fit")
     bars(2, 4, stage="fit")
     bars(5, 6, "search")
@@ -84,6 +93,17 @@ def test_one_progress_callback_draws_one_row_per_stage():
         "success 0.25",
     )
     assert (fake.rows[1]["completed"], fake.rows[2]["completed"]) == (2, 5)
+
+
+def test_an_error_before_the_first_report_leaves_no_bar(capsys):
+    """A kept bar (drawn also off a terminal) appears with the first report, so a command
+    that fails before it prints its one error line and nothing else."""
+    with pytest.raises(RuntimeError), options.progress_bar("x", keep=True):
+        raise RuntimeError("bad --out")
+    assert capsys.readouterr() == ("", "")
+    with options.progress_bar("x", keep=True) as bars:
+        bars(1, 2)
+    assert "1/2" in capsys.readouterr().err
 
 
 def test_the_progress_bar_draws_nothing_when_quiet(capsys):
