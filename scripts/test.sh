@@ -19,7 +19,7 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}"
 .venv/bin/mkdocs build --strict -q --site-dir "$(mktemp -d)"
 set +e
 # one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process
-.venv/bin/python -m pytest -n "${PYTEST_WORKERS:-auto}" "$@"
+.venv/bin/python -P -m pytest -n "${PYTEST_WORKERS:-auto}" "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then

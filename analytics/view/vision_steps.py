@@ -25,14 +25,14 @@ VisionPipeline = Callable[..., object]
 
 
 def load_vision_pipeline() -> tuple[VisionPipeline | None, str]:
-    """``analytics.vision.pipeline.run_pipeline`` if it can be imported, else None with the reason."""
+    """``grasplog.analytics.vision.pipeline.run_pipeline`` if it can be imported, else None with the reason."""
     try:
-        module = importlib.import_module("analytics.vision.pipeline")
+        module = importlib.import_module("grasplog.analytics.vision.pipeline")
         return module.run_pipeline, ""
     except Exception as e:  # the pipeline is optional: any failure just hides its panels
         return (
             None,
-            f"vision steps not shown: analytics.vision.pipeline unusable ({type(e).__name__}: {e})",
+            f"vision steps not shown: the vision pipeline is unusable ({type(e).__name__}: {e})",
         )
 
 

@@ -180,11 +180,11 @@ def fake_pipeline(frame_rgb, calibration_rgb, camera_k, camera_pose, palm_pose):
 def install_vision(monkeypatch, run_pipeline) -> None:
     """Make ``import analytics.vision.pipeline`` give ``run_pipeline`` (None: make the import fail)."""
     if run_pipeline is None:
-        monkeypatch.setitem(sys.modules, "analytics.vision.pipeline", None)
+        monkeypatch.setitem(sys.modules, "grasplog.analytics.vision.pipeline", None)
     else:
-        module = types.ModuleType("analytics.vision.pipeline")
+        module = types.ModuleType("grasplog.analytics.vision.pipeline")
         module.run_pipeline = run_pipeline
-        monkeypatch.setitem(sys.modules, "analytics.vision.pipeline", module)
+        monkeypatch.setitem(sys.modules, "grasplog.analytics.vision.pipeline", module)
 
 
 # --------------------------------------------------------------------------- the CLI
@@ -366,7 +366,9 @@ def test_the_real_pipeline_runs_on_every_grasp_of_the_view(tiny_session, tmp_pat
     """The view hands the real pipeline what it needs (the palm pose read with the poses)."""
     out = tmp_path / "real.rrd"
     summary = log_to_file(tiny_session, out, world=True)
-    assert not [n for n in summary.notes if "vision pipeline failed" in n], summary.notes
+    assert not [n for n in summary.notes if "vision pipeline failed" in n or "unusable" in n], (
+        summary.notes
+    )
     rows, _ = rrd_rows(out)
     assert all(rows[f"/grasps/camera/vision/{key}"] == 6 for key in VISION_STEPS)
 
