@@ -2,9 +2,9 @@
 
     .venv/bin/python bench/bench_replay_peers.py [SESSION ...] [--abort-points 4,16] [--seed 0]
 
-aeon 1.6 needs numba < 0.64, and numba 0.63 needs numpy < 2.4: where the project's
-environment has a newer numpy, give aeon an environment of its own (``pip install
-.[peers]`` there resolves numpy 2.3) and run this file with ``PYTHONPATH=.`` from it.
+aeon 1.6 needs numba < 0.64, and numba 0.63 needs numpy < 2.4, older than the lock's: aeon
+gets an environment of its own from the same lock (its ``peers`` fork, numpy 2.3), made by
+``bash scripts/setup.sh peers``; run this file with ``.venv-peers/bin/python``.
 
 One set of signatures (default ``sessions/s7`` and ``sessions/s11`` read together), one
 held-out split -- the cross-fitted protocol's ``split_crossfit`` (``--seed``, 25% of the
@@ -229,7 +229,7 @@ def main() -> None:
         if problem:
             missing = (
                 f"aeon's early classifiers are unavailable ({problem}): "
-                "pip install .[peers] to add (c); printing (a) and (b) only"
+                "bash scripts/setup.sh peers and .venv-peers/bin/python add (c); printing (a) and (b) only"
             )
             print(missing, file=sys.stderr, flush=True)
             peers = []

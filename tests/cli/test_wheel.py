@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -54,12 +55,14 @@ def installed(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
     from setuptools import build_meta
 
-    here = Path.cwd()
+    here, leftover = Path.cwd(), not (ROOT / "build").exists()
     os.chdir(ROOT)
     try:
         wheel = tmp / build_meta.build_wheel(str(tmp))
     finally:
         os.chdir(here)
+        if leftover:  # setuptools builds in ROOT/build: take away what it left
+            shutil.rmtree(ROOT / "build", ignore_errors=True)
     names = zipfile.ZipFile(wheel).namelist()
     for needed in (
         "grasplog/recorder/assets/p2_hand.xml",
