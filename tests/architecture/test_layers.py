@@ -30,6 +30,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("vision", ("grasplog.analytics.vision",)),
     ("post-grasp", ("grasplog.analytics.postgrasp",)),
     ("view", ("grasplog.analytics.view",)),
+    ("interop", ("grasplog.analytics.interop",)),
+    ("study", ("grasplog.analytics.study",)),
     (
         "tools",
         ("grasplog.analytics.report", "grasplog.analytics.info", "grasplog.analytics.export"),
