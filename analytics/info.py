@@ -18,7 +18,7 @@ from grasplog.schemas.recording.layout import (
     pending_grasps,
 )
 from grasplog.schemas.recording.reader import read_usable
-from grasplog.schemas.recording.summary import Glance, glance
+from grasplog.schemas.recording.summary import Glance, glance, summary_intact
 
 
 @dataclass
@@ -34,6 +34,9 @@ class SessionInfo:
     sim_seconds: float  # simulated seconds per grasp
     topics: list[tuple[str, str, int]] = field(default_factory=list)  # name, schema, count
     damaged: list[tuple[str, str]] = field(default_factory=list)
+    #: complete files whose MCAP summary is gone (the data intact): counted, but other MCAP
+    #: tools cannot open them
+    unindexed: list[str] = field(default_factory=list)
     missing: list[int] = field(default_factory=list)
     partials: int = 0
     aborted: int = 0  # live runs: attempts aborted before T (not counted as grasps above)
@@ -53,6 +56,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     session = load_session(session_dir)
     counts = []
     damaged = []
+    unindexed: list[str] = []
     durations = []
     first_ok = None
     aborted = 0
@@ -68,6 +72,8 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
             if rec is None:
                 damaged.append((path.name, problem))
                 continue
+            if not summary_intact(path):
+                unindexed.append(path.name)
             seen = Glance.of_record(rec)
         run_seconds += seen.duration
         if seen.aborted:
@@ -101,6 +107,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
         sim_seconds=float(np.mean(durations)) if durations else float("nan"),
         topics=first_ok.topic_counts if first_ok else [],
         damaged=damaged,
+        unindexed=unindexed,
         missing=pending_grasps(session_dir, session["grasps"]),
         partials=len(list(partial_dir.iterdir())) if partial_dir.is_dir() else 0,
         aborted=aborted,
@@ -190,6 +197,12 @@ def render_info(info: SessionInfo) -> str:
             f"partial   {info.partials} interrupted write(s) in {GRASP_DIR}/{PARTIAL_DIR} "
             "(never counted; --resume discards and redoes them)"
         )
+    if info.unindexed:
+        lines.append(
+            f"no summary {len(info.unindexed)} file(s) end without their MCAP summary (the data "
+            f"is intact, so they are counted): other MCAP tools cannot open them; "
+            f"'grasplog recover {info.path} --in-place' rewrites them: " + ", ".join(info.unindexed)
+        )
     for name, why in info.damaged:
         lines.append(f"DAMAGED   {name}: {why}")
     return "\n".join(lines)
@@ -236,6 +249,7 @@ def info_dict(info: SessionInfo) -> dict:
         "missing": info.missing,
         "partials": info.partials,
         "damaged": [{"file": f, "why": why} for f, why in info.damaged],
+        "unindexed": info.unindexed,
     }
 
 

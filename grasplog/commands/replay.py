@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 from click import Choice
+from click.core import ParameterSource
 
 from grasplog.exits import LEFT_OUT_HELP, left_out, notes
 from grasplog.options import (
@@ -314,9 +315,12 @@ def command(
     stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
     if thresholds is not None:
         load_policy(thresholds)  # a bad path fails before the read
+        # R given on the command line (0 included) overrides the policy's own
+        given = click.get_current_context().get_parameter_source("abort_cost")
+        policy_cost = abort_cost if given is ParameterSource.COMMANDLINE else None
         with progress_bar("reading", width=11, stages=stages) as bars:
             applied = apply_policy(
-                sessions, thresholds, abort_cost=abort_cost or None, bootstrap=bootstrap,
+                sessions, thresholds, abort_cost=policy_cost, bootstrap=bootstrap,
                 labels=labels, workers=workers, progress=bars,
             )  # fmt: skip
         notes(applied.notes)

@@ -58,7 +58,59 @@ def load_session(session_dir: Path) -> dict:
     if not isinstance(session, dict):
         raise SessionError(f"{path}: damaged session file (not a JSON object)")
     check_version(path, session.get("schema_version", 1))
+    check_session_fields(path, session)
     return session
+
+
+#: the keys of ``session.json`` every reader relies on, with the JSON type each must have
+#: (``scene`` is not required of an imported session, which has no simulated scene)
+SESSION_FIELDS: dict[str, tuple[type, str]] = {
+    "session_id": (str, "a string"),
+    "grasps": (int, "a whole number >= 0"),
+    "seed": (int, "a whole number"),
+    "scene": (dict, "an object"),
+}
+#: optional keys, checked where present
+OPTIONAL_FIELDS: dict[str, tuple[type, str]] = {
+    "scene_version": (int, "a whole number >= 1"),
+    "created": (str, "a string"),
+    "kind": (str, "a string"),
+    "versions": (dict, "an object"),
+    "machine": (dict, "an object"),
+    "live": (dict, "an object"),
+}
+
+
+def check_session_fields(path: Path, session: dict) -> None:
+    """The one check of ``session.json``'s values: each key readers use is there and of its
+    type, so no reader meets a ``null`` or a list where it expects a number.
+
+    Raises
+    ------
+    SessionError
+        Naming the first key that is missing or of the wrong type.
+    """
+    required = dict(SESSION_FIELDS)
+    if session.get("kind") == "imported":
+        required.pop("scene")
+    for key, (kind, what) in [*required.items(), *OPTIONAL_FIELDS.items()]:
+        if key not in session:
+            if key in required:
+                raise SessionError(f"{path}: damaged session file ({key!r} is missing)")
+            continue
+        value = session[key]
+        if value is None and key == "machine":  # a CPU that could not be named
+            continue
+        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+        if ok and key == "grasps":
+            ok = value >= 0
+        if ok and key == "scene_version":
+            ok = value >= 1
+        if not ok:
+            raise SessionError(
+                f"{path}: damaged session file ({key!r} must be {what}, "
+                f"not {json.dumps(value)[:40]})"
+            )
 
 
 def create_session_dir(out: Path) -> None:

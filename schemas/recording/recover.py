@@ -279,6 +279,8 @@ def recover_session(
 ) -> Iterator[tuple[Path, Salvage]]:
     """Recover every damaged grasp file of a session: into a copy at ``out`` (the session
     without its damaged files, then each salvaged into it), or in place keeping backups.
+    A file whose data is intact but whose MCAP summary is gone counts as damaged here: it is
+    rewritten whole, with its summary, so that other MCAP tools open it.
 
     Everything is checked (and the copy made) before the first file is recovered; the
     damaged files are then recovered one by one as the returned iterator is walked, each
@@ -295,7 +297,7 @@ def recover_session(
 
     from grasplog.schemas.recording.layout import GRASP_DIR, grasp_files, load_session
     from grasplog.schemas.recording.reader import read_usable
-    from grasplog.schemas.recording.summary import glance
+    from grasplog.schemas.recording.summary import glance, summary_intact
 
     session_dir = Path(session_dir)
     session_id = load_session(session_dir).get("session_id")
@@ -303,7 +305,10 @@ def recover_session(
         p
         for p in grasp_files(session_dir)
         if glance(p, session_id) is None
-        and read_usable(p, images=False, session_id=session_id)[0] is None
+        and (
+            read_usable(p, images=False, session_id=session_id)[0] is None
+            or not summary_intact(p)  # readable here, but not by other MCAP tools
+        )
     ]
     if out is not None:
         out = Path(out)

@@ -92,6 +92,17 @@ def glance(path: Path, session_id: str | None = None) -> Glance | None:
         return None
 
 
+def summary_intact(path: Path) -> bool:
+    """Whether a grasp file ends with an intact MCAP summary and footer.
+
+    A file cut inside its summary can still be read whole by grasplog (the data section is
+    intact), but other MCAP tools refuse it or cannot open it indexed."""
+    try:
+        return _summary(Path(path).read_bytes()) is not None
+    except (OSError, *READ_ERRORS):
+        return False
+
+
 def _record(data: bytes, at: int, kind: int):
     opcode, length = HEAD.unpack_from(data, at)
     end = at + HEAD.size + length

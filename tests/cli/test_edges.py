@@ -159,3 +159,44 @@ def test_web_viewer_listens_on_localhost_only_and_stops_with_grasplog(tiny_sessi
     while time.time() < deadline and (_listening(web) or _listening(grpc)):
         time.sleep(0.2)
     assert not _listening(web) and not _listening(grpc)  # the server went with grasplog
+
+
+@pytest.mark.parametrize(
+    "key, value, needle",
+    [
+        ("grasps", None, "'grasps' must be a whole number >= 0, not null"),
+        ("grasps", -3, "'grasps' must be a whole number >= 0, not -3"),
+        ("seed", [], "'seed' must be a whole number, not []"),
+        ("seed", True, "'seed' must be a whole number, not true"),
+        ("scene", "big", "'scene' must be an object"),
+        ("session_id", 7, "'session_id' must be a string"),
+        ("scene_version", 0, "'scene_version' must be a whole number >= 1"),
+        ("versions", [1], "'versions' must be an object"),
+        ("session_id", ..., "'session_id' is missing"),
+    ],
+)
+def test_session_json_values_of_the_wrong_type_are_named(
+    tiny_session, tmp_path, key, value, needle
+):
+    """Every reader meets session.json's values through one check: a value of the wrong type
+    is named with its key, before anything uses it."""
+    import shutil
+
+    from grasplog.schemas.ground.errors import SessionError
+    from grasplog.schemas.recording.layout import load_session
+
+    copy = tmp_path / "s"
+    shutil.copytree(tiny_session, copy, ignore=shutil.ignore_patterns("*.mcap"))
+    meta = json.loads((copy / "session.json").read_text())
+    if value is ...:
+        del meta[key]
+    else:
+        meta[key] = value
+    (copy / "session.json").write_text(json.dumps(meta))
+    with pytest.raises(SessionError, match="damaged session file") as e:
+        load_session(copy)
+    assert needle in str(e.value)
+    if key == "grasps" and value is None:  # the command that printed a traceback
+        out = run_cli("info", str(copy))
+        assert out.returncode != 0 and len(out.stderr.strip().splitlines()) == 1
+        assert needle in out.stderr, out.stderr

@@ -294,3 +294,30 @@ def test_split_and_search_belong_to_the_paper_protocol():
     assert e.value.option == "search"
     with pytest.raises(ConfigError, match="^split belongs"):
         ReplayConfig(split=(0.5, 0.25, 0.25), search="exact")
+
+
+def test_an_explicit_abort_cost_of_zero_overrides_the_policys_own(tiny_session, tmp_path):
+    """``replay --thresholds P --abort-cost 0`` evaluates with R = 0, not with P's R; without
+    the flag, P's own R is used."""
+    from grasplog.replay.artifacts import layout_of
+    from grasplog.schemas.recording.reader import read_session
+
+    from grasplog.api import apply_policy
+
+    data = read_session(tiny_session)
+    K, S, C = 120, data.signature.shape[1], data.signature.shape[2]
+    rng = np.random.default_rng(0)
+    success = rng.random(K) < 0.4
+    sig = rng.normal(0, 1, (K, S, C)) + success[:, None, None]
+    cfg = ReplayConfig(abort_points=(1, 2), abort_cost=0.5, bootstrap=0, workers=1)
+    result = run_protocol(sig, success, cfg)
+    policy = tmp_path / "p"
+    save_replay(policy, result, np.array(["other"] * K), np.arange(K), success, layout_of(data))
+    zero = run_cli(
+        "replay", str(tiny_session), "--thresholds", str(policy), "--bootstrap", "0",
+        "--abort-cost", "0",
+    )  # fmt: skip
+    assert zero.returncode == 0, zero.stderr
+    assert "(R = 0.0 T)" in zero.stdout, zero.stdout
+    own = apply_policy(tiny_session, policy, bootstrap=0, workers=1)  # what no flag passes
+    assert own.reapplied.abort_cost == 0.5

@@ -102,3 +102,37 @@ def test_cli_recovers_a_session_into_a_copy_and_in_place_with_a_backup(tiny_sess
     info = run_cli("info", str(copy))  # the backup is not counted as a grasp
     assert "grasp_000002.mcap: no outcome message" in info.stdout
     assert "6 grasps" not in info.stdout and "5 complete of 6 planned" in info.stdout
+
+
+def test_a_file_cut_inside_its_summary_is_counted_named_and_rewritten(tiny_session, tmp_path):
+    """Data intact, summary and footer gone: grasplog still reads the grasp, but other MCAP
+    tools refuse the file; info counts it and names it apart, recover rewrites it whole."""
+    import json
+    import struct
+
+    from grasplog.analytics.info import info_dict, session_info
+    from grasplog.schemas.recording.summary import summary_intact
+
+    copy = tmp_path / "s"
+    shutil.copytree(tiny_session, copy)
+    path = copy / "grasps" / "grasp_000001.mcap"
+    data = path.read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]  # Footer record
+    path.write_bytes(data[:summary_start])
+    assert not summary_intact(path) and rerun_mcap_check(path).returncode != 0
+    before = read_grasp(copy / "grasps" / "grasp_000001.mcap", images=False)
+
+    info = session_info(copy)
+    assert info.unindexed == ["grasp_000001.mcap"] and not info.damaged
+    assert info.complete == session_info(tiny_session).complete  # still counted
+    assert json.loads(json.dumps(info_dict(info)))["unindexed"] == ["grasp_000001.mcap"]
+    shown = run_cli("info", str(copy))
+    assert shown.returncode == 0
+    assert "no summary" in shown.stdout and "grasp_000001.mcap" in shown.stdout
+
+    res = run_cli("recover", str(copy), "--in-place")
+    assert res.returncode == 0, res.stderr
+    assert summary_intact(path) and rerun_mcap_check(path).returncode == 0
+    after = read_grasp(path, images=False)
+    assert (after.signature == before.signature).all() and after.n_markers == before.n_markers
+    assert session_info(copy).unindexed == []
