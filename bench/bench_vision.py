@@ -15,8 +15,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from grasplog.analytics.vision import pipeline as V
-from grasplog.analytics.vision.evaluation import frames_of
+from grasplog.analytics.vision.params import STEP_TIMING_KEYS, VisionParams
+from grasplog.analytics.vision.pipeline import run_pipeline
+from grasplog.analytics.vision.truth import frames_of
 from grasplog.schemas.recording.layout import grasp_files
 from grasplog.schemas.recording.reader import read_grasp
 
@@ -35,18 +36,18 @@ def load(session: Path, n: int):
     return grasps, t_read, t_decode
 
 
-def time_steps(grasps, p: V.VisionParams) -> dict[str, float]:
+def time_steps(grasps, p: VisionParams) -> dict[str, float]:
     """Seconds per step, summed over the frames (``run_pipeline``'s own step timings)."""
-    t = dict.fromkeys(V.STEP_TIMING_KEYS, 0.0)
+    t = dict.fromkeys(STEP_TIMING_KEYS, 0.0)
     for frame, cal, k, cam, palm, _ in grasps:
-        V.run_pipeline(frame, cal, k, cam, palm, p, timings=t)
+        run_pipeline(frame, cal, k, cam, palm, p, timings=t)
     return t
 
 
 def time_pipeline(grasps) -> float:
     t0 = time.perf_counter()
     for frame, cal, k, cam, palm, _ in grasps:
-        V.run_pipeline(frame, cal, k, cam, palm)
+        run_pipeline(frame, cal, k, cam, palm)
     return time.perf_counter() - t0
 
 
@@ -69,7 +70,7 @@ def main() -> None:
     print(
         f"  read MCAP {1e3 * t_read / n:.1f} ms/grasp, decode 2 JPEGs {1e3 * t_decode / n:.1f} ms"
     )
-    p = V.VisionParams()
+    p = VisionParams()
     best = min(time_pipeline(grasps) for _ in range(args.repeat))
     steps = [time_steps(grasps, p) for _ in range(args.repeat)]
     print(

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import polars as pl
+from grasplog.analytics.vision.results import SessionVision, VisionReport
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.files import (
     atomic_json,
@@ -17,9 +17,6 @@ from grasplog.schemas.ground.files import (
     read_parquet,
 )
 from grasplog.schemas.recording.layout import DERIVED, load_session
-
-if TYPE_CHECKING:
-    from grasplog.analytics.vision.evaluation import SessionVision, VisionReport
 
 VISION_DIR = Path(DERIVED, "vision")
 TABLE_FILE = "grasps.parquet"
@@ -43,19 +40,6 @@ def load_vision_table(
     if missing:
         return None, f"{VISION_GRASPS} lacks columns {missing}: vision counts not shown"
     return of_session(frame, session_id, grasp_ids).sort("grasp_id"), ""
-
-
-#: Columns of the derived table, in order, with their polars types.
-TABLE_SCHEMA = {
-    "session_id": pl.String,
-    "grasp_id": pl.Int64,
-    "count": pl.Int64,
-    "confidence": pl.Float64,
-    "truth_count": pl.Int64,
-    "marker_x": pl.List(pl.Float64),
-    "marker_y": pl.List(pl.Float64),
-    "marker_axis_angle": pl.List(pl.Float64),
-}
 
 
 def vision_dir(session_dir: Path) -> Path:

@@ -48,11 +48,13 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
     writes SESSION/derived/vision/grasps.parquet (labels for replay and analytics).
     With --grasp, saves the intermediate images of those grasps as PNG instead.
     """
-    from grasplog.analytics.vision import evaluation as ve
     from grasplog.analytics.vision import files as vision_files
+    from grasplog.analytics.vision.accuracy import build_report, render_report
+    from grasplog.analytics.vision.evaluation import run_session
+    from grasplog.analytics.vision.montage import save_step_images
 
     if grasps:
-        for png, row in ve.save_step_images(session, parse_grasp_ids(grasps) or (), save_dir):
+        for png, row in save_step_images(session, parse_grasp_ids(grasps) or (), save_dir):
             click.echo(
                 f"{png}  (grasp {row.grasp_id}: vision {row.count}, simulator "
                 f"{row.truth_count}, confidence {row.confidence:.2f})"
@@ -60,9 +62,9 @@ def command(session, grasps, save_dir, out, workers, backend, address, quiet) ->
         return
     pool = ray_pool(backend, workers, address)
     with progress_bar("vision", quiet=quiet) as bars:
-        result = ve.run_session(session, workers=workers, backend=pool, progress=bars)
-    report = ve.build_report(result)
+        result = run_session(session, workers=workers, backend=pool, progress=bars)
+    report = build_report(result)
     table = vision_files.save_results(result, report, out)
-    click.echo(ve.render_report(report))
+    click.echo(render_report(report))
     click.echo(f"\nlabels: {table} ({len(result.rows)} grasps, {result.seconds:.1f} s)")
     left_out(result.damaged, "the vision results")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import shutil
 import types
 
 import numpy as np
@@ -10,7 +10,7 @@ from derived_results import write_postgrasp_results
 from grasplog.analytics.postgrasp.files import PHI_SLICES, read_postgrasp_results
 from grasplog.analytics.postgrasp.plots import prior_figure
 from grasplog.analytics.view.images import NO_DATA_RGB, colormap
-from grasplog.analytics.vision.evaluation import LABEL_HEIGHT, MARKER_LEGEND, step_montage
+from grasplog.analytics.vision.montage import LABEL_HEIGHT, MARKER_LEGEND, step_montage
 from grasplog.schemas.recording.layout import load_session
 
 
@@ -61,7 +61,7 @@ def test_thin_sensing_data_is_flagged_and_grasps_are_named(tmp_path, tiny_sessio
     session = tmp_path / "s7"
     session.mkdir()
     sid = load_session(tiny_session)["session_id"]
-    (session / "session.json").write_text(json.dumps({"session_id": sid}))
+    shutil.copy(tiny_session / "session.json", session / "session.json")
     grids = dict(np.load(out / "postgrasp_grids.npz"))
     grids["example_id"] = np.array(f"{sid}:4")
     post = session / "derived" / "postgrasp"
