@@ -9,7 +9,7 @@ Post-grasp paper, Sec. II-B (the perturbation ``eps`` of the task trials) and Se
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from grasplog.schemas.ground.errors import ConfigError, DataError
@@ -119,3 +119,12 @@ def session_directories(session_dirs: Path | Sequence[Path]) -> list[Path]:
         if not Path(d).is_dir():
             raise DataError(f"{d}: no such session directory")
     return [Path(d) for d in dirs]
+
+
+def config_dict(cfg: EvalConfig) -> dict:
+    """The ``config`` of postgrasp.json and models.pkl: JSON types, eps per task."""
+    d = asdict(cfg)
+    d["tasks"] = list(cfg.tasks)
+    d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
+    d["grid_shape"] = [int(v) for v in cfg.grid_shape]
+    return d

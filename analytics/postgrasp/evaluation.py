@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from grasplog.analytics.postgrasp.config import EvalConfig, session_directories
-from grasplog.analytics.postgrasp.files import config_dict, saved_config
-from grasplog.analytics.postgrasp.grid import StateGrid
+from grasplog.analytics.postgrasp.files import check_out
+from grasplog.analytics.postgrasp.results import PostgraspEvaluation, TaskEvaluation
 from grasplog.analytics.postgrasp.sensing import SensingModel
 from grasplog.analytics.postgrasp.states import (
     GraspStates,
@@ -27,36 +26,9 @@ from grasplog.analytics.postgrasp.states import (
     state_grid,
 )
 from grasplog.analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
-from grasplog.analytics.postgrasp.validation import TaskEvaluation, validate_task
+from grasplog.analytics.postgrasp.validation import validate_task
 from grasplog.schemas.ground.errors import ConfigError, DataError
 from grasplog.schemas.ground.progress import Progress, in_stage, report
-
-SETTINGS_OF_TRIALS = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width",
-                      "grid_shape", "labels", "max_gp_samples")  # fmt: skip
-"""The settings a re-run into the same output directory must keep (its trials depend on them)."""
-
-
-@dataclass
-class PostgraspEvaluation:
-    """Result of :func:`evaluate` / :func:`evaluate_states`."""
-
-    config: EvalConfig
-    grid: StateGrid
-    n_single: int
-    sensing_ids: list
-    validation_ids: list
-    tasks: dict[str, TaskEvaluation]
-    sensing: SensingModel | None = None
-    validation: GraspStates | None = None
-    posteriors: np.ndarray | None = None
-    sensing_states: np.ndarray | None = None
-    n_outside_grid: int = 0
-    notes: dict = field(default_factory=dict)
-    sessions: list[str] = field(default_factory=list)
-    seconds: float = 0.0
-    timings: dict = field(default_factory=dict)
-    #: grasp files left out as damaged: (path, why)
-    damaged: list = field(default_factory=list)
 
 
 def evaluate_states(
@@ -183,22 +155,3 @@ def evaluate(
     result.damaged = data.damaged
     result.seconds = time.perf_counter() - t0
     return result
-
-
-def check_out(out: Path | None, config: EvalConfig) -> None:
-    """Refuse an output directory that holds another run's results (other trial settings)."""
-    old = {} if out is None else saved_config(out)
-    if not old:
-        return
-    new = config_dict(config)
-    changed = [k for k in SETTINGS_OF_TRIALS if k in old and old[k] != new[k]]
-    old_eps, new_eps = old.get("eps_half_width"), new["eps_half_width"]
-    if "eps_half_width" in changed and isinstance(old_eps, dict) and isinstance(new_eps, dict):
-        # trials are kept per task: only the tasks of this run must keep their eps
-        if all(old_eps.get(t, new_eps[t]) == new_eps[t] for t in new_eps):
-            changed.remove("eps_half_width")
-    if changed:
-        raise DataError(
-            f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
-            "write this run to another directory, or delete that one"
-        )

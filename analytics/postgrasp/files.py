@@ -11,14 +11,14 @@ import functools
 import json
 import math
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
-from grasplog.analytics.postgrasp.config import task_eps
-from grasplog.analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES, decide
-from grasplog.analytics.postgrasp.requirement import TaskRequirement
+from grasplog.analytics.postgrasp.config import EvalConfig, config_dict
+from grasplog.analytics.postgrasp.decision import BELIEF, MOST_LIKELY, RULES
+from grasplog.analytics.postgrasp.results import PostgraspEvaluation, RuleResult
+from grasplog.analytics.postgrasp.slices import ERROR_INDEX, PHI_SLICES, grids_dict
 from grasplog.schemas.ground.errors import DataError, GrasplogError
 from grasplog.schemas.ground.files import (
     atomic_text,
@@ -29,11 +29,6 @@ from grasplog.schemas.ground.files import (
 )
 from grasplog.schemas.ground.inhand import ERROR_NAMES
 from grasplog.schemas.recording.layout import DERIVED, load_session
-
-if TYPE_CHECKING:
-    from grasplog.analytics.postgrasp.config import EvalConfig
-    from grasplog.analytics.postgrasp.evaluation import PostgraspEvaluation
-    from grasplog.analytics.postgrasp.validation import RuleResult
 
 POSTGRASP_DIR = Path(DERIVED, "postgrasp")  # default output of 'grasplog postgrasp run'
 RESULT_FILE = "postgrasp.json"
@@ -71,12 +66,6 @@ TASK_GRID_KEYS = (  # stored as "<task>_<key>"
     "example_probabilities",
     "example_best",
 )
-PHI_SLICES = {  # slice key: the two error axes it spans (the third error is 0)
-    "phi_lateral_tilt": ("lateral", "tilt"),
-    "phi_axial_tilt": ("axial", "tilt"),
-    "phi_axial_lateral": ("axial", "lateral"),
-}
-ERROR_INDEX = {name: k for k, name in enumerate(ERROR_NAMES)}  # axial, lateral, tilt: 0, 1, 2
 RERUN_HINT = "run 'grasplog postgrasp run SESSION' first"
 
 
@@ -109,53 +98,6 @@ def load_models(out: Path) -> dict:
     )
 
 
-def grids_dict(ev: PostgraspEvaluation, example: int = 0, n_axis: int = 41) -> dict:
-    """Arrays for the plots and the Rerun view (saved as ``postgrasp_grids.npz``).
-
-    ``example`` picks the validation grasp whose posterior and Eq. 3 map are shown.
-    """
-    grid, shape = ev.grid, ev.grid.shape
-    eps = np.max([task_eps(ev.config.eps_half_width, t) for t in ev.tasks], axis=0)
-    reach = 1.5 * max(float(np.hypot(eps[0], eps[1])), 1e-3)
-    ax = np.linspace(-reach, reach, n_axis)
-    tilt_reach = min(1.5 * max(float(eps[2]), 0.05), np.pi / 2)
-    tilt = np.linspace(-tilt_reach, tilt_reach, n_axis)
-    axes = {"axial": ax, "lateral": ax, "tilt": tilt}
-    out = {
-        "grid_lower": np.array(grid.lower),
-        "grid_upper": np.array(grid.upper),
-        "grid_shape": np.array(shape),
-        "prior": ev.sensing.prior.reshape(shape),
-        "sensing_states": np.asarray(ev.sensing_states, dtype=float).reshape(-1, 3),
-        **{f"error_{name}": axes[name] for name in ERROR_NAMES},
-        "tasks": np.array(list(ev.tasks)),
-    }
-    i = int(np.clip(example, 0, len(ev.validation) - 1))
-    sid, gid = ev.validation.ids[i]
-    out["example_id"] = np.array(f"{sid}:{gid}")
-    out["example_truth"] = ev.validation.x[i]
-    out["example_posterior"] = ev.posteriors[i].reshape(shape)
-    for task, te in ev.tasks.items():
-        req = te.requirement
-        out[f"{task}_trial_errors"] = te.trials.errors
-        out[f"{task}_trial_outcomes"] = te.trials.outcomes
-        for key, (ea, eb) in PHI_SLICES.items():
-            out[f"{task}_{key}"] = _phi_slice(
-                req, axes[ea], axes[eb], ERROR_INDEX[ea], ERROR_INDEX[eb]
-            )
-        d = decide(ev.posteriors[i], req, grid, ev.config.threshold)
-        out[f"{task}_example_probabilities"] = d.probabilities.reshape(shape)
-        out[f"{task}_example_best"] = d.p_best
-    return out
-
-
-def _phi_slice(req: TaskRequirement, a: np.ndarray, b: np.ndarray, ia: int, ib: int):
-    """``phi`` on the plane of error components ``ia`` x ``ib`` (the third one zero)."""
-    e = np.zeros((len(a), len(b), 3))
-    e[..., ia], e[..., ib] = a[:, None], b[None, :]
-    return req.phi(e.reshape(-1, 3)).reshape(len(a), len(b))
-
-
 def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
     """Write :func:`grids_dict` to ``out/postgrasp_grids.npz`` (atomic)."""
     arrays = grids_dict(ev, example)
@@ -167,21 +109,36 @@ def save_grids(ev: PostgraspEvaluation, out: Path, example: int = 0) -> Path:
     return atomic_write(Path(out) / GRIDS_FILE, write)
 
 
-def config_dict(cfg: EvalConfig) -> dict:
-    """The ``config`` of postgrasp.json and models.pkl: JSON types, eps per task."""
-    d = asdict(cfg)
-    d["tasks"] = list(cfg.tasks)
-    d["eps_half_width"] = {t: list(task_eps(cfg.eps_half_width, t)) for t in cfg.tasks}
-    d["grid_shape"] = [int(v) for v in cfg.grid_shape]
-    return d
-
-
 def saved_config(out: Path) -> dict:
     """The ``config`` of an earlier run's ``out/postgrasp.json``; ``{}`` if none is readable."""
     try:
         return read_json(Path(out) / RESULT_FILE).get("config", {})
     except (FileNotFoundError, DataError):
         return {}
+
+
+SETTINGS_OF_TRIALS = ("n_sensing", "n_trials", "n_validation", "seed", "eps_half_width",
+                      "grid_shape", "labels", "max_gp_samples")  # fmt: skip
+"""The settings a re-run into the same output directory must keep (its trials depend on them)."""
+
+
+def check_out(out: Path | None, config: EvalConfig) -> None:
+    """Refuse an output directory that holds another run's results (other trial settings)."""
+    old = {} if out is None else saved_config(out)
+    if not old:
+        return
+    new = config_dict(config)
+    changed = [k for k in SETTINGS_OF_TRIALS if k in old and old[k] != new[k]]
+    old_eps, new_eps = old.get("eps_half_width"), new["eps_half_width"]
+    if "eps_half_width" in changed and isinstance(old_eps, dict) and isinstance(new_eps, dict):
+        # trials are kept per task: only the tasks of this run must keep their eps
+        if all(old_eps.get(t, new_eps[t]) == new_eps[t] for t in new_eps):
+            changed.remove("eps_half_width")
+    if changed:
+        raise DataError(
+            f"{out} holds a post-grasp run with other settings ({', '.join(changed)}); "
+            "write this run to another directory, or delete that one"
+        )
 
 
 def read_validation(out: Path, task: str) -> tuple[np.ndarray, np.ndarray] | None:

@@ -7,15 +7,11 @@ rejection (Fig. 4 right), each rule scored with its own predicted probabilities.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from grasplog.analytics.postgrasp.config import task_eps
 from grasplog.analytics.postgrasp.decision import MOST_LIKELY
-
-if TYPE_CHECKING:
-    from grasplog.analytics.postgrasp.evaluation import PostgraspEvaluation
-    from grasplog.analytics.postgrasp.validation import RuleResult
+from grasplog.analytics.postgrasp.results import PostgraspEvaluation, RuleResult
 
 
 def _f(v: float, spec: str = ".3f") -> str:

@@ -7,14 +7,10 @@ state, recorded, and each rule is scored with its own predicted probabilities.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from grasplog.analytics.postgrasp.calibration import (
-    CalibrationTable,
-    RejectionCurve,
     calibration_table,
     rejection_curve,
 )
@@ -22,64 +18,13 @@ from grasplog.analytics.postgrasp.config import EvalConfig
 from grasplog.analytics.postgrasp.decision import RULES, decide, success_probabilities
 from grasplog.analytics.postgrasp.grid import StateGrid
 from grasplog.analytics.postgrasp.requirement import TaskRequirement
+from grasplog.analytics.postgrasp.results import RuleResult
 from grasplog.analytics.postgrasp.states import GraspStates
-from grasplog.analytics.postgrasp.trials import TaskTrials, TrialRunner, trial_directory, trial_spec
+from grasplog.analytics.postgrasp.trials import TrialRunner, trial_directory, trial_spec
 from grasplog.schemas.ground.progress import Progress
 
 REJECT_FRACTIONS = (0.0, 0.25, 0.5)
 """Fractions of the lowest-predicted validation grasps rejected (Fig. 4 right)."""
-
-
-@dataclass
-class RuleResult:
-    """Validation of one decision rule on one task (post-grasp paper, Sec. III, Fig. 4).
-
-    Attributes
-    ----------
-    rule : str
-        One of :data:`~grasplog.analytics.postgrasp.decision.RULES`.
-    predicted : array, shape (n,)
-        The success probability the rule claims for its action (Eq. 3 for ``belief``,
-        ``phi(0)`` for ``most-likely``).
-    belief_probability : array, shape (n,)
-        Eq. 3 probability of the chosen action under the full belief.
-    actions : array, shape (n, 3)
-    outcomes, aborted : array of bool, shape (n,)
-    calibration : CalibrationTable
-    rejection : RejectionCurve
-    """
-
-    rule: str
-    predicted: np.ndarray
-    belief_probability: np.ndarray
-    actions: np.ndarray
-    outcomes: np.ndarray
-    aborted: np.ndarray
-    calibration: CalibrationTable
-    rejection: RejectionCurve
-
-    @property
-    def success_rate(self) -> float:
-        """Success rate executing every validation grasp (no rejection)."""
-        return float(np.mean(self.outcomes))
-
-    @property
-    def accepted_success_rate(self) -> float:
-        """Success rate of the grasps the rule does not abort at the threshold (NaN: none)."""
-        keep = ~self.aborted
-        return float(np.mean(self.outcomes[keep])) if keep.any() else math.nan
-
-
-@dataclass
-class TaskEvaluation:
-    """Trials, requirement and validation of one task."""
-
-    task: str
-    trials: TaskTrials
-    phi0: float
-    belief: RuleResult
-    most_likely: RuleResult
-    requirement: TaskRequirement | None = None
 
 
 def score_rule(rule, predicted, belief_p, actions, outcomes, threshold, bins) -> RuleResult:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from grasplog.analytics.postgrasp.files import PHI_SLICES
+from grasplog.analytics.postgrasp.slices import PHI_SLICES
 
 # -- per grasp: time series, logged at their sample times
 SIGNATURE_SERIES = "grasps/signature"  # the five encoder channels, one entity

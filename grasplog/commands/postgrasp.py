@@ -204,7 +204,7 @@ def run(
 @threshold_option()
 def decide_cmd(session, grasp, models, threshold) -> None:
     """Best action, its success probability (Eq. 3) and abort/execute for recorded grasps."""
-    from grasplog.analytics.postgrasp.decision import decide_session
+    from grasplog.analytics.postgrasp.recorded import decide_session
 
     ids = parse_grasp_ids(grasp)  # a bad --grasp is reported before the models are loaded
     damaged = []

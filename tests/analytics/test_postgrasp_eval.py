@@ -11,13 +11,13 @@ from grasplog.analytics.postgrasp.config import EvalConfig
 from grasplog.analytics.postgrasp.decision import decide_grasp
 from grasplog.analytics.postgrasp.evaluation import evaluate_states
 from grasplog.analytics.postgrasp.files import (
-    grids_dict,
     load_models,
     save_evaluation,
     save_grids,
     save_models,
 )
 from grasplog.analytics.postgrasp.report import render_report
+from grasplog.analytics.postgrasp.slices import grids_dict
 from grasplog.analytics.postgrasp.states import GraspStates, grasp_states
 from grasplog.analytics.postgrasp.trials import run_task_trials
 from grasplog.schemas.ground.errors import ConfigError, DataError

@@ -10,9 +10,8 @@ import sys
 import time
 
 import pytest
-from grasplog.analytics.postgrasp.config import EvalConfig
-from grasplog.analytics.postgrasp.evaluation import check_out
-from grasplog.analytics.postgrasp.files import RESULT_FILE, config_dict
+from grasplog.analytics.postgrasp.config import EvalConfig, config_dict
+from grasplog.analytics.postgrasp.files import RESULT_FILE, check_out
 from grasplog.schemas import topics
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.recording.layout import PARTIAL_DIR
