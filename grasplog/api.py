@@ -301,7 +301,8 @@ def replay_sessions(
 
     ``labels``: ``"truth"`` (the simulator) or ``"vision"`` (``grasplog vision``'s counts).
     """
-    from grasplog.replay.artifacts import derived_dir, layout_of, save_replay
+    from grasplog.replay.artifacts import derived_dir, save_replay
+    from grasplog.replay.layout import layout_of
     from grasplog.replay.protocol import run_protocol
     from grasplog.schemas.ground.errors import DataError
 

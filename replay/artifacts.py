@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 from grasplog.replay.chain import abort_indices
+from grasplog.replay.layout import Layout
 from grasplog.replay.protocol import ReplayResult, TableRow
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.files import (
@@ -127,32 +128,6 @@ def _curves(by_n: dict) -> dict:
         str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
         for n, parts in by_n.items()
     }
-
-
-@dataclass(frozen=True)
-class Layout:
-    """What a policy's models were fitted on; grasps evaluated with them must match."""
-
-    scene_version: int
-    grasp_duration: float  # T, seconds
-    n_samples: int  # S
-    channels: tuple[str, ...]
-
-    def describe(self) -> str:
-        return (
-            f"scene version {self.scene_version}, T = {self.grasp_duration:g} s, "
-            f"{self.n_samples} samples x {len(self.channels)} channels"
-        )
-
-
-def layout_of(data) -> Layout:
-    """The :class:`Layout` of a :class:`grasplog.schemas.recording.reader.SessionData`."""
-    return Layout(
-        scene_version=int(data.scene_version),
-        grasp_duration=float(data.grasp_duration),
-        n_samples=int(data.signature.shape[1]),
-        channels=tuple(data.channels),
-    )
 
 
 def save_replay(

@@ -480,7 +480,7 @@ def reapply_policy(data, success: np.ndarray, policy, abort_cost: float, bootstr
     Raises :class:`DataError` when the grasps are of another layout than the policy's,
     when every grasp trained the models, or when none of the others succeeded.
     """
-    from grasplog.replay.artifacts import layout_of
+    from grasplog.replay.layout import layout_of
 
     here = layout_of(data)
     if here != policy.layout:

@@ -158,3 +158,77 @@ def test_config_modules_are_light(module):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
     )
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+#: the most lines a module may hold: past it, a module holds more than one job
+MAX_MODULE_LINES = 800
+
+
+def import_cycles() -> list[list[str]]:
+    """The import cycles among grasplog's modules (every import, at module level, inside a
+    function or under ``TYPE_CHECKING``): Tarjan's strongly connected components."""
+    graph: dict[str, set[str]] = {}
+    for path in source_files():
+        here = module_name(path)
+        graph.setdefault(here, set()).update(
+            t for _, t in imported_modules(path) if t.startswith("grasplog") and t != here
+        )
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v] & graph.keys()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_no_module_imports_itself_round_a_cycle():
+    assert import_cycles() == []
+
+
+def test_the_check_sees_a_cycle():
+    """Two probe modules that import each other are one cycle."""
+    ground = ROOT / "schemas" / "ground"
+    (ground / "_cycle_a.py").write_text("from grasplog.schemas.ground import _cycle_b\n")
+    (ground / "_cycle_b.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+        "    from grasplog.schemas.ground import _cycle_a\n"
+    )
+    try:
+        assert [
+            "grasplog.schemas.ground._cycle_a",
+            "grasplog.schemas.ground._cycle_b",
+        ] in import_cycles()
+    finally:
+        (ground / "_cycle_a.py").unlink()
+        (ground / "_cycle_b.py").unlink()
+
+
+def test_no_module_is_over_800_lines():
+    long = {
+        str(p.relative_to(ROOT)): n
+        for p in source_files()
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
+    }
+    assert long == {}, f"split these by job: {long}"

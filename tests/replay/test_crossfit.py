@@ -6,9 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from grasplog.replay.artifacts import Layout, load_policy, save_replay
+from grasplog.replay.artifacts import load_policy, save_replay
 from grasplog.replay.chain import baseline_expected_time
 from grasplog.replay.config import ReplayConfig
+from grasplog.replay.layout import Layout
 from grasplog.replay.policy import attempt_outcomes, choose, cross_validate, pooled_tau
 from grasplog.replay.protocol import evaluate_cutoffs, run_protocol
 from grasplog.schemas.ground.errors import DataError

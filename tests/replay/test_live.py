@@ -140,8 +140,9 @@ def test_kill_9_and_resume_lose_and_double_nothing(tmp_path):
 
 
 def test_a_policy_of_another_scene_version_is_refused(tmp_path):
-    from grasplog.replay.artifacts import Layout, save_replay
+    from grasplog.replay.artifacts import save_replay
     from grasplog.replay.config import ReplayConfig
+    from grasplog.replay.layout import Layout
     from grasplog.replay.protocol import run_protocol
 
     rng = np.random.default_rng(0)

@@ -6,9 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from grasplog.replay.artifacts import Layout, load_models, load_thresholds, save_replay
+from grasplog.replay.artifacts import load_models, load_thresholds, save_replay
 from grasplog.replay.chain import abort_indices, baseline_expected_time
 from grasplog.replay.config import ReplayConfig
+from grasplog.replay.layout import Layout
 from grasplog.replay.models import AbortPointModels, prefix_features, prefix_length
 from grasplog.replay.protocol import evaluate_cutoffs, run_protocol, split_crossfit, split_grasps
 from grasplog.schemas.ground.errors import ConfigError, DataError
@@ -299,7 +300,7 @@ def test_split_and_search_belong_to_the_paper_protocol():
 def test_an_explicit_abort_cost_of_zero_overrides_the_policys_own(tiny_session, tmp_path):
     """``replay --thresholds P --abort-cost 0`` evaluates with R = 0, not with P's R; without
     the flag, P's own R is used."""
-    from grasplog.replay.artifacts import layout_of
+    from grasplog.replay.layout import layout_of
     from grasplog.schemas.recording.reader import read_session
 
     from grasplog.api import apply_policy
