@@ -80,7 +80,7 @@ def glance(path: Path, session_id: str | None = None) -> Glance | None:
     """The :class:`Glance` of a grasp file, or None where it must be read whole.
 
     Agrees with :func:`grasplog.schemas.recording.reader.read_usable` on every file it answers
-    for (tests/recorder/test_summary.py).  An unknown schema version raises
+    for (tests/schemas/test_summary.py).  An unknown schema version raises
     :class:`~grasplog.schemas.ground.errors.SchemaVersionError`, as there.
     """
     try:

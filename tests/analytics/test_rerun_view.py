@@ -420,8 +420,7 @@ def test_truth_overlay_lands_on_the_held_marker(tiny_session):
     import cv2
 
     held = [r for r in map(read_grasp, grasp_files(tiny_session)) if len(r.held) == 1]
-    if not held:
-        pytest.skip("no grasp of the tiny session holds exactly one marker")
+    assert held, "the tiny session (TINY_SEED) holds a grasp of exactly one marker"
     best = 0.0
     for r in held:
         frame = cv2.imdecode(np.frombuffer(r.image_jpeg, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from grasplog.schemas.recording.layout import grasp_files
+from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
 
 
@@ -46,7 +48,9 @@ def test_info_reports_outcomes_and_topics(tiny_session):
     assert out.returncode == 0, out.stderr
     assert "6 complete of 6 planned" in out.stdout
     assert "/hand/encoders" in out.stdout and "foxglove.JointStates" in out.stdout
-    assert "95% CI" in out.stdout or "f = 0" in out.stdout
+    held = [read_grasp(p, images=False).n_markers for p in grasp_files(tiny_session)]
+    f = sum(n == 1 for n in held) / len(held)
+    assert f"f = {f:.3f}  (95% CI" in out.stdout, out.stdout
 
 
 def test_record_with_no_markers_is_a_one_line_error(tmp_path):

@@ -49,8 +49,7 @@ def test_a_policy_that_never_aborts_reproduces_the_recording(tiny_session, tmp_p
         read_grasp(p, images=False) for p in sorted((tiny_session / "grasps").glob("*.mcap"))
     ]
     wins = [r.success for r in recorded]
-    if not any(wins):
-        pytest.skip("the tiny session has no success to stop at")
+    assert any(wins), "the tiny session (TINY_SEED) holds a success to stop at"
     policy = FixedPolicy((34, 170, 340), 0.5, 0.0)
     summary = run_live(_cfg(tmp_path / "run"), policy)
     assert len(summary.attempts) == wins.index(True) + 1

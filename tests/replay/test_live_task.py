@@ -97,8 +97,7 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(never_abort_run):
         np.testing.assert_array_equal(spec.action, d.p_best)
         assert rec.task["duration"] == pytest.approx(task_duration("drop", stage.params), abs=0.02)
         assert rerun_mcap_check(rec.path).returncode == 0
-    if not wins:
-        pytest.skip("no successful grasp in 6 attempts")
+    assert wins, "seeded: the run's 6 attempts hold a success (a regression if not)"
 
 
 def test_the_rerun_annotation_tells_the_task_decision(never_abort_run):
