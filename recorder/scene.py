@@ -2,7 +2,7 @@
 
 The scene parameters (:class:`~grasplog.recorder.config.SceneParams`) live in :mod:`grasplog.recorder.config`.
 
-The MJCF assets in ``recorder/assets`` describe the hand (``p2_hand.xml``) and the bin
+The MJCF assets in ``schemas/ground/assets`` describe the hand (``p2_hand.xml``) and the bin
 scene (``scene.xml``).  Markers are added here because their number is a parameter.
 
 Grasps are independent trials (the Markov assumption of Sec. IV), so every grasp starts

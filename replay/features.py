@@ -21,8 +21,8 @@ function gives p_i for a recorded grasp and for one in progress.
 from __future__ import annotations
 
 import numpy as np
+from grasplog.replay.config import FEATURE_SETS
 
-FEATURE_SETS = ("state", "prefix")
 WINDOW = 0.1  # seconds, the recent change of each encoder in the "state" features
 
 

@@ -27,7 +27,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from grasplog.replay.features import FEATURE_SETS, abort_point_features
+from grasplog.replay.config import FEATURE_SETS
+from grasplog.replay.features import abort_point_features
 from grasplog.replay.rvm import RelevanceVectorClassifier
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.progress import Progress, report

@@ -1,7 +1,7 @@
 """Geometry the view draws: the hand's shapes, finger and marker capsules, projections.
 
 Marker sizes come from :func:`grasplog.schemas.ground.geometry.marker_geometry` (the scene model),
-the hand's from ``recorder/assets/p2_hand.xml`` through MuJoCo.
+the hand's from ``schemas/ground/assets/p2_hand.xml`` through MuJoCo.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class HandShape:
 
 
 def hand_shape() -> HandShape:
-    """Read the hand geometry from ``recorder/assets/p2_hand.xml`` with MuJoCo."""
+    """Read the hand geometry from ``schemas/ground/assets/p2_hand.xml`` with MuJoCo."""
     import mujoco
 
     m = mujoco.MjModel.from_xml_path(str(HAND_XML))

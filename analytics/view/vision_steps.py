@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from grasplog.analytics.view.images import decode_rgb
+from grasplog.analytics.vision.params import STEP_KEYS
 from grasplog.schemas.recording.reader import GraspRecord
 from grasplog.schemas.recording.writer import encode_jpeg
 
-STEP_KEYS = ("background", "colour", "edges", "markers")  # abort paper, Fig. 8 (b)-(e)
 STEP_JPEG_QUALITY = 70  # JPEG quality of the vision step images
 STEP_MAX_WIDTH = 640  # pixels; wider step images are downscaled
 
@@ -29,7 +29,7 @@ def load_vision_pipeline() -> tuple[VisionPipeline | None, str]:
     try:
         module = importlib.import_module("grasplog.analytics.vision.pipeline")
         return module.run_pipeline, ""
-    except Exception as e:  # the pipeline is optional: any failure just hides its panels
+    except ImportError as e:  # OpenCV missing or broken: the view goes on without the panels
         return (
             None,
             f"vision steps not shown: the vision pipeline is unusable ({type(e).__name__}: {e})",

@@ -3,7 +3,7 @@
 Poses are ``(x, y, z, qw, qx, qy, qz)`` and quaternions ``(w, x, y, z)``, as MuJoCo
 writes them.  The marker and bin sizes have one home, :func:`marker_geometry`,
 :func:`task_marker_geometry` and :func:`bin_geometry`, which read them from the MJCF
-models in ``recorder/assets/`` (no MuJoCo needed): the simulator, the vision system and the view all take them from here.
+models in ``schemas/ground/assets/`` (no MuJoCo needed): the simulator, the vision system and the view all take them from here.
 """
 
 from __future__ import annotations
@@ -38,8 +38,8 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 # -- the scene's fixed sizes, read from the MJCF models ---------------------------------
 #: the MuJoCo models of the hand, the bin scene and the task stations
-# grasplog/schemas/ground -> grasplog/recorder/assets, in the repository and installed alike
-ASSETS = Path(__file__).resolve().parents[2] / "recorder" / "assets"
+#: (data of this package, so every layer reads them from beneath it)
+ASSETS = Path(__file__).resolve().parent / "assets"
 SCENE_XML = ASSETS / "scene.xml"
 HAND_XML = ASSETS / "p2_hand.xml"
 TASKS_XML = ASSETS / "tasks.xml"

@@ -21,6 +21,8 @@ def test_every_package_of_the_tree_is_listed_and_nothing_else():
     }
     assert listed - data == in_tree
     for name in data:
-        folder = Path(ROOT, *setuptools["package-dir"][name.rsplit(".", 1)[0]].split("/"))
-        assert list((folder / name.rsplit(".", 1)[1]).glob("*.xml")), name
+        top = max((p for p in setuptools["package-dir"] if name.startswith(p + ".")), key=len)
+        rest = name[len(top) + 1 :].split(".")
+        folder = Path(ROOT, *setuptools["package-dir"][top].split("/"), *rest)
+        assert list(folder.glob("*.xml")), name
     assert setuptools["package-dir"] == {package: folder for folder, package in FOLDERS.items()}

@@ -65,9 +65,9 @@ def installed(tmp_path_factory) -> Path:
             shutil.rmtree(ROOT / "build", ignore_errors=True)
     names = zipfile.ZipFile(wheel).namelist()
     for needed in (
-        "grasplog/recorder/assets/p2_hand.xml",
-        "grasplog/recorder/assets/scene.xml",
-        "grasplog/recorder/assets/tasks.xml",
+        "grasplog/schemas/ground/assets/p2_hand.xml",
+        "grasplog/schemas/ground/assets/scene.xml",
+        "grasplog/schemas/ground/assets/tasks.xml",
         "grasplog/schemas/grasplog.proto",
         "grasplog/py.typed",
         "grasplog/replay/rvm.py",
@@ -86,7 +86,9 @@ def installed(tmp_path_factory) -> Path:
     python = venv / "bin" / "python"
     pip = [UV, "pip", "install", "-q", "--python", python]
     _run([*pip, _other_analytics_wheel(tmp)], cwd=tmp)
-    _run([*pip, "-r", tmp / "requirements.txt"], cwd=tmp)
+    # the export lists every package: no resolution (offline, it would need each wheel's
+    # metadata in the cache, where set-up leaves only the wheels)
+    _run([*pip, "--no-deps", "-r", tmp / "requirements.txt"], cwd=tmp)
     _run([*pip, "--no-deps", wheel], cwd=tmp)
     return python
 
