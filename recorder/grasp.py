@@ -27,12 +27,10 @@ from grasplog.recorder.exact import (
     rotate_xy_quarter_turns,
 )
 from grasplog.recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
+from grasplog.schemas.ground.inhand import in_hold
 
 STATION_X = 0.38  # metres, x of the palm camera station
 STATION_Z = 0.33  # metres, wrist height over the camera
-HOLD_RADIUS = 0.12  # metres, a marker this close to the palm axis counts as held...
-HOLD_DEPTH = 0.13  # metres, ...if at most this far below the palm face (among the fingers)...
-HOLD_BACK = -0.08  # metres, ...or resting on the back of the hand (carried out, camera sees it)
 
 
 class Phase(enum.IntEnum):
@@ -464,9 +462,9 @@ class GraspSimulator:
             if p_world[2] < BIN_WALL_TOP:
                 continue
             p = in_frame(rot, origin, p_world)
-            r = math.hypot(p[0], p[1])
-            if r > HOLD_RADIUS or not (HOLD_BACK < p[2] < HOLD_DEPTH):
+            if not in_hold(p):
                 continue
+            r = math.hypot(p[0], p[1])
             r_palm = rot_in_frame(rot, d.xmat[body].reshape(3, 3))
             axis = r_palm[:, 2]  # capsule axis in the palm frame
             axis_angle = math.atan2(axis[1], axis[0]) % math.pi

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from grasplog.recorder.grasp import HOLD_BACK, HOLD_DEPTH, HOLD_RADIUS
 from grasplog.schemas.ground.errors import GrasplogError
 from grasplog.schemas.ground.geometry import bin_geometry, compose, quat_to_matrix
+from grasplog.schemas.ground.inhand import in_hold
 from grasplog.schemas.recording.damage import READ_ERRORS
 from grasplog.schemas.recording.reader import POSE_TOPICS, marker_poses, read_grasp, wrist_poses
 
@@ -43,9 +43,7 @@ def held_count(marker_xyz: np.ndarray, palm_pose: np.ndarray) -> int:
     rot = quat_to_matrix(palm_pose[3:])
     p = (np.asarray(marker_xyz) - palm_pose[:3]) @ rot  # palm frame
     lifted = np.asarray(marker_xyz)[:, 2] >= bin_geometry().wall_top
-    near = np.hypot(p[:, 0], p[:, 1]) <= HOLD_RADIUS
-    along = (p[:, 2] > HOLD_BACK) & (p[:, 2] < HOLD_DEPTH)
-    return int(np.count_nonzero(lifted & near & along))
+    return sum(bool(up) and in_hold(q) for up, q in zip(lifted, p, strict=True))
 
 
 def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:

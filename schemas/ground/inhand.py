@@ -26,7 +26,25 @@ Pure numpy; vectorised over leading dimensions.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+#: The held-marker test (abort paper, Sec. VI-B: the markers counted in the hand), in the
+#: palm frame: a marker lifted out of the bin counts as held when it is this close to the
+#: palm axis (metres)...
+HOLD_RADIUS = 0.12
+#: ...and at most this far below the palm face (among the fingers)...
+HOLD_DEPTH = 0.13
+#: ...or, at the other end, resting on the back of the hand (carried out; the camera sees it)
+HOLD_BACK = -0.08
+
+
+def in_hold(p_palm) -> bool:
+    """Whether a lifted marker whose centre is at ``p_palm`` (palm frame, metres) is held:
+    the one test of the simulator's count and of every check made from the files."""
+    return math.hypot(p_palm[0], p_palm[1]) <= HOLD_RADIUS and HOLD_BACK < p_palm[2] < HOLD_DEPTH
+
 
 STATE_NAMES = ("x_palm", "y_palm", "theta")
 STATE_UNITS = ("m", "m", "rad")
