@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from grasplog.schemas.ground.stats import expected_calibration_error as ece_over_edges
 from sklearn.metrics import roc_auc_score
 
 ECE_BINS = 10
@@ -19,14 +20,7 @@ ECE_BINS = 10
 
 def expected_calibration_error(p: np.ndarray, success: np.ndarray, bins: int = ECE_BINS) -> float:
     """ECE of probabilities ``p`` against outcomes ``success`` with ``bins`` equal-width bins."""
-    p = np.asarray(p, dtype=float)
-    y = np.asarray(success, dtype=float)
-    if p.size == 0:
-        return float("nan")
-    which = np.minimum((p * bins).astype(int), bins - 1)
-    count = np.bincount(which, minlength=bins)
-    gap = np.abs(np.bincount(which, p, bins) - np.bincount(which, y, bins))
-    return float(gap.sum() / p.size) if count.sum() else float("nan")
+    return ece_over_edges(p, success, np.linspace(0.0, 1.0, bins + 1))
 
 
 @dataclass(frozen=True)

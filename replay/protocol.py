@@ -30,6 +30,7 @@ from grasplog.replay.policy import choose
 from grasplog.replay.thresholds import search
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.progress import Progress, in_stage, report
+from grasplog.schemas.ground.stats import percentile_interval
 
 SPLITS = ("train", "tune", "holdout")
 MIN_PER_SPLIT = 4  # grasps of each outcome class a split needs
@@ -175,9 +176,7 @@ def evaluate_cutoffs(
     lo = hi = float("nan")
     if bootstrap and K:
         boot = _bootstrap_first(first, success, n, abort_cost, bootstrap, seed)
-        # no interpolation: resamples without a success give tau = inf, and inf stays inf
-        lo = float(np.quantile(boot, 0.025, method="lower"))
-        hi = float(np.quantile(boot, 0.975, method="higher"))
+        lo, hi = percentile_interval(boot)  # a resample without a success: tau = inf stays
     early = first < n - 1 if n > 1 else np.zeros(K, dtype=bool)
     t_abort = (first + 1) / n
     return Evaluation(

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from grasplog.analytics.stats import wilson_interval
 from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.stats import calibration_bins, expected_calibration_error
 
 
 def _check_predictions(predicted: np.ndarray, outcomes: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -76,7 +77,7 @@ def calibration_table(
             raise DataError("bin edges must be an increasing sequence of at least 2 values")
         if p.min() < edges[0] or p.max() > edges[-1]:
             raise DataError("bin edges must cover all predictions")
-    which = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, len(edges) - 2)
+    which = calibration_bins(p, edges)
     nb = len(edges) - 1
     count = np.bincount(which, minlength=nb)
     succ = np.bincount(which, weights=y, minlength=nb)
@@ -87,8 +88,7 @@ def calibration_table(
     ci = np.array(
         [wilson_interval(int(round(s)), int(n)) for s, n in zip(succ, count, strict=True)]
     )
-    filled = count > 0
-    ece = float(np.sum(count[filled] / p.size * np.abs(rate[filled] - mean_pred[filled])))
+    ece = expected_calibration_error(p, y, edges)
     return CalibrationTable(edges, count, mean_pred, rate, ci[:, 0], ci[:, 1], ece)
 
 

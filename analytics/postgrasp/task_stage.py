@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from grasplog.analytics.postgrasp.config import check_probability
 from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.stats import percentile_interval
 
 TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
 
@@ -194,8 +195,7 @@ def predicted_task_tau(
         rng = np.random.default_rng([seed, 0xB8])
         idx = rng.integers(0, len(keep), size=(B, len(keep)))
         boot = expected_task_time(tau_g_boot, *parts(keep[idx], outcomes[idx]), D, R)
-        lo = float(np.quantile(boot, 0.025, method="lower"))
-        hi = float(np.quantile(boot, 0.975, method="higher"))
+        lo, hi = percentile_interval(boot)
     return TaskPrediction(float(tau), (lo, hi), float(a), float(s), len(keep))
 
 
