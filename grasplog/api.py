@@ -390,6 +390,7 @@ def run(
     task_threshold: float = 0.5,
     postgrasp: PathLike | None = None,
     max_attempts: int | None = None,
+    refill: str | None = None,
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
@@ -402,7 +403,8 @@ def run(
     ``policy``: ``"never"`` or a replay run (its directory or ``cutoffs.json``), run with
     ``abort_points`` (default: the n it recommends). At each abort point the policy's model
     gives p_i from the signature so far, and the attempt is aborted when p_i < pi_i.
-    ``bin``: ``"fresh"`` (every attempt from a settled bin) or ``"sequential"``. Defaults
+    ``bin``: ``"fresh"`` (every attempt from a settled bin) or ``"sequential"`` (with the
+    refill rule ``refill``, :mod:`grasplog.recorder.bin`). Defaults
     are `RunConfig`'s. ``on_attempt(summary, config)`` is
     called after each attempt (the run so far, and the run's config).
     """
@@ -417,6 +419,7 @@ def run(
 
         stage = stage_for_run(task, task_threshold, postgrasp, loaded)
     given = {"successes": successes, "seed": seed, "bin": bin, "max_attempts": max_attempts}
+    given["refill"] = refill
     config = RunConfig(
         out=Path(out), scene=scene, policy=desc,
         task=stage.describe() if stage is not None else None,

@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from grasplog.recorder.bin import BIN_MODES, DEFAULT_REFILL, RefillRule
 from grasplog.schemas.ground.errors import ConfigError
 
 #: the post-grasp tasks the simulator has stations for (recorder/assets/tasks.xml)
@@ -131,8 +132,22 @@ class RecordConfig:
     seed: int = 0  # session seed; grasp i is a function of (seed, i) only
     workers: int = 0  # worker processes; 0 means one per core
     scene: SceneParams = SceneParams()
+    bin: str = "fresh"  # "fresh": every grasp from a settled bin; "sequential": see recorder/bin.py
+    refill: str = DEFAULT_REFILL  # sequential: the refill rule (recorder/bin.py)
+    chains: int = 4  # sequential: independent bin chains, grasp i in chain i % chains
 
     def __post_init__(self) -> None:
+        if self.bin not in BIN_MODES:
+            raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
+        RefillRule.parse(self.refill)  # a ConfigError if it is not a rule
+        if self.bin == "fresh" and self.refill != DEFAULT_REFILL:
+            raise ConfigError("refill", "belongs to a sequential bin; add --bin sequential")
+        if self.chains < 1:
+            raise ConfigError("chains", f"must be at least 1 (got {self.chains})")
+        if self.bin == "sequential" and self.chains > self.grasps:
+            raise ConfigError(
+                "chains", f"at most one per grasp ({self.chains} chains for {self.grasps} grasps)"
+            )
         if self.grasps < 1:
             raise ConfigError("grasps", f"must be at least 1 (got {self.grasps})")
         if self.grasps > MAX_GRASPS:
@@ -143,3 +158,11 @@ class RecordConfig:
             raise ConfigError("workers", f"must be 0 (all cores) or more (got {self.workers})")
         if self.seed < 0:
             raise ConfigError("seed", f"must be a non-negative integer (got {self.seed})")
+
+    @property
+    def bin_record(self) -> dict | None:
+        """What ``session.json`` records of the bin: None for fresh bins (as it always was)."""
+        if self.bin == "fresh":
+            return None
+        rule = RefillRule.parse(self.refill)
+        return {"mode": self.bin, "refill": rule.to_dict(), "chains": self.chains}

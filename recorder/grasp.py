@@ -116,6 +116,7 @@ class GraspTrace:
     decisions: list[LiveDecision] = field(default_factory=list)  # live attempts only
     task: LiveTaskDecision | None = None  # live attempts with a post-grasp task only
     aborted_at: float | None = None  # seconds, t_i of the abort (None: ran to the end)
+    bin: dict | None = None  # sequential bins: the rule and state at the start (recorder/bin.py)
 
     @property
     def n_held(self) -> int:

@@ -165,6 +165,7 @@ def grasp_metadata(trace: GraspTrace, session: dict) -> dict[str, str]:
         "approach": json.dumps(trace.approach, sort_keys=True),
         TIME_ORIGIN_KEY: str(grasp_origin_ns(session, trace.grasp_id)),
         **({"live": json.dumps(session["live"], sort_keys=True)} if "live" in session else {}),
+        **({"bin": json.dumps(trace.bin, sort_keys=True)} if trace.bin is not None else {}),
     }
 
 

@@ -9,16 +9,25 @@ A session directory holds::
 
 Grasp ``i`` depends only on (seed, i, scene), so the files are identical whatever the
 number of workers, and ``--resume`` just records the grasps whose file is missing.
+
+A *sequential* session (``bin="sequential"``, :mod:`grasplog.recorder.bin`) runs its grasps
+in ``chains`` independent bins: grasp ``i`` is the ``i // chains``-th grasp of chain
+``i % chains``, which starts from the bin its chain's previous grasp left.  Chains run in
+parallel, a few grasps of each at a time; a chain goes on from its last file (its bin
+state in the metadata, its marker poses at the end), so the files are the same whatever
+the workers, and whether the session was interrupted and resumed or not.
 """
 
 from __future__ import annotations
 
+import json
 import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
 from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
 from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
@@ -54,8 +63,16 @@ def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
 
 
 def new_session(cfg: RecordConfig) -> dict:
-    """The ``session.json`` of a new recording."""
-    return session_header(cfg.seed, cfg.grasps, cfg.scene)
+    """The ``session.json`` of a new recording (a sequential one adds ``bin``)."""
+    session = session_header(cfg.seed, cfg.grasps, cfg.scene)
+    if cfg.bin_record is not None:
+        session["bin"] = cfg.bin_record
+    return session
+
+
+def session_bin(session: dict) -> dict | None:
+    """The ``bin`` record of a sequential session's ``session.json`` (None: fresh bins)."""
+    return session.get("bin")
 
 
 def record_config(
@@ -66,11 +83,15 @@ def record_config(
     workers: int = 0,
     n_markers: int | None = None,
     resume: bool = False,
+    bin_mode: str | None = None,
+    refill: str | None = None,
+    chains: int | None = None,
 ) -> RecordConfig:
     """The :class:`RecordConfig` of ``grasplog record``: what is given, else (resuming a
     session) what the session was recorded with, else the defaults.
 
-    A resumed session keeps its scene: a different ``n_markers`` is a :class:`SessionError`.
+    A resumed session keeps its scene and bin: a different ``n_markers``, bin mode, refill
+    rule or chain count is a :class:`SessionError`.
     """
     if resume and (Path(out) / SESSION_FILE).exists():
         session = load_session(out)
@@ -81,9 +102,30 @@ def record_config(
             )
         seed = session["seed"] if seed is None else seed
         grasps = session["grasps"] if grasps is None else grasps
+        was = session_bin(session)
+        recorded = (
+            {"bin_mode": "fresh"}
+            if was is None
+            else {
+                "bin_mode": was["mode"],
+                "refill": str(RefillRule.from_dict(was["refill"])),
+                "chains": was["chains"],
+            }
+        )
+        asked = {"bin_mode": bin_mode, "refill": refill, "chains": chains}
+        for name, value in asked.items():
+            if value is None:
+                continue
+            if name == "refill" and was is not None:
+                value = str(RefillRule.parse(value))
+            if value != recorded.get(name):
+                raise SessionError(
+                    "--resume continues a session as it was recorded; leave out the bin options"
+                )
+        bin_mode, refill, chains = (recorded.get(k) for k in ("bin_mode", "refill", "chains"))
     else:
         scene = SceneParams.for_recording(n_markers)
-    given = {"grasps": grasps, "seed": seed}
+    given = {"grasps": grasps, "seed": seed, "bin": bin_mode, "refill": refill, "chains": chains}
     return RecordConfig(
         out=out,
         workers=workers,
@@ -126,6 +168,11 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
     if not resume:
         return start_session(out, new_session(cfg))
     session = session_to_resume(out)
+    if session_bin(session) != cfg.bin_record:
+        raise SessionError(
+            f"{out} was recorded with another bin (mode, refill rule or chains); --resume "
+            "continues it as it was, so leave out the bin options"
+        )
     if session["seed"] != cfg.seed or session["scene"] != cfg.scene.to_dict():
         raise SessionError(
             f"{out} was recorded with seed {session['seed']} and its own scene; "
@@ -196,6 +243,74 @@ def _record_one(grasp_id: int) -> tuple[int, int, float]:
     return grasp_id, trace.n_held, time.perf_counter() - t0
 
 
+SEGMENT = 5  # grasps of one chain per task: the progress a kill can lose, per chain
+
+
+def chain_grasps(chain: int, chains: int, grasps: int) -> list[int]:
+    """The grasp ids of bin chain ``chain`` of a sequential session, in the chain's order."""
+    return list(range(chain, grasps, chains))
+
+
+def chain_todo(session_dir: Path, session: dict) -> list[list[int]]:
+    """Per chain, the grasps still to record: from the chain's first missing file on (a
+    later file that exists is recorded again, to the same bits)."""
+    missing = set(pending_grasps(session_dir, session["grasps"]))
+    chains = session["bin"]["chains"]
+    todo = []
+    for c in range(chains):
+        ids = chain_grasps(c, chains, session["grasps"])
+        first = next((j for j, g in enumerate(ids) if g in missing), len(ids))
+        todo.append(ids[first:])
+    return todo
+
+
+def _record_segment(item: tuple[int, list[int]]) -> list[tuple[int, int, float]]:
+    """Grasps ``ids`` of bin chain ``chain`` in a worker, one after another, going on from
+    the chain's previous file (or a first fill): ``[(grasp_id, n_held, seconds)]``."""
+    from grasplog.recorder.grasp_file import write_grasp
+    from grasplog.schemas.recording.reader import read_grasp
+
+    chain, ids = item
+    w = _worker
+    session, sim = w["session"], w["sim"]
+    spec = session["bin"]
+    chains = spec["chains"]
+    bin_ = SequentialBin(sim, RefillRule.from_dict(spec["refill"]), session["seed"], chain)
+    before = ids[0] - chains
+    if before >= 0:  # go on from the previous grasp of the chain, as recorded
+        rec = read_grasp(grasp_path(w["dir"], before), images=False)
+        if not rec.complete or "bin" not in rec.metadata:
+            raise SessionError(
+                f"{grasp_path(w['dir'], before)}: {rec.problem or 'no bin state'}; "
+                "delete it and --resume to record it again"
+            )
+        state = BinState.from_dict(json.loads(rec.metadata["bin"]))
+        bin_.resume_from(state, rec.final_marker_poses, before)
+    done = []
+    for grasp_id in ids:
+        t0 = time.perf_counter()
+        state = bin_.state
+        trace = sim.run(grasp_id, keep_bin=True)
+        trace.bin = {"mode": spec["mode"], "refill": spec["refill"], **state.to_dict()}
+        write_grasp(grasp_path(w["dir"], grasp_id), trace, session, w["calibration"], w["K"])
+        bin_.after_grasp(grasp_id)
+        done.append((grasp_id, trace.n_held, time.perf_counter() - t0))
+    return done
+
+
+def _record_chains(out: Path, session: dict, backend: Backend, pool, on_done) -> None:
+    """The pending grasps of a sequential session: rounds of one segment per chain, the
+    chains of a round in parallel."""
+    todo = chain_todo(out, session)
+    job = WorkerJob(_record_segment, _init_worker, (str(out.resolve()), session, pool))
+    while any(todo):
+        items = [(c, ids[:SEGMENT]) for c, ids in enumerate(todo) if ids]
+        todo = [ids[SEGMENT:] for ids in todo]
+        for results in backend.run(job, items):
+            for grasp_id, n_held, _ in results:
+                on_done(grasp_id, n_held)
+
+
 def record_session(
     cfg: RecordConfig,
     resume: bool = False,
@@ -226,6 +341,23 @@ def record_session(
     t0 = time.perf_counter()
     done = already
     backend = backend or LocalBackend(cfg.workers)
+    if session_bin(session) is not None:
+        todo = [g for ids in chain_todo(out, session) for g in ids]
+        summary["skipped"] = already = session["grasps"] - len(todo)
+        report(progress, already, session["grasps"])
+        done = already
+
+        def on_done(grasp_id: int, n_held: int) -> None:
+            nonlocal done
+            done += 1
+            summary["recorded"] += 1
+            if on_grasp:
+                on_grasp(grasp_id, n_held)
+            report(progress, done, session["grasps"])
+
+        _record_chains(out, session, backend, pool, on_done)
+        summary["seconds"] = time.perf_counter() - t0
+        return summary
     job = WorkerJob(_record_one, _init_worker, (str(out.resolve()), session, pool))
     # a task per grasp keeps a kill's loss small; on a big cluster several grasps per
     # task keep the driver's task rate (about a thousand a second) from limiting it

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from grasplog.recorder.bin import BIN_MODES, DEFAULT_REFILL, RefillRule
 from grasplog.recorder.config import SceneParams
 from grasplog.schemas.ground.errors import ConfigError
 from grasplog.schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
@@ -24,7 +25,6 @@ SEARCHES = ("exact", "evolutionary", "stopping")
 #: the paper protocol's train / tune / held-out fractions and cut-off search, when not given
 PAPER_SPLIT = (0.5, 0.25, 0.25)
 PAPER_SEARCH = "exact"
-BIN_MODES = ("fresh", "sequential")
 
 
 def check_abort_cost(R: float) -> None:
@@ -140,14 +140,22 @@ class RunConfig:
     bin: str = "fresh"
     max_attempts: int | None = None  # default: 20 per success + 100
     task: dict | None = None  # what session.json records of the post-grasp stage (--task)
+    refill: str = DEFAULT_REFILL  # sequential bin: the refill rule (recorder/bin.py)
 
     def __post_init__(self) -> None:
         if self.successes < 1:
             raise ConfigError("successes", "must be at least 1")
         if self.bin not in BIN_MODES:
             raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
+        RefillRule.parse(self.refill)  # a ConfigError if it is not a rule
+        if self.bin == "fresh" and self.refill != DEFAULT_REFILL:
+            raise ConfigError("refill", "belongs to a sequential bin; add --bin sequential")
         if self.max_attempts is not None and self.max_attempts < 1:
             raise ConfigError("max_attempts", "must be at least 1")
+
+    @property
+    def refill_rule(self) -> RefillRule:
+        return RefillRule.parse(self.refill)
 
     @property
     def attempt_limit(self) -> int:

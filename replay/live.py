@@ -10,6 +10,7 @@ pool: docs/replay.md, "Live abort and retry".
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
+from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
 from grasplog.recorder.config import SCENE_VERSION, SceneParams
 from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from grasplog.recorder.session import (
@@ -38,7 +40,6 @@ from grasplog.schemas.recording.layout import (
     grasp_path,
 )
 
-REFILL_BELOW = 0.6  # share of the bin's markers below which a sequential bin is refilled
 ABORT_COST = T_ABORT_BACK + T_ABORT_OPEN  # seconds
 
 
@@ -214,6 +215,7 @@ def _new_run(cfg: RunConfig) -> dict:
             "bin": cfg.bin,
             "successes": cfg.successes,
             "abort_cost_seconds": ABORT_COST,
+            **({"refill": cfg.refill_rule.to_dict()} if cfg.bin == "sequential" else {}),
             **({"task": cfg.task} if cfg.task is not None else {}),
         },
     }
@@ -233,6 +235,7 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
         for name, was, now in (
             ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
             ("--bin", live["bin"], cfg.bin),
+            ("--refill", str(run_refill(run)), str(cfg.refill_rule)),
             ("--seed", run["seed"], cfg.seed),
             ("--task, --task-threshold or post-grasp models", live.get("task"), cfg.task),
         )
@@ -249,9 +252,9 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
     return run
 
 
-def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], np.ndarray | None]:
-    """The attempts already on disk, in order (stopping at the first gap), and the marker
-    poses at the end of the last one (for a sequential bin)."""
+def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], object]:
+    """The attempts already on disk, in order (stopping at the first gap), and the last
+    one's record (a sequential bin goes on from its marker poses and bin state)."""
     from grasplog.schemas.recording.reader import read_grasp
 
     attempts: list[Attempt] = []
@@ -271,17 +274,13 @@ def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], np.nd
                 rec.task,
             )
         )
-    return attempts, None if rec is None else rec.final_marker_poses
+    return attempts, rec
 
 
-def _after_attempt(sim, seed: int, attempt: int, n_markers: int) -> None:
-    """Sequential bin: set aside every marker outside the bin, refill when it runs low."""
-    outside = ~sim.markers_in_bin()
-    if outside.any():
-        sim.set_aside(outside)
-    if sim.markers_in_bin().sum() < REFILL_BELOW * n_markers:
-        rng = np.random.default_rng([seed, 0x8F, attempt])
-        sim.fill_bin(int(rng.integers(len(sim.bin_pool))), int(rng.integers(8)))
+def run_refill(run: dict) -> RefillRule:
+    """The refill rule of a sequential run (runs recorded before it was a choice: the
+    default, the rule they ran under)."""
+    return RefillRule.from_dict(run.get("live", {}).get("refill"))
 
 
 def _attempt(sim, a: int, policy, stage, seed: int, session_id: str, keep_bin: bool = False):
@@ -388,7 +387,7 @@ def run_live(
     task_mode = stage is not None
     if task_mode != (cfg.task is not None):
         raise ValueError("run_live: pass the task stage that cfg.task describes")
-    done, final_markers = _recorded_attempts(out, task_mode) if resume else ([], None)
+    done, last = _recorded_attempts(out, task_mode) if resume else ([], None)
     summary.attempts = done
     summary.resumed = len(done)
     pool = bin_pool_for(out, run)
@@ -407,23 +406,24 @@ def run_live(
     a = len(done)
     if keep:  # one simulator here, the bin carried from attempt to attempt
         sim, K, calibration = simulator(cfg.scene, cfg.seed, pool)
-        first = np.random.default_rng([cfg.seed, 0x8E])
-        sim.fill_bin(int(first.integers(len(pool))), int(first.integers(8)))
-        if final_markers is not None:
-            sim.set_markers(final_markers)  # a free joint's qpos is its world pose
-            _after_attempt(sim, cfg.seed, len(done) - 1, cfg.scene.n_markers)
+        bin_ = SequentialBin(sim, run_refill(run), cfg.seed)
+        if last is not None:  # a free joint's qpos is its world pose
+            state = last.metadata.get("bin")  # runs before bin states were recorded: none
+            state = BinState.from_dict(json.loads(state)) if state else BinState(0, 0, 0, 0)
+            bin_.resume_from(state, last.final_marker_poses, len(done) - 1)
         while summary.successes < cfg.successes:
             if a >= cfg.attempt_limit:
                 raise _limit_error(cfg, summary, a)
+            state = bin_.state
             trace, trial = _attempt(sim, a, policy, stage, cfg.seed, run["session_id"], True)
+            trace.bin = {"mode": "sequential", "refill": bin_.rule.to_dict(), **state.to_dict()}
             if trial is not None:  # the trial first: an attempt is done once its file exists
                 stage.write(trial, out / "trials" / stage.task, run["versions"])
             write_grasp(grasp_path(out, a), trace, run, calibration, K)
             taken(_attempt_record(a, trace, task_mode))
             # go on from the poses the file recorded (at rest), so that a resumed run
             # continues exactly where an uninterrupted one would
-            sim.set_markers(sim.marker_world_poses())
-            _after_attempt(sim, cfg.seed, a, cfg.scene.n_markers)
+            bin_.after_grasp(a)
             a += 1
         sim.close()
     elif summary.successes < cfg.successes:

@@ -18,6 +18,7 @@ from grasplog.options import (
     seed_option,
     workers_option,
 )
+from grasplog.recorder.bin import BIN_MODES
 from grasplog.recorder.config import RecordConfig, SceneParams
 
 
@@ -38,15 +39,36 @@ from grasplog.recorder.config import RecordConfig, SceneParams
     type=int,
     help=f"Markers in the bin [default: {default_of(SceneParams, 'n_markers')}].",
 )
+@click.option(
+    "--bin",
+    "bin_mode",
+    type=click.Choice(BIN_MODES),
+    help="fresh: every grasp from a settled bin; sequential: grasps one after another in "
+    "the bin the last one left (refilled by --refill) [default: fresh].",
+)
+@click.option(
+    "--refill",
+    help="Sequential bin: 'below:S' refills when fewer than S x markers are left, 'every:K' "
+    f"after every K grasps [default: {default_of(RecordConfig, 'refill')}].",
+)
+@click.option(
+    "--chains",
+    type=int,
+    help="Sequential bin: independent bins the grasps are dealt to (grasp i in bin "
+    f"i mod chains), recorded in parallel [default: {default_of(RecordConfig, 'chains')}].",
+)
 @quiet_option
-def command(grasps, seed, out, workers, backend, address, resume, markers, quiet) -> None:
+def command(
+    grasps, seed, out, workers, backend, address, resume, markers, bin_mode, refill, chains, quiet
+) -> None:
     """Record a session of simulated grasps, one MCAP file per grasp."""
     from grasplog.api import record
     from grasplog.recorder.session import record_config
 
     cfg = record_config(
-        out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume
-    )
+        out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume,
+        bin_mode=bin_mode, refill=refill, chains=chains,
+    )  # fmt: skip
     pool = ray_pool(backend, workers, address)  # None: the library's own local pool
     hist = [0, 0, 0]
     with progress_bar("recording", quiet=quiet, keep=True) as bars:

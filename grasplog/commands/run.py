@@ -78,6 +78,11 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     help="fresh: every attempt from a settled bin; sequential: the bin as the last attempt "
     "left it (refilled when low).",
 )  # fmt: skip
+@config_option(
+    "--refill", RunConfig, "refill",
+    help="--bin sequential: 'below:S' refills when fewer than S x markers are left, "
+    "'every:K' after every K attempts.",
+)  # fmt: skip
 @click.option(
     "--task", type=click.Choice(TASKS),
     help="After each successful grasp, choose the action by Eq. 3 of the post-grasp "
@@ -107,7 +112,7 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
 @bootstrap_option("CI resamples.")
 @quiet_option
 def command(
-    policy_arg, abort_points, successes, seed, out, bin_mode, task, task_threshold,
+    policy_arg, abort_points, successes, seed, out, bin_mode, refill, task, task_threshold,
     postgrasp_dir, max_attempts, workers, backend, address, resume, bootstrap, quiet,
 ) -> None:  # fmt: skip
     """Abort and retry live in the simulator until --successes grasps succeed.
@@ -132,7 +137,7 @@ def command(
 
         done = run(
             out, policy_arg, abort_points=abort_points, successes=successes, seed=seed,
-            bin=bin_mode, task=task, task_threshold=task_threshold, postgrasp=postgrasp_dir,
+            bin=bin_mode, refill=refill, task=task, task_threshold=task_threshold, postgrasp=postgrasp_dir,
             max_attempts=max_attempts, workers=workers, backend=backend, address=address,
             resume=resume, on_attempt=on_attempt,
         )  # fmt: skip
