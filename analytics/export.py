@@ -9,7 +9,9 @@ Two tables, for pandas / polars / spreadsheet users, written to ``OUT/``:
                       ``split`` (the replay split, where ``derived/replay`` exists).
 ``outcomes.<fmt>``    one row per grasp: ``session_id``, ``session``, ``grasp_id``,
                       ``seed``, ``n_markers``, ``success``, ``split``, ``grasp_duration``
-                      (T) and ``scene_version``.
+                      (T), ``scene_version``, and a sequential bin's state at the
+                      grasp's start: ``chain``, ``markers_left``, ``since_refill``,
+                      ``refills`` (null for fresh bins).
 
 Sessions are read one batch of grasps at a time into parquet parts under a temporary
 directory; the tables are then streamed out of those parts with polars' lazy
@@ -19,6 +21,7 @@ exported.  Each output is written under a temporary name and moved into place.
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 from collections.abc import Sequence
@@ -78,7 +81,18 @@ def outcome_row(record, session_id: str, name: str, split: str | None) -> dict:
         "split": split,
         "grasp_duration": record.grasp_duration,
         "scene_version": record.scene_version,
+        **bin_columns(record.metadata),
     }
+
+
+#: a sequential bin's state at the start of each grasp (recorder/bin.py); null for fresh bins
+BIN_COLUMNS = ("chain", "markers_left", "since_refill", "refills")
+
+
+def bin_columns(metadata: dict) -> dict:
+    """The :data:`BIN_COLUMNS` of a grasp file's metadata (None where it has no bin state)."""
+    state = json.loads(metadata["bin"]) if "bin" in metadata else {}
+    return {name: state.get(name) for name in BIN_COLUMNS}
 
 
 OUTCOME_SCHEMA = {
@@ -91,6 +105,7 @@ OUTCOME_SCHEMA = {
     "split": pl.Utf8,
     "grasp_duration": pl.Float64,
     "scene_version": pl.Int64,
+    **{name: pl.Int64 for name in BIN_COLUMNS},
 }
 
 

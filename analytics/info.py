@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +41,7 @@ class SessionInfo:
     run_seconds: float = 0.0  # live runs: simulated seconds of all attempts
     size_bytes: int = 0  # grasp files on disk
     derived_bytes: int = 0  # derived/ results on disk
+    bin_states: list[dict] = field(default_factory=list)  # sequential bins: each file's state
 
 
 def session_info(session_dir: Path, progress: Progress | None = None) -> SessionInfo:
@@ -59,6 +61,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     run_seconds = 0.0
     files = grasp_files(session_dir)
     size = 0
+    bin_states = []
     for done, path in enumerate(files, start=1):
         report(progress, done, len(files))
         size += path.stat().st_size
@@ -70,6 +73,8 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
                 continue
             seen = Glance.of_record(rec)
         run_seconds += seen.duration
+        if "bin" in seen.metadata:
+            bin_states.append(json.loads(seen.metadata["bin"]))
         if seen.aborted:
             aborted += 1
             continue
@@ -109,6 +114,22 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
         derived_bytes=sum(
             f.stat().st_size for f in (session_dir / "derived").rglob("*") if f.is_file()
         ),
+        bin_states=bin_states,
+    )
+
+
+def bin_line(info: SessionInfo) -> str | None:
+    """``grasplog info``'s line on a sequential bin (None for fresh bins)."""
+    states = info.bin_states
+    if not states:
+        return None
+    left = np.array([s["markers_left"] for s in states])
+    cycles = {(s["chain"], s["refills"]) for s in states}
+    rule = states[0]["refill"]
+    return (
+        f"bin       sequential, refill {rule['kind']}:{rule['value']:g}, "
+        f"{len({s['chain'] for s in states})} chain(s), {len(cycles)} refill cycles; markers "
+        f"left at the start: mean {left.mean():.1f} (min {left.min()}, max {left.max()})"
     )
 
 
@@ -146,6 +167,8 @@ def render_info(info: SessionInfo) -> str:
         f"{info.complete * info.sim_seconds / 60:.1f} min in total",
     ]
     lines.append(f"engine    {engine_line(s)}")
+    if (line := bin_line(info)) is not None:
+        lines.append(line)
     live = s.get("live")
     if live:
         pol = live.get("policy", {})
@@ -236,6 +259,7 @@ def info_dict(info: SessionInfo) -> dict:
         "missing": info.missing,
         "partials": info.partials,
         "damaged": [{"file": f, "why": why} for f, why in info.damaged],
+        **({"bin": s["bin"]} if "bin" in s else {}),
     }
 
 

@@ -33,14 +33,15 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
-
 from grasplog.replay.chain import expected_time
 
 __all__ = [
     "BinGrasps",
+    "Dependence",
     "DependentEstimate",
     "bin_state_tau",
     "block_bootstrap",
+    "dependence",
     "dependent_estimate",
     "grasp_ends",
     "outcome_costs",
@@ -260,3 +261,48 @@ def simulate_modulated(
         wins += o == n
         s = min(int(np.searchsorted(cQ[o, s], u[a, 1], side="right")), len(P) - 1)
     return total / wins if wins else float("inf")
+
+
+class Dependence(NamedTuple):
+    """How consecutive attempts of sequential bins depend on each other (never-abort
+    grasps): success rates overall, after a success and after a failure of the same chain,
+    and by markers left; each ``(successes, grasps)``."""
+
+    overall: tuple[int, int]
+    after_success: tuple[int, int]
+    after_failure: tuple[int, int]
+    by_left: list[tuple[int, int, int, int]]  # (low, high, successes, grasps) per band
+
+
+def dependence(
+    success: np.ndarray, chain: np.ndarray, order: np.ndarray, left: np.ndarray, bands: int = 4
+) -> Dependence:
+    """:class:`Dependence` of grasps with outcome ``success``, bin ``chain``, position
+    ``order`` (grasp id: increasing within a chain) and ``left`` markers at the start;
+    ``bands`` equal-width bands of markers left."""
+    success = np.asarray(success, dtype=bool)
+    chain, order, left = np.asarray(chain), np.asarray(order), np.asarray(left)
+    idx = np.lexsort((order, chain))
+    s, c = success[idx], chain[idx]
+    same = c[1:] == c[:-1]
+    prev, nxt = s[:-1][same], s[1:][same]
+    lo, hi = int(left.min()), int(left.max())
+    edges = np.linspace(lo, hi + 1, bands + 1)
+    rows = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        inside = (left >= a) & (left < b)
+        if inside.any():
+            rows.append(
+                (
+                    int(np.ceil(a)),
+                    int(np.ceil(b)) - 1,
+                    int(success[inside].sum()),
+                    int(inside.sum()),
+                )
+            )
+    return Dependence(
+        (int(success.sum()), len(success)),
+        (int(nxt[prev].sum()), int(prev.sum())),
+        (int(nxt[~prev].sum()), int((~prev).sum())),
+        rows,
+    )

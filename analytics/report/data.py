@@ -48,6 +48,7 @@ class ReportData:
     vision: dict | None = None  # vision report.json
     postgrasp: PostgraspResults | None = None
     missing: list[Missing] = field(default_factory=list)
+    bin_states: list[dict] = field(default_factory=list)  # sequential bins: per grasp (K,)
 
     @property
     def success_count(self) -> int:
@@ -115,6 +116,7 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
         grasp_duration=float(T),
         unreadable=unreadable,
         aborted=aborted,
+        bin_states=[t.bin for t in traces] if all(t.bin for t in traces) else [],
     )
     replay = derived_dir(session_dir)
     cmd = f"grasplog replay {session_dir}"

@@ -67,6 +67,40 @@ def new_figure(width: float, height: float) -> Figure:
 # --------------------------------------------------------------------------- outcomes
 
 
+def bin_panel(states: list[dict], grasp_ids: np.ndarray, outcomes: np.ndarray) -> Panel:
+    """A sequential bin: success by markers left at the start, and after a success or a
+    failure of the same bin chain (:func:`grasplog.replay.dependent.dependence`)."""
+    from grasplog.replay.dependent import dependence
+
+    left = np.array([s["markers_left"] for s in states])
+    chain = np.array([s["chain"] for s in states])
+    dep = dependence(outcomes == 1, chain, grasp_ids, left)
+
+    def rate(won: int, k: int) -> str:
+        return fmt(100 * won / k, ".1f") if k else "–"
+
+    rows = [["all grasps", str(dep.overall[1]), rate(*dep.overall)]]
+    rows += [
+        ["after a success", str(dep.after_success[1]), rate(*dep.after_success)],
+        ["after a failure", str(dep.after_failure[1]), rate(*dep.after_failure)],
+    ]
+    rows += [[f"{a}-{b} markers left", str(k), rate(w, k)] for a, b, w, k in dep.by_left]
+    fig = new_figure(5.6, 3.2)
+    ax = fig.add_subplot()
+    labels = [f"{a}-{b}" for a, b, _, _ in dep.by_left]
+    shares = [100 * w / k for _, _, w, k in dep.by_left]
+    ax.bar(np.arange(len(shares)), shares, color=SUCCESS, width=0.7)
+    ax.set_xticks(np.arange(len(shares)), labels)
+    ax.set_xlabel("markers left in the bin when the grasp started")
+    ax.set_ylabel("success %")
+    rule = states[0]["refill"]
+    ax.set_title(f"Sequential bin (refill {rule['kind']}:{rule['value']:g})")
+    ax.grid(axis="y", alpha=0.3)
+    return Panel(
+        "Sequential bin: success by bin state", fig, ["grasps", "count", "success %"], rows
+    )
+
+
 def outcome_panel(outcomes: np.ndarray) -> Panel:
     """Grasps by markers held, 0 .. 5+, one tick per count; success is exactly one."""
     counts = np.bincount(np.minimum(outcomes, 5), minlength=6)

@@ -92,6 +92,8 @@ def summary_rows(data: ReportData) -> list[list[str]]:
 
 def _panels(data: ReportData) -> list[tuple[str, rf.Panel]]:
     panels = [("outcomes", rf.outcome_panel(data.outcomes))]
+    if data.bin_states:
+        panels.append(("bin", rf.bin_panel(data.bin_states, data.grasp_ids, data.outcomes)))
     if data.information is not None:
         config = (data.table or {}).get("config")
         panels.append(

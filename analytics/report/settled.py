@@ -7,6 +7,7 @@ outcome ever after.  Pure reading; the reasoning is in docs/report.md.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ class HeldTrace:
     held: np.ndarray  # (F,) markers held at each sample
     outcome: int  # markers held in the recorded outcome
     aborted: bool = False  # a live attempt stopped by rule (1) before T (grasplog run)
+    bin: dict | None = None  # a sequential bin's state at the start (recorder/bin.py)
 
     @property
     def settled_time(self) -> float:
@@ -64,7 +66,9 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
         k = max(0, int(np.searchsorted(wrist_t, t, side="right")) - 1)
         held.append(held_count(poses[:, :3], compose(wrist[k], palm_in_wrist)))
     aborted = record.aborted_at is not None  # rule (1) fired before T
-    return HeldTrace(grasp_id, mark_t, np.asarray(held, dtype=int), record.n_markers, aborted)
+    state = json.loads(record.metadata["bin"]) if "bin" in record.metadata else None
+    held = np.asarray(held, dtype=int)
+    return HeldTrace(grasp_id, mark_t, held, record.n_markers, aborted, state)
 
 
 def settled_fraction(settled: np.ndarray, t: np.ndarray) -> np.ndarray:

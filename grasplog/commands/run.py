@@ -169,3 +169,22 @@ def command(
         )
     elif policy is None:
         click.echo("predicted  - (pass a replay run as --policy with --abort-points 1 for one)")
+    if policy is not None and done.config.bin == "sequential":
+        _report_sequential(policy, n, R, done.config.refill_rule, bootstrap, seed)
+
+
+def _report_sequential(policy, n, R, rule, bootstrap, seed) -> None:
+    """The bin-state prediction of a sequential run (replay/dependent.py)."""
+    from grasplog.replay.sequential import sequential_prediction
+
+    est, why = sequential_prediction(policy, n, R, rule, bootstrap, seed)
+    if est is None:
+        click.echo(f"bin states - ({why})")
+        return
+    lo, hi = est.tau_ci
+    plo, phi = est.prop1_ci
+    click.echo(
+        f"bin states tau/T = {est.tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (renewal over the "
+        f"markers left, the sequential session's held-out grasps, {est.cycles} refill cycles "
+        f"resampled; as independent: {est.prop1:.3f} [{plo:.3f}, {phi:.3f}])"
+    )
