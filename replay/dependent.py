@@ -152,38 +152,39 @@ def bin_state_tau(
     R: float,
     n_markers: int,
     refill_due: Callable[[int], bool],
-    ran_to_end_removes: bool = True,
+    min_grasps: int = 20,
 ) -> float:
     """:func:`renewal_tau` over bin states (markers left) estimated from recorded grasps.
 
-    Each recorded grasp in state ``m`` is an equally likely attempt of state ``m`` (states
-    without a recorded grasp borrow the nearest state that has some).  Under the policy it
-    ends at ``g.end``; if it ran to the end the bin goes from ``left`` to ``after`` markers
-    (as recorded), if it was aborted the markers fall back and the count stays.  A state
-    where ``refill_due(m)`` holds goes to a full bin (``n_markers``).  The state space is
-    markers left, so ``refill_due`` must depend on the count alone (a ``below:S`` rule).
+    The attempts of state ``m`` are the recorded grasps that started with ``m`` markers
+    left, widened to ``m +- r`` with the smallest ``r`` that gives ``min_grasps`` of them
+    (a few held-out grasps spread over many states: a state estimated from three
+    failures that took nothing out would be a trap the chain never leaves), each equally
+    likely.  Under the policy one ends at ``g.end``; if it ran to the end the bin loses
+    what the recording lost (``left - after``), if it was aborted the markers fall back and
+    the count stays.  A count where ``refill_due(m)`` holds is a full bin (``n_markers``).
+    The state is the count alone, so ``refill_due`` must depend on it alone (``below:S``).
     """
-    states = np.arange(n_markers + 1)
-    have = np.unique(g.left)
-    if not len(have):
+    if not len(g.left):
         return float("inf")
-    donor = have[np.abs(have[None, :] - states[:, None]).argmin(axis=1)]
+    states = np.arange(n_markers + 1)
     S = len(states)
     costs = outcome_costs(n, dt, R)
+    distance = np.abs(g.left[None, :] - states[:, None])  # (S, K)
+    need = min(min_grasps, len(g.left))
+    radius = np.sort(distance, axis=1)[:, need - 1]
+    ran = g.end >= n - 1  # ran to the end: success, or failed at S_n
+    taken = np.where(ran, g.left - g.after, 0)  # markers a grasp took out of the bin
     M = np.zeros((S, S))
     cost = np.zeros(S)
     win = np.zeros(S)
     for m in states:
-        rows = np.flatnonzero(g.left == donor[m])
-        end = g.end[rows]
-        ran = end >= n - 1  # ran to the end: success, or failed at S_n
-        # the markers a grasp took out, applied to this state's count
-        taken = np.where(ran & ran_to_end_removes, g.left[rows] - g.after[rows], 0)
-        nxt = np.clip(m - taken, 0, n_markers)
+        rows = np.flatnonzero(distance[m] <= radius[m])
+        nxt = np.clip(m - taken[rows], 0, n_markers)
         nxt = np.array([n_markers if refill_due(int(x)) else int(x) for x in nxt])
         np.add.at(M[m], nxt, 1.0 / len(rows))
-        cost[m] = costs[end].mean()
-        win[m] = (end == n).mean()
+        cost[m] = costs[g.end[rows]].mean()
+        win[m] = (g.end[rows] == n).mean()
     pi = stationary(M)
     w = float(pi @ win)
     return float(pi @ cost) / w if w > 0 else float("inf")
