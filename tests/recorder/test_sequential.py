@@ -10,6 +10,7 @@ from grasplog.recorder.bin import BinState, RefillRule
 from grasplog.recorder.config import RecordConfig
 from grasplog.recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP
 from grasplog.recorder.session import chain_grasps, record_config, record_session
+from grasplog.replay.sequential import markers_inside
 from grasplog.schemas.ground.errors import ConfigError, SessionError
 from grasplog.schemas.recording.reader import read_grasp
 from helpers import QUICK_SCENE, TINY_SEED, rerun_mcap_check, run_cli
@@ -63,7 +64,7 @@ def test_a_sequential_session_is_set_by_its_seed_and_resumes_to_the_same_bits(tm
     # the second grasp of a chain starts from the bin the first one left: what stayed in
     end = _grasp(a, 0).final_marker_poses
     inside = (np.abs(end[:, :2]).max(axis=1) < BIN_HALF_INNER) & (end[:, 2] < BIN_WALL_TOP)
-    assert states[2].markers_left == inside.sum()
+    assert states[2].markers_left == inside.sum() == markers_inside(end)
     # chain 1 starts from another bin than chain 0, each chain from its own
     assert not np.array_equal(_grasp(a, 0).encoder_position, _grasp(a, 1).encoder_position)
     path = a / "grasps" / "grasp_000002.mcap"
