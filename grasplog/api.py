@@ -214,7 +214,9 @@ def record(
     on_grasp: Callable[[int, int], None] | None = None,
 ) -> RecordResult:
     """Record (or with ``resume``, finish) the session ``config.out``: one MCAP file per
-    grasp, written atomically; grasp ``i`` depends only on the seed, ``i`` and the scene.
+    grasp, written atomically; grasp ``i`` depends only on the seed, ``i`` and the scene
+    (with ``config.bin == "sequential"``: on its bin chain's earlier grasps too, recorded
+    in ``config.chains`` chains, :mod:`grasplog.recorder.bin`).
 
     ``backend``: where the grasps are simulated (default: a local pool of
     ``config.workers`` processes; ``make_backend("ray", ...)`` for a Ray cluster).
