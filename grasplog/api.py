@@ -214,7 +214,9 @@ def record(
     on_grasp: Callable[[int, int], None] | None = None,
 ) -> RecordResult:
     """Record (or with ``resume``, finish) the session ``config.out``: one MCAP file per
-    grasp, written atomically; grasp ``i`` depends only on the seed, ``i`` and the scene.
+    grasp, written atomically; grasp ``i`` depends only on the seed, ``i`` and the scene
+    (with ``config.bin == "sequential"``: on its bin chain's earlier grasps too, recorded
+    in ``config.chains`` chains, :mod:`grasplog.recorder.bin`).
 
     ``backend``: where the grasps are simulated (default: a local pool of
     ``config.workers`` processes; ``make_backend("ray", ...)`` for a Ray cluster).
@@ -391,6 +393,7 @@ def run(
     task_threshold: float = 0.5,
     postgrasp: PathLike | None = None,
     max_attempts: int | None = None,
+    refill: str | None = None,
     workers: int | None = None,
     backend: str = "local",
     address: str | None = None,
@@ -403,7 +406,8 @@ def run(
     ``policy``: ``"never"`` or a replay run (its directory or ``cutoffs.json``), run with
     ``abort_points`` (default: the n it recommends). At each abort point the policy's model
     gives p_i from the signature so far, and the attempt is aborted when p_i < pi_i.
-    ``bin``: ``"fresh"`` (every attempt from a settled bin) or ``"sequential"``. Defaults
+    ``bin``: ``"fresh"`` (every attempt from a settled bin) or ``"sequential"`` (with the
+    refill rule ``refill``, :mod:`grasplog.recorder.bin`). Defaults
     are `RunConfig`'s. ``on_attempt(summary, config)`` is
     called after each attempt (the run so far, and the run's config).
     """
@@ -418,6 +422,7 @@ def run(
 
         stage = stage_for_run(task, task_threshold, postgrasp, loaded)
     given = {"successes": successes, "seed": seed, "bin": bin, "max_attempts": max_attempts}
+    given["refill"] = refill
     config = RunConfig(
         out=Path(out), scene=scene, policy=desc,
         task=stage.describe() if stage is not None else None,
