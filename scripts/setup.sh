@@ -40,7 +40,12 @@ if ! "$UV" lock --check -q --python "$PYTHON" 2>/dev/null; then
 fi
 # --frozen: install the lock as it is (no resolution); --exact is uv's default for sync,
 # so packages the lock does not name are removed from .venv
-UV_PROJECT_ENVIRONMENT=.venv "$UV" sync --frozen -q --python "$PYTHON" --extra dev --extra ray
+# --compile-bytecode: every process the tests start imports from .pyc (where
+# PYTHONDONTWRITEBYTECODE is set, nothing else would write them: each process would
+# compile numpy, scipy, sklearn, ... again)
+UV_PROJECT_ENVIRONMENT=.venv "$UV" sync --frozen -q --compile-bytecode --python "$PYTHON" \
+  --extra dev --extra ray
+.venv/bin/python -m compileall -q -j 0 grasplog recorder replay analytics schemas >/dev/null
 if [ "${1:-}" = "peers" ]; then
   UV_PROJECT_ENVIRONMENT=.venv-peers "$UV" sync --frozen -q --python "$PYTHON" --extra dev --extra peers
 fi
