@@ -24,6 +24,18 @@ BIN_POOL_FILE = "bin_pool.npz"
 GRASP_DIR = "grasps"
 GRASP_GLOB = "grasp_*.mcap"
 
+#: ``kind`` of a session imported from a real robot's recording (``grasplog import``):
+#: no scene, no seed that means anything, no simulator to continue it; a simulated
+#: session has no ``kind``
+IMPORTED_KIND = "imported"
+#: the scene version in an imported session's grasp files: there is no scene
+IMPORTED_SCENE_VERSION = 0
+
+
+def is_imported(session: dict) -> bool:
+    """Whether a ``session.json`` is of an imported session (a real robot's grasps)."""
+    return session.get("kind") == IMPORTED_KIND
+
 
 def grasp_path(session_dir: Path, grasp_id: int) -> Path:
     return Path(session_dir) / GRASP_DIR / f"grasp_{grasp_id:06d}.mcap"
