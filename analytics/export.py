@@ -35,6 +35,8 @@ from grasplog.schemas.recording.layout import grasp_files, load_session
 from grasplog.schemas.recording.reader import read_usable
 
 FORMATS = ("parquet", "csv")
+#: formats of other tools (:mod:`grasplog.analytics.interop`): ``-o`` is the bag or dataset
+INTEROP_FORMATS = ("ros2", "lerobot")
 BATCH = 100  # grasps per parquet part
 
 
@@ -184,3 +186,25 @@ def export_sessions(
     finally:
         shutil.rmtree(parts, ignore_errors=True)
     return ExportSummary(sig_path, out_path, outcomes, rows, skipped)
+
+
+def export_interop(sessions: Sequence[Path], out: Path, fmt: str, progress: Progress | None = None):
+    """Write ``sessions`` as a ROS 2 bag (``ros2``) or a LeRobot dataset (``lerobot``) at
+    ``out``; returns the summary of :mod:`grasplog.analytics.interop`'s writer.
+
+    Raises
+    ------
+    ConfigError
+        ``fmt`` is unknown, or ``out`` exists already.
+    SessionError, DataError
+        As :func:`export_sessions`.
+    """
+    if fmt == "ros2":
+        from grasplog.analytics.interop.ros2_export import export_ros2
+
+        return export_ros2(sessions, out, progress)
+    if fmt == "lerobot":
+        from grasplog.analytics.interop.lerobot import export_lerobot
+
+        return export_lerobot(sessions, out, progress)
+    raise ConfigError("format", f"must be one of {', '.join(INTEROP_FORMATS)} (got {fmt!r})")

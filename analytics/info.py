@@ -14,6 +14,7 @@ from grasplog.schemas.recording.layout import (
     GRASP_DIR,
     PARTIAL_DIR,
     grasp_files,
+    is_imported,
     load_session,
     pending_grasps,
 )
@@ -86,7 +87,6 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
     }
     successes = hist["1"]
     partial_dir = session_dir / GRASP_DIR / PARTIAL_DIR
-    scene = session["scene"]
     return SessionInfo(
         path=session_dir,
         session=session,
@@ -95,9 +95,7 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
         histogram=hist,
         success_rate=successes / k if k else float("nan"),
         success_ci=wilson_interval(successes, k),
-        grasp_duration=SceneParams.from_dict(scene).signature_duration(
-            session_scene_version(session)
-        ),
+        grasp_duration=signature_duration(session),
         sim_seconds=float(np.mean(durations)) if durations else float("nan"),
         topics=first_ok.topic_counts if first_ok else [],
         damaged=damaged,
@@ -110,6 +108,28 @@ def session_info(session_dir: Path, progress: Progress | None = None) -> Session
             f.stat().st_size for f in (session_dir / "derived").rglob("*") if f.is_file()
         ),
     )
+
+
+def signature_duration(session: dict) -> float:
+    """T of a session: its scene's, or an imported session's (``signature.grasp_duration``)."""
+    if is_imported(session):
+        return float(session["signature"]["grasp_duration"])
+    return SceneParams.from_dict(session["scene"]).signature_duration(
+        session_scene_version(session)
+    )
+
+
+def _source_lines(s: dict, info: SessionInfo) -> list[str]:
+    """The lines of an imported session in place of the scene and engine lines."""
+    src, sig = s.get("source", {}), s.get("signature", {})
+    return [
+        f"source    ROS 2 bag {src.get('path')} ({src.get('storage')} storage, sha256 "
+        f"{str(src.get('sha256'))[:12]}): joints {', '.join(src.get('joints', []))} at "
+        f"{float(src.get('source_rate', float('nan'))):.1f} Hz",
+        f"imported  T = {info.grasp_duration:.2f} s signature on a "
+        f"{float(sig.get('encoder_rate', float('nan'))):g} Hz grid (linear interpolation); "
+        "no scene, no simulator",
+    ]
 
 
 def _ranges(ids: list[int]) -> str:
@@ -140,12 +160,15 @@ def render_info(info: SessionInfo) -> str:
             else f"grasps    {info.complete} complete of {info.planned} planned"
         )
         + (f", {len(info.damaged)} damaged" if info.damaged else ""),
-        f"scene     v{session_scene_version(s)}, {s['scene']['n_markers']} markers, "
+        f"scene     v{session_scene_version(s)}, {s.get('scene', {}).get('n_markers')} markers, "
         f"T = {info.grasp_duration:.2f} s signature, "
         f"{info.sim_seconds:.2f} s simulated per grasp, "
         f"{info.complete * info.sim_seconds / 60:.1f} min in total",
     ]
-    lines.append(f"engine    {engine_line(s)}")
+    if is_imported(s):
+        lines[2:] = _source_lines(s, info)
+    else:
+        lines.append(f"engine    {engine_line(s)}")
     live = s.get("live")
     if live:
         pol = live.get("policy", {})
@@ -220,6 +243,7 @@ def info_dict(info: SessionInfo) -> dict:
         "seed": s.get("seed"),
         "created": s.get("created"),
         "scene_version": session_scene_version(s),
+        **({"kind": s["kind"], "source": s.get("source")} if "kind" in s else {}),
         "versions": s.get("versions", {}),
         "machine": s.get("machine"),
         "planned": info.planned,

@@ -62,6 +62,10 @@ class Ros2ExportSummary:
     messages: int
     skipped: list[tuple[str, str]]
 
+    @property
+    def what(self) -> str:
+        return f"a ROS 2 bag ({self.messages} messages, MCAP storage; {MAP_FILE} inside)"
+
 
 def typestore():
     """The Humble type store with grasplog's messages registered."""
