@@ -102,10 +102,9 @@ def read_report_data(session_dir: Path, progress: Progress | None = None) -> Rep
     traces = [t for t in traces if not t.aborted]
     if not traces:
         raise SessionError(f"{session_dir}: every attempt was aborted; no outcome to report")
-    scene = session.get("scene", {})
-    from grasplog.recorder.config import SceneParams, session_scene_version
+    from grasplog.analytics.info import signature_duration
 
-    T = SceneParams.from_dict(scene).signature_duration(session_scene_version(session))
+    T = signature_duration(session)
     data = ReportData(
         session_dir=session_dir,
         session=session,

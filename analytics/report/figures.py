@@ -112,10 +112,16 @@ def information_panel(info: dict, settled: np.ndarray, T: float, config: dict | 
     fig = new_figure(7.2, 5.4)
     top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1, 1.3]})
     grid = np.linspace(0.0, T, 200)
-    top.plot(grid, 100 * settled_fraction(settled, grid), color=GREY, lw=2)
+    known = int(np.count_nonzero(~np.isnan(settled)))
+    if known:
+        top.plot(grid, 100 * settled_fraction(settled, grid), color=GREY, lw=2)
     top.set_ylabel("outcome settled (% of grasps)")
     top.set_ylim(0, 102)
-    top.set_title(f"When is the outcome settled? ({len(settled)} grasps, marker poses)")
+    top.set_title(
+        f"When is the outcome settled? ({known} grasps, marker poses)"
+        if known
+        else "When is the outcome settled? (unknown: no marker poses, an imported session)"
+    )
     top.grid(alpha=0.3)
     rows = []
     t_c, auc_c = _curve(info, n, "crossfit", "auc")
@@ -159,7 +165,7 @@ def information_panel(info: dict, settled: np.ndarray, T: float, config: dict | 
                 fmt(ac),
                 fmt(bc),
                 fmt(ec),
-                fmt(100 * share, ".1f"),
+                fmt(100 * share if known else np.nan, ".1f"),
             ]
         )
     columns = [

@@ -83,6 +83,12 @@ def summary_rows(data: ReportData) -> list[list[str]]:
         ["success rate f", f"{rf.fmt(f)} (95% CI {rf.fmt(lo)}–{rf.fmt(hi)})"],
         ["τ/T without early abort (1/f)", rf.fmt(1 / f if f > 0 else float("inf"))],
     ]
+    if s.get("kind") == "imported":  # a real robot's grasps: no scene, no seed
+        src = s.get("source", {})
+        rows[1:4] = [
+            ["imported from", f"ROS 2 bag {src.get('path')} ({src.get('storage')} storage)"],
+            ["bag sha256", str(src.get("sha256", "?"))],
+        ]
     if data.aborted:
         rows.append(["aborted attempts (not counted)", str(data.aborted)])
     if data.unreadable:

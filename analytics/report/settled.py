@@ -30,7 +30,10 @@ class HeldTrace:
 
     @property
     def settled_time(self) -> float:
-        """First sample time from which ``held`` equals the outcome to the end."""
+        """First sample time from which ``held`` equals the outcome to the end; NaN
+        when the grasp has no marker poses (an imported session: a real robot's)."""
+        if len(self.t) == 0:
+            return float("nan")
         differs = np.flatnonzero(self.held != self.outcome)
         if len(differs) == 0:
             return 0.0
@@ -57,17 +60,23 @@ def read_held_trace(path: Path, grasp_id: int) -> HeldTrace | None:
     except (GrasplogError, *READ_ERRORS):  # any damaged file is left out of the curve
         return None
     palm_in_wrist = record.palm_in_wrist
-    if record.n_markers is None or palm_in_wrist is None or not len(wrist_t) or not len(mark_t):
+    if record.n_markers is None:
+        return None
+    aborted = record.aborted_at is not None  # rule (1) fired before T
+    if not len(mark_t) and record.metadata.get("kind") == "imported":  # no poses to replay
+        return HeldTrace(grasp_id, np.zeros(0), np.zeros(0, dtype=int), record.n_markers, aborted)
+    if palm_in_wrist is None or not len(wrist_t) or not len(mark_t):
         return None
     held = []
     for t, poses in zip(mark_t, marks, strict=True):
         k = max(0, int(np.searchsorted(wrist_t, t, side="right")) - 1)
         held.append(held_count(poses[:, :3], compose(wrist[k], palm_in_wrist)))
-    aborted = record.aborted_at is not None  # rule (1) fired before T
     return HeldTrace(grasp_id, mark_t, np.asarray(held, dtype=int), record.n_markers, aborted)
 
 
 def settled_fraction(settled: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Fraction of grasps whose outcome is settled at each time of ``t``."""
+    """Fraction of grasps whose outcome is settled at each time of ``t`` (of the grasps
+    with a settled time: NaN ones, without marker poses, are not counted)."""
     s = np.sort(np.asarray(settled, dtype=float))
+    s = s[~np.isnan(s)]
     return np.searchsorted(s, np.asarray(t, dtype=float), side="right") / max(len(s), 1)

@@ -62,6 +62,38 @@ def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) ->
     )
 
 
+def _refuse_imported(policy_arg: str, out: Path) -> None:
+    """One line when the run would need a scene an imported session does not have: a
+    policy fitted on a real robot's grasps (``grasplog import``), or --out one of them."""
+    import json
+
+    from grasplog.schemas.ground.errors import DataError
+    from grasplog.schemas.recording.layout import IMPORTED_SCENE_VERSION, SESSION_FILE
+
+    if (Path(out) / SESSION_FILE).is_file():
+        try:
+            kind = json.loads((Path(out) / SESSION_FILE).read_text()).get("kind")
+        except (OSError, ValueError, AttributeError):
+            kind = None
+        if kind == "imported":
+            raise DataError(
+                f"{out} is an imported session (a real robot's grasps): grasplog run simulates "
+                "and cannot continue it; give another output directory"
+            )
+    path = Path(policy_arg)
+    path = path / "cutoffs.json" if path.is_dir() else path
+    try:
+        layout = json.loads(path.read_text()).get("layout") or {}
+    except (OSError, ValueError, AttributeError):
+        return  # not readable here: the policy loader says what is wrong
+    if layout.get("scene_version") == IMPORTED_SCENE_VERSION:
+        raise DataError(
+            f"{policy_arg} was fitted on imported grasps (a real robot's, no scene): grasplog "
+            "run needs the simulator and its scene; evaluate the policy offline with "
+            "'grasplog replay SESSION --thresholds' instead"
+        )
+
+
 @click.command("run")
 @click.option(
     "--policy",
@@ -123,6 +155,7 @@ def command(
     from grasplog.replay.live import ABORT_COST, describe, measured_tau, predicted_tau
 
     check_bootstrap(bootstrap)
+    _refuse_imported(policy_arg, out)
     label = "finished tasks" if task else "successes"
     with progress_bar(label, quiet=quiet, keep=True) as bars:
 
