@@ -47,6 +47,11 @@ info_topic = "/wrist_cam/camera_info"
 """
 
 
+def grasp_start_ns(i: int) -> int:
+    """ROS time of grasp ``i``'s start (its joint stamps count from it)."""
+    return T0 * 10**9 + int(round(i * SPACING * 1e9))
+
+
 def motor(t: np.ndarray) -> np.ndarray:
     tc = np.clip(t, 0.0, CLOSE)
     return AMPLITUDE * (1.0 - np.cos(np.pi * tc / CLOSE))
@@ -101,7 +106,7 @@ def write_robot_bag(path: Path, grasps: int, seed: int = 0, faults: Faults | Non
     )  # fmt: skip
     messages.append((T0 * 10**9, "/wrist_cam/camera_info", "sensor_msgs/msg/CameraInfo", info))
     for i in range(grasps):
-        start = T0 * 10**9 + int(round(i * SPACING * 1e9))
+        start = grasp_start_ns(i)
         n = int(round((GRASP_LENGTH + 0.2) * RATE))
         t = (np.arange(n) - 10) / RATE + rng.uniform(-0.4e-3, 0.4e-3, n)  # 40 ms lead, jitter
         if faults.gap_in == i:

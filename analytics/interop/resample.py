@@ -55,8 +55,9 @@ def window(stream: Stream, start: float, duration: float, lead: float = 0.0) -> 
     brackets it, with times from ``start``; None if the stream does not cover it (``lead``:
     the first grid time, one period, as the grid is ``(0, T]``)."""
     t = stream.t
-    first = int(np.searchsorted(t, start + lead, side="right")) - 1
-    last = int(np.searchsorted(t, start + duration, side="left"))
+    eps = 1e-9  # a sample within 1 ns of an end is on it (float seconds of ns stamps)
+    first = int(np.searchsorted(t, start + lead + eps, side="right")) - 1
+    last = int(np.searchsorted(t, start + duration - eps, side="left"))
     if first < 0 or last >= len(t):
         return None
     s = slice(first, last + 1)
