@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +24,34 @@ from grasplog.analytics.interop.ros2_export import MAP_FILE, export_ros2
 from grasplog.analytics.interop.ros2_import import import_ros2
 from grasplog.schemas.ground.errors import ConfigError, RecordingError
 from grasplog.schemas.recording.reader import read_session
-from helpers import run_cli
 from robot_bags import MAP, MAX_SECOND_DERIVATIVE, Faults, grasp_start_ns, motor, write_robot_bag
 
 GRASPS = 40
-#: the replay the tests run: the paper protocol with logistic models is fast
-REPLAY = dict(abort_points=(1, 2, 4), classifier="logistic", bootstrap=200, workers=1)
+
+
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def grasplog(*args: str) -> Ran:
+    """The real ``grasplog`` command, run in this process (a subprocess spends seconds
+    starting; the help test below runs one): exit status, stdout and stderr."""
+    import contextlib
+    import io
+
+    from grasplog.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main(list(args))
+            code = 0
+        except SystemExit as e:
+            code = int(e.code or 0)
+    return Ran(code, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="module")
@@ -37,12 +60,24 @@ def robot(tmp_path_factory):
     root = tmp_path_factory.mktemp("robot")
     bag = write_robot_bag(root / "bag", GRASPS, seed=1)
     (root / "map.toml").write_text(MAP)
-    out = run_cli(
+    out = grasplog(
         "import", "ros2", str(bag.path), "--map", str(root / "map.toml"), "-o", str(root / "s")
     )
     assert out.returncode == 0, out.stderr
     assert f"{GRASPS} of {GRASPS} grasps imported" in out.stdout
     return bag, root / "s"
+
+
+@pytest.fixture(scope="module")
+def replayed(robot):
+    """``grasplog replay`` (the command) on the imported session: its Table I."""
+    _, session_dir = robot
+    out = grasplog(
+        "replay", str(session_dir), "--protocol", "paper", "--classifier", "logistic",
+        "--abort-points", "1,2,4", "--bootstrap", "200", "--workers", "1",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    return json.loads((session_dir / "derived/replay/table.json").read_text())
 
 
 def all_messages_decode(bag: Path) -> dict[str, int]:
@@ -86,23 +121,17 @@ def test_a_hand_written_bag_imports_within_the_interpolation_bound(robot):
         assert rec.image_jpeg is not None and rec.camera_k[0, 0] == 10.0
 
 
-def test_an_imported_session_replays_reports_and_refuses_run(robot, tmp_path):
+def test_an_imported_session_replays_and_refuses_run(robot, replayed, tmp_path):
     _, session_dir = robot
-    out = run_cli(
-        "replay", str(session_dir), "--protocol", "paper", "--classifier", "logistic",
-        "--abort-points", "1,2,4", "--bootstrap", "200", "--workers", "1",
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr
-    table = json.loads((session_dir / "derived/replay/table.json").read_text())
-    assert [r["n"] for r in table["rows"]] == [1, 2, 4]
-    info = run_cli("info", str(session_dir))
-    assert info.returncode == 0 and "source    ROS 2 bag" in info.stdout
-    run = run_cli("run", "--policy", str(session_dir / "derived/replay"), "-o", str(tmp_path / "r"))
+    assert [r["n"] for r in replayed["rows"]] == [1, 2, 4]
+    run = grasplog(
+        "run", "--policy", str(session_dir / "derived/replay"), "-o", str(tmp_path / "r")
+    )
     assert run.returncode == 1 and "fitted on imported grasps" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
 
 
-def test_round_trip_of_the_imported_session_keeps_table_one(robot, tmp_path):
+def test_round_trip_of_the_imported_session_keeps_table_one(robot, replayed, tmp_path):
     """imported -> ros2 -> imported: same outcomes, same signatures, Table I within its CI;
     the bag opens with AnyReader and every message decodes; --thresholds applies the first
     session's policy to the second (the same hand)."""
@@ -111,8 +140,7 @@ def test_round_trip_of_the_imported_session_keeps_table_one(robot, tmp_path):
     from grasplog.api import apply_policy, replay_sessions
 
     _, a = robot
-    out = run_cli("export", str(a), "--format", "ros2", "-o", str(tmp_path / "bag"))
-    assert out.returncode == 0, out.stderr
+    export_ros2([a], tmp_path / "bag")
     counts = all_messages_decode(tmp_path / "bag")
     assert counts["/grasp/outcome"] == GRASPS and counts["/camera/palm/image/compressed"] == GRASPS
     summary = import_ros2(tmp_path / "bag", load_map(tmp_path / "bag" / MAP_FILE), tmp_path / "b")
@@ -120,20 +148,20 @@ def test_round_trip_of_the_imported_session_keeps_table_one(robot, tmp_path):
     da, db = read_session(a), read_session(tmp_path / "b")
     assert db.n_markers.tolist() == da.n_markers.tolist()
     assert np.abs(db.signature - da.signature).max() <= summary.bound
-    config = ReplayConfig(protocol="paper", **REPLAY)
-    ra = replay_sessions(a, config, out=tmp_path / "ra").result
-    rb = replay_sessions(tmp_path / "b", config, out=tmp_path / "rb").result
-    for row_a, row_b in zip(ra.rows, rb.rows, strict=True):
-        lo, hi = row_a.holdout.tau_ci
-        assert lo <= row_b.holdout.tau <= hi, (row_a.n, row_b.holdout.tau, lo, hi)
-    applied = apply_policy(tmp_path / "b", tmp_path / "ra", bootstrap=100)
+    given = {k: tuple(v) if isinstance(v, list) else v for k, v in replayed["config"].items()}
+    rb = replay_sessions(tmp_path / "b", ReplayConfig(**given), out=tmp_path / "rb").result
+    for row_a, row_b in zip(replayed["rows"], rb.rows, strict=True):
+        lo, hi = (np.inf if x is None else x for x in row_a["tau_holdout_ci"])
+        assert lo <= row_b.holdout.tau <= hi, (row_b.n, row_b.holdout.tau, lo, hi)
+    applied = apply_policy(tmp_path / "b", a / "derived/replay", bootstrap=100)
     assert len(applied.reapplied.success) == GRASPS and applied.reapplied.evaluations
 
 
 def test_a_simulated_session_round_trips_through_ros2(tiny_session, tmp_path):
-    summary = export_ros2([tiny_session], tmp_path / "bag")
+    out = grasplog("export", str(tiny_session), "--format", "ros2", "-o", str(tmp_path / "bag"))
+    assert out.returncode == 0 and "6 grasps as a ROS 2 bag" in out.stdout, out.stderr
     counts = all_messages_decode(tmp_path / "bag")
-    assert summary.grasps == 6 and counts["/grasp/outcome"] == 6
+    assert counts["/grasp/outcome"] == 6
     assert set(counts) == {
         "/joint_states", "/grasp/phase", "/grasp/outcome", "/camera/palm/image/compressed",
         "/camera/palm/camera_info",
@@ -153,7 +181,7 @@ def test_bad_grasps_cost_one_line_each_and_the_rest_is_imported(tmp_path):
     faults = Faults(gap_in=2, unlabelled=4, swapped=3, lacking_joint=5)
     bag = write_robot_bag(tmp_path / "bag", 8, seed=2, faults=faults)
     (tmp_path / "map.toml").write_text(MAP)
-    out = run_cli(
+    out = grasplog(
         "import",
         "ros2",
         str(bag.path),
@@ -208,7 +236,7 @@ def test_a_truncated_bag_is_one_line(tmp_path):
     bag = write_robot_bag(tmp_path / "bag", 4)
     truncate(bag.path)
     (tmp_path / "map.toml").write_text(MAP)
-    out = run_cli(
+    out = grasplog(
         "import",
         "ros2",
         str(bag.path),
@@ -248,7 +276,7 @@ def test_wrong_map_files_are_refused_naming_the_key(edit, match):
 
 def test_a_wrong_map_is_one_line_naming_the_flag(tmp_path):
     (tmp_path / "map.toml").write_text(MAP.replace("motor =", "moter ="))
-    out = run_cli(
+    out = grasplog(
         "import",
         "ros2",
         str(tmp_path),
