@@ -301,3 +301,51 @@ def test_import_help_stays_light():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_lerobot_dataset_of_an_imported_session(robot, tmp_path):
+    """export --format lerobot: LeRobot's v3.0 layout, one episode per grasp, the frames
+    the signature, the outcome and the replay's abort decision per episode."""
+    import shutil
+
+    import polars as pl
+    import pyarrow.parquet as pq
+    from grasplog.replay.config import ReplayConfig
+
+    from grasplog.api import replay_sessions
+
+    session = tmp_path / "s"
+    shutil.copytree(robot[1], session, ignore=shutil.ignore_patterns("derived"))
+    config = ReplayConfig(
+        abort_points=(1, 2, 4), classifier="logistic", bootstrap=20, folds=3, workers=1,
+        calibration="none",
+    )  # fmt: skip
+    n = replay_sessions(session, config).result.recommended
+    assert n is not None
+    out = grasplog("export", str(session), "--format", "lerobot", "-o", str(tmp_path / "ds"))
+    assert out.returncode == 0, out.stderr
+    ds = tmp_path / "ds"
+    info = json.loads((ds / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 100
+    assert info["total_episodes"] == GRASPS and info["total_frames"] == GRASPS * 100
+    assert info["features"]["observation.state"] == {
+        "dtype": "float32", "shape": [3], "names": ["motor", "finger_0", "finger_1"],
+    }  # fmt: skip
+    frames = pl.read_parquet(ds / "data/chunk-000/file-000.parquet")
+    episodes = pl.read_parquet(ds / "meta/episodes/chunk-000/file-000.parquet")
+    assert frames["index"].to_list() == list(range(GRASPS * 100))
+    data = read_session(session)
+    state = np.stack(frames["observation.state"].to_numpy())
+    assert np.array_equal(state, data.signature.reshape(-1, 3).astype(np.float32))
+    for row in episodes.iter_rows(named=True):
+        part = frames[row["dataset_from_index"] : row["dataset_to_index"]]
+        assert set(part["episode_index"].to_list()) == {row["episode_index"]}
+    assert episodes["grasplog/n_markers"].to_list() == data.n_markers.tolist()
+    probs = pl.read_parquet(session / "derived/replay/probabilities.parquet")
+    fired = set(probs.filter((pl.col("n") == n) & pl.col("aborted"))["grasp_id"].to_list())
+    assert episodes["grasplog/abort_n"].to_list() == [n] * GRASPS
+    aborted = dict(zip(episodes["grasplog/grasp_id"], episodes["grasplog/aborted"], strict=True))
+    assert {g for g, a in aborted.items() if a} == fired
+    assert pq.read_schema(ds / "meta/tasks.parquet").pandas_metadata["index_columns"] == ["task"]
+    again = grasplog("export", str(session), "--format", "lerobot", "-o", str(ds))
+    assert again.returncode == 1 and "exists already" in again.stderr
