@@ -23,6 +23,7 @@ nav:
       - Post-grasp: postgrasp.md
       - The Rerun view: view.md
       - The HTML report: report.md
+      - ROS 2 bags and LeRobot: interop.md
       - Architecture: architecture.md
       - Developing: developing.md
 plugins:

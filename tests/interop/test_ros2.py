@@ -349,3 +349,10 @@ def test_lerobot_dataset_of_an_imported_session(robot, tmp_path):
     assert pq.read_schema(ds / "meta/tasks.parquet").pandas_metadata["index_columns"] == ["task"]
     again = grasplog("export", str(session), "--format", "lerobot", "-o", str(ds))
     assert again.returncode == 1 and "exists already" in again.stderr
+
+
+def test_the_readme_map_is_a_complete_map():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    text = readme.split("## Your own robot's data", 1)[1].split("```toml", 1)[1].split("```")[0]
+    parsed = parse_map(text)
+    assert parsed.joints == ("motor", "left", "right") and parsed.outcome_topic
