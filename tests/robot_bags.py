@@ -76,8 +76,12 @@ class RobotBag:
     stamps: list[np.ndarray] = field(default_factory=list)  # per grasp, s from its start
 
 
-def write_robot_bag(path: Path, grasps: int, seed: int = 0, faults: Faults | None = None):
-    """Write the bag; returns its :class:`RobotBag` (the truth to compare against)."""
+def write_robot_bag(
+    path: Path, grasps: int, seed: int = 0, faults: Faults | None = None, storage: str = "mcap"
+):
+    """Write the bag (``storage``: ``mcap`` or ``sqlite3``); returns its :class:`RobotBag`
+    (the truth to compare against).  Besides the mapped topics it has ``/gripper/go``
+    (``std_msgs/msg/Empty`` at each grasp's start, for trigger windows)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -133,6 +137,7 @@ def write_robot_bag(path: Path, grasps: int, seed: int = 0, faults: Faults | Non
                 effort=np.full(len(names), 0.3),
             )
             messages.append((ns, "/robot/joint_states", "sensor_msgs/msg/JointState", msg))
+        messages.append((start, "/gripper/go", "std_msgs/msg/Empty", T["std_msgs/msg/Empty"]()))
         for name, at in (("grasp_start", 0.0), ("grasp_end", GRASP_LENGTH)):
             ns = start + int(at * 1e9)
             messages.append(
@@ -155,7 +160,8 @@ def write_robot_bag(path: Path, grasps: int, seed: int = 0, faults: Faults | Non
         for j in joint[50 : 50 + 4 * faults.swapped : 4]:
             nxt = joint[joint.index(j) + 1]
             messages[j], messages[nxt] = messages[nxt], messages[j]
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
         conns = {}
         for _, topic, msgtype, _ in messages:
             if topic not in conns:

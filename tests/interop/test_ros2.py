@@ -356,3 +356,31 @@ def test_the_readme_map_is_a_complete_map():
     text = readme.split("## Your own robot's data", 1)[1].split("```toml", 1)[1].split("```")[0]
     parsed = parse_map(text)
     assert parsed.joints == ("motor", "left", "right") and parsed.outcome_topic
+
+
+def test_sqlite3_storage_trigger_windows_and_csv_labels(tmp_path):
+    """The other storage and the other window and label sources give the same grasps."""
+    bag = write_robot_bag(tmp_path / "bag", 3, seed=4, storage="sqlite3")
+    trigger = MAP.replace(
+        'phase_topic = "/gripper/phase"\nstart = "grasp_start"\nend = "grasp_end"',
+        'trigger_topic = "/gripper/go"',
+    )
+    a = import_ros2(bag.path, parse_map(trigger), tmp_path / "a")
+    assert a.imported == 3 and not a.problems
+    assert json.loads((tmp_path / "a/session.json").read_text())["source"]["storage"] == "sqlite3"
+    starts = [grasp_start_ns(i) * 1e-9 for i in range(3)]
+    (tmp_path / "windows.csv").write_text(
+        "start,end\n" + "".join(f"{s:.9f},{s + 1.2:.9f}\n" for s in starts)
+    )
+    (tmp_path / "labels.csv").write_text(
+        "grasp_id,objects\n" + "".join(f"{i},{h}\n" for i, h in enumerate(bag.held))
+    )
+    csv_map = trigger.replace('trigger_topic = "/gripper/go"', 'csv = "windows.csv"')
+    csv_map = csv_map.replace('topic = "/gripper/objects_held"', 'csv = "labels.csv"')
+    (tmp_path / "csv.toml").write_text(csv_map)
+    b = import_ros2(bag.path, load_map(tmp_path / "csv.toml"), tmp_path / "b")
+    assert b.imported == 3 and not b.problems
+    da, db = read_session(tmp_path / "a"), read_session(tmp_path / "b")
+    assert da.n_markers.tolist() == db.n_markers.tolist() == bag.held
+    # trigger times are stamped on receipt (1 ms late), the CSV's are the true starts
+    assert np.abs(da.signature - db.signature).max() < 0.01
