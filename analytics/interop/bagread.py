@@ -236,6 +236,8 @@ def _joint_message(out: BagStreams, msg, timestamp: int, index: dict[str, int]) 
 
 
 def _storage(bag: Path) -> str:
-    """The storage id of a rosbag2 directory, from its files: ``mcap`` or ``sqlite3``."""
-    suffixes = {p.suffix for p in Path(bag).iterdir()} if Path(bag).is_dir() else set()
+    """The storage id of a rosbag2 directory (or of one storage file), from its files:
+    ``mcap`` or ``sqlite3``."""
+    bag = Path(bag)
+    suffixes = {p.suffix for p in bag.iterdir()} if bag.is_dir() else {bag.suffix}
     return "mcap" if ".mcap" in suffixes else "sqlite3" if ".db3" in suffixes else "unknown"
