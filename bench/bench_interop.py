@@ -50,7 +50,7 @@ def timed(what: str, grasps: int, fn):
 
 
 def exports(session: Path, work: Path, name: str, grasps: int) -> Path:
-    timed(f"export ros2 ({name})", grasps, lambda: export_ros2([session], work / f"{name}.bag"))
+    timed(f"export ros2 ({name})", grasps, lambda: export_ros2([session], work / f"{name}_bag"))
     dataset = work / f"{name}.lerobot"
     timed(f"export lerobot ({name})", grasps, lambda: export_lerobot([session], dataset))
     return dataset
@@ -63,21 +63,26 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("/tmp/grasplog-bench-interop"))
     ap.add_argument("--session", type=Path, help="also export this recorded session")
     ap.add_argument("--lerobot-python", help="python of an environment with lerobot")
+    ap.add_argument("--bag", type=Path, help="a bag this bench wrote before (same --grasps)")
     args = ap.parse_args()
     shutil.rmtree(args.work, ignore_errors=True)
     args.work.mkdir(parents=True)
     print(f"seed {args.seed}, {args.grasps} grasps, work directory {args.work}")
-    bag = timed(
-        "write the bag (rosbags writer, not timed below)",
-        args.grasps,
-        lambda: write_robot_bag(args.work / "robot.bag", args.grasps, seed=args.seed),
-    )
-    size = sum(p.stat().st_size for p in bag.path.iterdir()) / 1e6
+    # (not "robot.bag": rosbags takes a path ending in .bag for a ROS 1 bag)
+    if args.bag:
+        bag_path = args.bag
+    else:
+        bag_path = timed(
+            "write the bag (rosbags writer, not timed below)",
+            args.grasps,
+            lambda: write_robot_bag(args.work / "robot_bag", args.grasps, seed=args.seed),
+        ).path
+    size = sum(p.stat().st_size for p in bag_path.iterdir()) / 1e6
     print(f"bag: {size:.1f} MB, 250 Hz joint states")
     summary = timed(
         "import ros2 (bag -> session)",
         args.grasps,
-        lambda: import_ros2(bag.path, parse_map(MAP), args.work / "imported"),
+        lambda: import_ros2(bag_path, parse_map(MAP), args.work / "imported"),
     )
     print(f"imported {summary.imported} of {summary.windows}, {len(summary.problems)} problems")
     datasets = [exports(args.work / "imported", args.work, "imported", summary.imported)]
