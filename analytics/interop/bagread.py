@@ -96,14 +96,15 @@ def _open(bag: Path):
         reader = AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as e:  # rosbags raises its own errors and plain ones (KeyError, YAML)
-        still = not (Path(bag) / "metadata.yaml").exists() if Path(bag).is_dir() else False
+        is_dir = Path(bag).is_dir()
+        still = is_dir and not (Path(bag) / "metadata.yaml").exists()
+        hint = ""
+        if is_dir and Path(bag).suffix == ".bag":
+            hint = "; rosbags reads a path ending in .bag as a ROS 1 bag: rename the directory"
+        elif still:
+            hint = "; it has no metadata.yaml: still being written? stop the recorder first"
         raise RecordingError(
-            f"{bag}: not a readable ROS 2 bag ({str(e) or type(e).__name__})"
-            + (
-                "; it has no metadata.yaml: still being written? stop the recorder first"
-                if still
-                else ""
-            )
+            f"{bag}: not a readable ROS 2 bag ({str(e) or type(e).__name__}){hint}"
         ) from None
     return reader
 
