@@ -121,9 +121,15 @@ def test_a_hand_written_bag_imports_within_the_interpolation_bound(robot):
         assert rec.image_jpeg is not None and rec.camera_k[0, 0] == 10.0
 
 
-def test_an_imported_session_replays_and_refuses_run(robot, replayed, tmp_path):
+def test_an_imported_session_replays_reports_and_refuses_run(robot, replayed, tmp_path):
     _, session_dir = robot
     assert [r["n"] for r in replayed["rows"]] == [1, 2, 4]
+    info = grasplog("info", str(session_dir))
+    assert info.returncode == 0 and "source    ROS 2 bag" in info.stdout
+    report = grasplog("report", str(session_dir), "-o", str(tmp_path / "r.html"))
+    assert report.returncode == 0, report.stderr
+    page = (tmp_path / "r.html").read_text()
+    assert "imported from" in page and "bag sha256" in page
     run = grasplog(
         "run", "--policy", str(session_dir / "derived/replay"), "-o", str(tmp_path / "r")
     )
