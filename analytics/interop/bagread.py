@@ -11,7 +11,6 @@ the fields grasplog needs.  Nothing of rosbags escapes: every failure is a one-l
 from __future__ import annotations
 
 import hashlib
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -158,18 +157,7 @@ def _read(reader, bag: Path, bag_map: BagMap) -> BagStreams:
     index = {j: i for i, j in enumerate(bag_map.joints)}
     n_read = 0
     try:
-        fast: dict[int, bool] = {}  # connection id -> the fast JointState decoding checked
         for connection, timestamp, raw in reader.messages(connections=wanted):
-            if connection.topic == bag_map.joint_topic and fast.get(connection.id, True):
-                quick = joint_state_cdr(raw)
-                if connection.id not in fast:  # the first message: both ways must agree
-                    fast[connection.id] = quick is not None and _same(
-                        quick, reader.deserialize(raw, connection.msgtype)
-                    )
-                if quick is not None and fast[connection.id]:
-                    n_read += 1
-                    _joint_message(out, *quick, timestamp, index)
-                    continue
             try:
                 msg = reader.deserialize(raw, connection.msgtype)
             except Exception as e:
@@ -181,8 +169,7 @@ def _read(reader, bag: Path, bag_map: BagMap) -> BagStreams:
             n_read += 1
             topic = connection.topic
             if topic == bag_map.joint_topic:
-                fields = (msg.name, msg.position, msg.velocity, msg.effort)
-                _joint_message(out, _stamp_ns(msg, 0), *fields, timestamp, index)
+                _joint_message(out, msg, timestamp, index)
             if topic == bag_map.phase_topic:
                 phase = _phase_of(msg)
                 if phase is None:
@@ -226,63 +213,8 @@ def _read(reader, bag: Path, bag_map: BagMap) -> BagStreams:
     return out
 
 
-def joint_state_cdr(raw: bytes):
-    """``(stamp ns, names, position, velocity, effort)`` of a serialized
-    ``sensor_msgs/msg/JointState`` (little-endian CDR, as ROS 2 writes it), decoded with
-    numpy; None when the bytes do not parse to exactly that layout (rosbags decodes it).
-
-    The layout (OMG CDR, alignment from the end of the 4-byte encapsulation header):
-    ``int32 sec, uint32 nanosec, string frame_id, sequence<string> name`` and three
-    ``sequence<float64>`` (each a uint32 count, then the values 8-aligned).
-    """
-    if len(raw) < 16 or raw[0] != 0 or raw[1] != 1:  # CDR, little-endian
-        return None
-    buf = memoryview(raw)[4:]
-    try:
-        sec, nanosec, length = struct.unpack_from("<iII", buf, 0)
-        pos = 12 + length
-        pos = (pos + 3) & ~3
-        (count,) = struct.unpack_from("<I", buf, pos)
-        pos += 4
-        names = []
-        for _ in range(count):
-            pos = (pos + 3) & ~3
-            (length,) = struct.unpack_from("<I", buf, pos)
-            names.append(bytes(buf[pos + 4 : pos + 3 + length]).decode())
-            pos += 4 + length
-        arrays = []
-        for _ in range(3):
-            pos = (pos + 3) & ~3
-            (count,) = struct.unpack_from("<I", buf, pos)
-            pos += 4
-            if count:
-                pos = (pos + 7) & ~7
-            arrays.append(np.frombuffer(buf, "<f8", count, pos))
-            pos += 8 * count
-    except (struct.error, ValueError, UnicodeDecodeError):
-        return None
-    if not 0 <= len(buf) - pos < 8:
-        return None
-    return (sec * 1_000_000_000 + nanosec, names, *arrays)
-
-
-def _same(quick, msg) -> bool:
-    """Whether :func:`joint_state_cdr` read what rosbags reads."""
-    stamp, names, *arrays = quick
-    theirs = (msg.position, msg.velocity, msg.effort)
-    return (
-        stamp == _stamp_ns(msg, 0)
-        and names == list(msg.name)
-        and all(np.array_equal(a, np.asarray(b)) for a, b in zip(arrays, theirs, strict=True))
-    )
-
-
-def _joint_message(
-    out: BagStreams, stamp: int, names, position, velocity, effort, timestamp: int, index
-) -> None:
-    """One joint-state message: the mapped joints' values in map order, or counted as
-    lacking a joint. ``stamp`` 0: the message has none, ``timestamp`` (receive) is used."""
-    names = list(names)
+def _joint_message(out: BagStreams, msg, timestamp: int, index: dict[str, int]) -> None:
+    names = list(msg.name)
     out.seen_joints.update(names)
     where = {n: i for i, n in enumerate(names)}
     lacking = [j for j in index if j not in where]
@@ -298,10 +230,10 @@ def _joint_message(
             return [float("nan")] * len(cols)
         return values[cols].tolist()
 
-    out.joint_t.append(stamp if stamp > 0 else int(timestamp))
-    out.position.append(pick(position))
-    out.velocity.append(pick(velocity))
-    out.effort.append(pick(effort))
+    out.joint_t.append(_stamp_ns(msg, timestamp))
+    out.position.append(pick(msg.position))
+    out.velocity.append(pick(msg.velocity))
+    out.effort.append(pick(msg.effort))
 
 
 def _storage(bag: Path) -> str:

@@ -390,36 +390,3 @@ def test_sqlite3_storage_trigger_windows_and_csv_labels(tmp_path):
     assert da.n_markers.tolist() == db.n_markers.tolist() == bag.held
     # trigger times are stamped on receipt (1 ms late), the CSV's are the true starts
     assert np.abs(da.signature - db.signature).max() < 0.01
-
-
-@pytest.mark.parametrize(
-    ("names", "frame", "velocity"),
-    [
-        (["a", "bb", "ccc"], "base", [1.0, 2.0, 3.0]),
-        (["x"], "", []),
-        ([], "f", []),
-        (["j1", "j22"], "abcdefg", []),
-    ],
-)
-def test_the_fast_joint_state_decoding_reads_what_rosbags_reads(names, frame, velocity):
-    from grasplog.analytics.interop.bagread import joint_state_cdr
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
-    msg = T["sensor_msgs/msg/JointState"](
-        header=T["std_msgs/msg/Header"](
-            stamp=T["builtin_interfaces/msg/Time"](sec=5, nanosec=7), frame_id=frame
-        ),
-        name=names,
-        position=np.arange(len(names)) + 0.5,
-        velocity=np.array(velocity),
-        effort=np.ones(len(names)),
-    )
-    raw = store.serialize_cdr(msg, "sensor_msgs/msg/JointState")
-    stamp, got, position, vel, effort = joint_state_cdr(raw)
-    back = store.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
-    assert stamp == 5_000_000_007 and got == list(back.name) == names
-    assert np.array_equal(position, back.position) and np.array_equal(vel, back.velocity)
-    assert np.array_equal(effort, back.effort)
-    assert joint_state_cdr(raw[:-9]) is None and joint_state_cdr(b"\x00\x00" + raw[2:]) is None
