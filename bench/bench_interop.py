@@ -3,7 +3,6 @@
 1. a ROS 2 bag of ``--grasps`` grasps of a two-finger gripper is written with rosbags'
    own writer (``tests/robot_bags.py``: 250 Hz, jittered stamps, extra joints; seeded);
 2. ``grasplog import ros2`` of that bag (the library call), timed;
-   (``--compare-decoding``: again with every JointState decoded by rosbags, side by side);
 3. the imported session exported again as a ROS 2 bag and as a LeRobot dataset, timed;
    with ``--session`` (a recorded, simulated session) that one too, side by side;
 4. with ``--lerobot-python`` (the interpreter of a separate environment that has
@@ -43,10 +42,13 @@ print(f"LeRobotDataset: {ds.num_episodes} episodes, {len(ds)} frames, fps {ds.fp
 
 
 def timed(what: str, grasps: int, fn):
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     result = fn()
-    s = time.perf_counter() - t
-    print(f"{what:<44} {s:8.1f} s for {grasps} grasps = {s / grasps * 1000:8.1f} s per 1000")
+    s, c = time.perf_counter() - t, time.process_time() - cpu
+    print(
+        f"{what:<44} {s:8.1f} s for {grasps} grasps = {s / grasps * 1000:8.1f} s per 1000 "
+        f"(CPU of this process {c / grasps * 1000:7.1f} s per 1000)"
+    )
     return result
 
 
@@ -65,10 +67,6 @@ def main() -> None:
     ap.add_argument("--session", type=Path, help="also export this recorded session")
     ap.add_argument("--lerobot-python", help="python of an environment with lerobot")
     ap.add_argument("--bag", type=Path, help="a bag this bench wrote before (same --grasps)")
-    ap.add_argument(
-        "--compare-decoding", action="store_true",
-        help="also import with rosbags decoding every JointState (no numpy fast path)",
-    )  # fmt: skip
     args = ap.parse_args()
     shutil.rmtree(args.work, ignore_errors=True)
     args.work.mkdir(parents=True)
@@ -90,16 +88,6 @@ def main() -> None:
         lambda: import_ros2(bag_path, parse_map(MAP), args.work / "imported"),
     )
     print(f"imported {summary.imported} of {summary.windows}, {len(summary.problems)} problems")
-    if args.compare_decoding:  # the same import with every JointState decoded by rosbags
-        from grasplog.analytics.interop import bagread
-
-        fast, bagread.joint_state_cdr = bagread.joint_state_cdr, lambda raw: None
-        timed(
-            "import ros2, JointState by rosbags only",
-            args.grasps,
-            lambda: import_ros2(bag_path, parse_map(MAP), args.work / "imported_rosbags"),
-        )
-        bagread.joint_state_cdr = fast
     datasets = [exports(args.work / "imported", args.work, "imported", summary.imported)]
     if args.session:
         from grasplog.schemas.recording.layout import grasp_files
