@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-AMPLITUDE, CLOSE = 0.6, 0.8  # rad, s
+AMPLITUDE, CLOSE = 0.6, 0.5  # rad, s
 MAX_SECOND_DERIVATIVE = AMPLITUDE * (np.pi / CLOSE) ** 2
 RATE = 250.0
-GRASP_LENGTH, SPACING = 1.2, 2.0  # s: a grasp's phase window, and start to start
+GRASP_LENGTH, SPACING = 0.8, 1.5  # s: a grasp's phase window, and start to start
 T0 = 1_800_000_000  # s of ROS time of the first grasp
+DURATION = 0.6  # T of the map, s
 JOINT_ORDER = ["arm_lift", "right_finger", "gripper_motor", "left_finger", "wrist_roll"]
 GAIN = {0: 0.8, 1: 0.55, 2: 0.7}
 
@@ -30,7 +31,7 @@ motor = "gripper_motor"
 fingers = ["left_finger", "right_finger"]
 
 [signature]
-duration = 1.0
+duration = 0.6
 rate = 100.0
 
 [grasps]
@@ -114,7 +115,7 @@ def write_robot_bag(
         n = int(round((GRASP_LENGTH + 0.2) * RATE))
         t = (np.arange(n) - 10) / RATE + rng.uniform(-0.4e-3, 0.4e-3, n)  # 40 ms lead, jitter
         if faults.gap_in == i:
-            t = t[(t < 0.5) | (t > 0.56)]
+            t = t[(t < 0.3) | (t > 0.36)]
         bag.stamps.append(t)
         for k, tk in enumerate(t):
             ns = start + int(round(tk * 1e9))

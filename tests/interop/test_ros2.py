@@ -24,9 +24,19 @@ from grasplog.analytics.interop.ros2_export import MAP_FILE, export_ros2
 from grasplog.analytics.interop.ros2_import import import_ros2
 from grasplog.schemas.ground.errors import ConfigError, RecordingError
 from grasplog.schemas.recording.reader import read_session
-from robot_bags import MAP, MAX_SECOND_DERIVATIVE, Faults, grasp_start_ns, motor, write_robot_bag
+from robot_bags import (
+    DURATION,
+    GRASP_LENGTH,
+    MAP,
+    MAX_SECOND_DERIVATIVE,
+    Faults,
+    grasp_start_ns,
+    motor,
+    write_robot_bag,
+)
 
 GRASPS = 40
+FRAMES = int(round(DURATION * 100))  # per grasp on the 100 Hz grid
 
 
 @dataclass
@@ -106,11 +116,11 @@ def test_a_hand_written_bag_imports_within_the_interpolation_bound(robot):
     data = read_session(session_dir, images=True)
     assert data.channels == ["motor", "finger_0", "finger_1"] and len(data) == GRASPS
     assert data.n_markers.tolist() == bag.held
-    assert data.t[0] == pytest.approx(0.01) and data.t[-1] == pytest.approx(1.0)
+    assert data.t[0] == pytest.approx(0.01) and data.t[-1] == pytest.approx(DURATION)
     for i, (rec, gains, stamps) in enumerate(zip(data.records, bag.gains, bag.stamps, strict=True)):
         # the grasp file keeps the source samples (250 Hz), the reader interpolates
         assert np.median(np.diff(rec.encoder_t)) == pytest.approx(1 / 250, rel=0.05)
-        h = np.diff(stamps[(stamps >= -0.01) & (stamps <= 1.01)]).max()
+        h = np.diff(stamps[(stamps >= -0.01) & (stamps <= DURATION + 0.01)]).max()
         bound = h**2 / 8 * MAX_SECOND_DERIVATIVE
         # a grasp starts when its phase message (std_msgs/String: no stamp) was received
         shift = (int(rec.metadata["time_origin_ns"]) - grasp_start_ns(i)) * 1e-9
@@ -126,10 +136,15 @@ def test_an_imported_session_replays_reports_and_refuses_run(robot, replayed, tm
     assert [r["n"] for r in replayed["rows"]] == [1, 2, 4]
     info = grasplog("info", str(session_dir))
     assert info.returncode == 0 and "source    ROS 2 bag" in info.stdout
-    report = grasplog("report", str(session_dir), "-o", str(tmp_path / "r.html"))
-    assert report.returncode == 0, report.stderr
-    page = (tmp_path / "r.html").read_text()
-    assert "imported from" in page and "bag sha256" in page
+    # what the report shows (read_report_data); drawing it (matplotlib) costs seconds here
+    from grasplog.analytics.report.data import read_report_data
+    from grasplog.analytics.report.page import summary_rows
+
+    data = read_report_data(session_dir)
+    assert len(data.outcomes) == GRASPS and data.grasp_duration == DURATION
+    assert np.isnan(data.settled).all()  # no marker poses: unknown, not "settled at 0"
+    rows = dict(summary_rows(data))
+    assert rows["imported from"].startswith("ROS 2 bag") and "bag sha256" in rows
     run = grasplog(
         "run", "--policy", str(session_dir / "derived/replay"), "-o", str(tmp_path / "r")
     )
@@ -264,7 +279,7 @@ def test_a_truncated_bag_is_one_line(tmp_path):
         (("motor =", "moter ="), r"\[joints\] has an unknown key 'moter'"),
         (("[outcome]", "[outcomes]"), r"unknown section \[outcomes\]"),
         (
-            ("duration = 1.0", 'duration = "long"'),
+            ("duration = 0.6", 'duration = "long"'),
             r"\[signature\] duration must be a positive number",
         ),
         (
@@ -333,13 +348,13 @@ def test_lerobot_dataset_of_an_imported_session(robot, tmp_path):
     ds = tmp_path / "ds"
     info = json.loads((ds / "meta/info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["fps"] == 100
-    assert info["total_episodes"] == GRASPS and info["total_frames"] == GRASPS * 100
+    assert info["total_episodes"] == GRASPS and info["total_frames"] == GRASPS * FRAMES
     assert info["features"]["observation.state"] == {
         "dtype": "float32", "shape": [3], "names": ["motor", "finger_0", "finger_1"],
     }  # fmt: skip
     frames = pl.read_parquet(ds / "data/chunk-000/file-000.parquet")
     episodes = pl.read_parquet(ds / "meta/episodes/chunk-000/file-000.parquet")
-    assert frames["index"].to_list() == list(range(GRASPS * 100))
+    assert frames["index"].to_list() == list(range(GRASPS * FRAMES))
     data = read_session(session)
     state = np.stack(frames["observation.state"].to_numpy())
     assert np.array_equal(state, data.signature.reshape(-1, 3).astype(np.float32))
@@ -376,7 +391,7 @@ def test_sqlite3_storage_trigger_windows_and_csv_labels(tmp_path):
     assert json.loads((tmp_path / "a/session.json").read_text())["source"]["storage"] == "sqlite3"
     starts = [grasp_start_ns(i) * 1e-9 for i in range(3)]
     (tmp_path / "windows.csv").write_text(
-        "start,end\n" + "".join(f"{s:.9f},{s + 1.2:.9f}\n" for s in starts)
+        "start,end\n" + "".join(f"{s:.9f},{s + GRASP_LENGTH:.9f}\n" for s in starts)
     )
     (tmp_path / "labels.csv").write_text(
         "grasp_id,objects\n" + "".join(f"{i},{h}\n" for i, h in enumerate(bag.held))
