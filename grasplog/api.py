@@ -454,12 +454,18 @@ def report(
     figures: PathLike | None = None,
 ) -> ReportResult:
     """One self-contained HTML page of ``session``: outcomes, Table I, p(t), vision and
-    post-grasp results where they were computed (default: ``derived/report.html``); a
+    post-grasp results where they were computed (default: ``derived/report.html``); of a
+    study directory (``grasplog study``), the study's page (default: ``DIR/report.html``,
+    ``figures`` unused); a
     section whose results are missing names the command that makes them. ``figures``: a
     directory that also gets each figure as a PNG (``fans.png``, ``table1.png``, ...)."""
     from grasplog.analytics.report.page import write_report
+    from grasplog.analytics.report.study import is_study, write_study_report
 
     path = session.path if isinstance(session, Session) else Path(session)
+    if is_study(path):  # a grasp-motion study (grasplog study): its own page
+        written, recorded = write_study_report(path, None if out is None else Path(out))
+        return ReportResult(path=written, grasps=recorded)
     written, data = write_report(
         path,
         None if out is None else Path(out),

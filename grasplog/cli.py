@@ -80,6 +80,7 @@ def resume_hint(argv: list[str]) -> str:
         "record": "; 'grasplog record --out DIR --resume' continues the recording",
         "run": "; 'grasplog run ... --resume' continues the run",
         "postgrasp": "; the same command again re-uses every trial already recorded",
+        "study": "; the same command again continues the study (finished trials are kept)",
     }.get(command, "")
 
 
