@@ -21,6 +21,7 @@ nav:
       - Recording: recording.md
       - Replay: replay.md
       - Post-grasp: postgrasp.md
+      - The grasp-motion study: study.md
       - The Rerun view: view.md
       - The HTML report: report.md
       - Architecture: architecture.md
