@@ -34,6 +34,8 @@ _EXPORTS = {
     "LiveRun": "grasplog.api",
     "report": "grasplog.api",
     "ReportResult": "grasplog.api",
+    "study": "grasplog.api",
+    "StudyConfig": "grasplog.analytics.study.config",
     "RecordConfig": "grasplog.recorder.config",
     "SceneParams": "grasplog.recorder.config",
     "ReplayConfig": "grasplog.replay.config",
@@ -61,6 +63,8 @@ __all__ = [
     "LiveRun",
     "report",
     "ReportResult",
+    "study",
+    "StudyConfig",
     "RecordConfig",
     "SceneParams",
     "ReplayConfig",
@@ -96,6 +100,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # what type checkers and IDEs see (never imported at run time)
     from grasplog.analytics.postgrasp.config import EvalConfig
+    from grasplog.analytics.study.config import StudyConfig
     from grasplog.api import (
         LiveRun,
         PolicyRun,
@@ -109,6 +114,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never imported at run time
         replay_sessions,
         report,
         run,
+        study,
     )
     from grasplog.recorder.config import RecordConfig, SceneParams
     from grasplog.replay.config import ReplayConfig, RunConfig

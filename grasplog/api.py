@@ -3,8 +3,8 @@
 Everything here is re-exported by `grasplog` (``grasplog.open_session``, ...) and the
 command line is built on it: ``grasplog record`` calls `record`, ``grasplog replay``
 `replay_sessions` and `apply_policy`, ``grasplog run`` `run`, ``grasplog report``
-`report`, ``grasplog info`` `Session.info`. Other modules are internal: their
-names may move between releases.
+`report`, ``grasplog study`` `study`, ``grasplog info`` `Session.info`. Other modules
+are internal: their names may move between releases.
 
 (Section V's replay is ``replay_sessions``: ``grasplog.replay`` is the package of the
 abort paper's maths.)
@@ -43,6 +43,8 @@ if TYPE_CHECKING:  # heavy modules: imported where they are used
     import polars as pl
 
     from grasplog.analytics.info import SessionInfo
+    from grasplog.analytics.study.config import StudyConfig
+    from grasplog.analytics.study.run import StudyRun
     from grasplog.replay.artifacts import Policy
     from grasplog.replay.live import RunSummary
     from grasplog.replay.protocol import Reapplied, ReplayResult
@@ -62,6 +64,7 @@ __all__ = [
     "run",
     "ReportResult",
     "report",
+    "study",
 ]
 
 PathLike = str | Path
@@ -473,3 +476,21 @@ def report(
         figures=None if figures is None else Path(figures),
     )
     return ReportResult(path=written, grasps=len(data.outcomes), missing=list(data.missing))
+
+
+# -- the grasp-motion study --------------------------------------------------------------
+def study(
+    config: StudyConfig,
+    *,
+    progress: Progress | None = None,
+    on_trial: Callable | None = None,
+) -> StudyRun:
+    """Learn the grasp motion (``grasplog study``): Optuna's TPE searches the motion
+    parameters ``config.params``; every trial records a session in ``config.out/trials``
+    and is judged by the replay protocol (expected seconds to a success with abort on
+    held-out grasps, or f); then the best and the default motion are confirmed on fresh
+    grasps. A killed study continues when called again with the same config
+    (docs/study.md). ``on_trial(trial, best)`` is called after each trial."""
+    from grasplog.analytics.study.run import run_study
+
+    return run_study(config, progress=progress, on_trial=on_trial)

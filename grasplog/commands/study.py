@@ -19,6 +19,7 @@ from grasplog.options import (
     seed_option,
     workers_option,
 )
+from grasplog.replay.config import ReplayConfig
 
 HELP = {
     "params": "Motion parameters and their ranges, NAME=LOW:HIGH,... (motion only: "
@@ -81,28 +82,31 @@ def _print_trials(rows: list[dict], objective: str) -> None:
 @config_option("--confirm", StudyConfig, "confirm", HELP["confirm"], type=int)
 @config_option("--abort-cost", StudyConfig, "abort_cost", HELP["abort_cost"], type=float)
 @abort_points_option("Abort points n the replay protocol of each trial tries.", many=True)
+@config_option(
+    "--folds", ReplayConfig, "folds", "Cross-fitting folds of each trial's replay.", type=int
+)
 @workers_option
 @backend_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def command(
     params: str, trials: int, grasps: int, out: Path, objective: str, storage: str | None,
     seed: int, chunk: int, no_prune: bool, confirm: int, abort_cost: float,
-    abort_points: str, workers: int, backend: str, address: str | None, quiet: bool,
+    abort_points: str, folds: int, workers: int, backend: str, address: str | None, quiet: bool,
 ) -> None:  # fmt: skip
     """Learn the grasp motion: every trial records a session of one motion and runs the
     replay protocol on it; Optuna (TPE) chooses the next motion, its pruner stops trials
     already much worse, and the best motion is confirmed against the default on fresh
     grasps. A killed study continues with the same command."""
     from grasplog.analytics.study.motion import parse_params
-    from grasplog.analytics.study.run import run_study
-    from grasplog.replay.config import ReplayConfig
+    from grasplog.api import study
+    from grasplog.schemas.ground.errors import DataError
 
     points = parse_numbers(abort_points, "--abort-points", int, "1,2,4,8")
     cfg = StudyConfig(
         out=out, params=parse_params(params), trials=trials, grasps=grasps,
         objective=objective, storage=storage, seed=seed, chunk=chunk, prune=not no_prune,
         confirm=confirm, abort_cost=abort_cost, workers=workers, backend=backend,
-        address=address, replay=ReplayConfig(abort_points=points),
+        address=address, replay=ReplayConfig(abort_points=points, folds=folds),
     )  # fmt: skip
     unit = " s" if objective == "time" else ""
     stages = {"grasps": "running trial's grasps"}
@@ -112,7 +116,7 @@ def command(
             if best is not None:
                 bars.note(f"best {best.value:.3f}{unit} (trial {best.number})")
 
-        result = run_study(cfg, progress=bars, on_trial=on_trial)
+        result = study(cfg, progress=bars, on_trial=on_trial)
     _print_trials(result.trials, objective)
     counted = [r for r in result.trials if r["state"] != "FAIL" or r["error"]]
     recorded = sum(r["grasps"] for r in counted)
@@ -122,11 +126,17 @@ def command(
         f"{len(counted) * grasps} ({pruned} pruned); this call simulated {result.recorded}"
         + (f"; {result.interrupted} interrupted trials marked FAIL and run again" if result.interrupted else "")
     )  # fmt: skip
-    for note in result.notes:
-        click.echo(f"note: {note}")
+    for r in result.trials:
+        if r["error"]:
+            click.echo(f"trial {r['number']} failed on its grasps: {r['error']}")
     from grasplog.analytics.study.run import best_trial
 
     best = best_trial(result.study)
+    if best is None:
+        raise DataError(
+            "no trial completed: the replay protocol needs successes and failures in "
+            "every fold and in the held-out part; give more --grasps"
+        )
     if best is not None:
         motion = ", ".join(f"{k}={v:.4g}" for k, v in best.params.items())
         click.echo(f"best: trial {best.number}, {motion}: {best.value:.3f}{unit}")
