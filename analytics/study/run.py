@@ -171,7 +171,9 @@ def _run_trial(
         trial.set_user_attr(key, value)
     recorded = 0
     try:
-        done, successes = recorded_counts(out)
+        done, successes = recorded_counts(out)  # a re-run slot resumes its recording
+        trial.set_user_attr("grasps_done", done)
+        trial.set_user_attr("successes", successes)
         report(progress, done, cfg.grasps, "grasps")
 
         def on_grasp(_grasp_id: int, n_held: int) -> None:
