@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--abort-points", default="1,2,4,8,16,32,64")
+    ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--no-prune", action="store_true")
     ap.add_argument("--out", type=Path, default=Path("/tmp/grasplog_bench_study"))
     a = ap.parse_args()
@@ -52,7 +53,9 @@ def main() -> None:
         out=a.out, params=parse_params(a.params), trials=a.trials, grasps=a.grasps,
         chunk=a.chunk, startup_trials=a.startup_trials, confirm=a.confirm, seed=a.seed,
         workers=a.workers, prune=not a.no_prune,
-        replay=ReplayConfig(abort_points=tuple(int(n) for n in a.abort_points.split(","))),
+        replay=ReplayConfig(
+            abort_points=tuple(int(n) for n in a.abort_points.split(",")), folds=a.folds
+        ),
     )  # fmt: skip
     print(f"study: {a.trials} trials x {a.grasps} grasps, chunk {a.chunk}, seed {a.seed}, "
           f"params {a.params}, workers {a.workers or os.cpu_count()}, load "

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from grasplog.analytics.report.figures import DPI, fmt
 from grasplog.analytics.report.page import REPORT_FILE, STYLE, _table
-from grasplog.analytics.study.config import CONFIRMATION_FILE, STUDY_FILE
+from grasplog.analytics.study.config import CONFIRMATION_FILE, DB_FILE, STUDY_FILE
 from grasplog.schemas.ground.errors import ConfigError, SessionError
 from grasplog.schemas.ground.files import atomic_text
 
@@ -32,17 +32,27 @@ def is_study(path: Path) -> bool:
 def load_study(study_dir: Path):
     """``(optuna study, study.json)`` of a study directory."""
     import optuna
+    from grasplog.analytics.study.run import one_line
 
     try:
         meta = json.loads((Path(study_dir) / STUDY_FILE).read_text())
-        name, storage = meta["study_name"], meta["storage"]
-    except (OSError, ValueError, KeyError) as e:
+        name = meta["study_name"]
+        storage = meta["storage"] or f"sqlite:///{(Path(study_dir) / DB_FILE).resolve()}"
+    except (OSError, ValueError, KeyError, TypeError) as e:
         raise SessionError(f"{study_dir}/{STUDY_FILE} is unreadable ({e})") from None
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    meta["storage"] = storage
+    if storage.startswith("sqlite:///") and not Path(storage[len("sqlite:///") :]).is_file():
+        raise SessionError(
+            f"{storage[len('sqlite:///') :]} is missing: the study's trials are gone"
+        )
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # a plot's "no complete trials" is shown
     try:
         return optuna.load_study(study_name=name, storage=storage), meta
-    except Exception as e:  # a missing database, a server not there, another study
-        raise SessionError(f"cannot read the study {name} from {storage}: {e}") from None
+    except Exception as e:  # a damaged database, a server not there, another study
+        raise SessionError(
+            f"cannot read the study {name} from {storage} ({one_line(e)}); is the file an "
+            "intact SQLite database?"
+        ) from None
 
 
 def _plots(study) -> list[tuple[str, str, str]]:

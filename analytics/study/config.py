@@ -107,6 +107,11 @@ class StudyConfig:
 
     @property
     def study_name(self) -> str:
+        """The name of a new study: one study per SQLite file by default (so the directory
+        may move), named after the directory in a storage given by URL (study.json keeps
+        the name a study was created with)."""
+        if self.storage is None:
+            return "grasplog-study"
         return f"grasplog-study-{Path(self.out).resolve().name}"
 
     def replay_for(self, T: float) -> ReplayConfig:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import optuna
 from grasplog.analytics.study.config import (
+    DB_FILE,
     STUDY_FILE,
     TRIALS_DIR,
     StudyConfig,
@@ -35,6 +36,7 @@ from grasplog.schemas.ground.errors import DataError, SessionError
 from grasplog.schemas.ground.files import atomic_json
 from grasplog.schemas.ground.pool import Backend, InProcessBackend, make_backend
 from grasplog.schemas.ground.progress import Progress, report
+from grasplog.schemas.recording.layout import SESSION_FILE
 from grasplog.schemas.recording.lock import writer_lock
 
 TrialState = optuna.trial.TrialState
@@ -56,10 +58,13 @@ def trial_dir(out: Path, index: int) -> Path:
     return Path(out) / TRIALS_DIR / f"{index:03d}"
 
 
-def _check_settings(cfg: StudyConfig) -> None:
-    """Write ``study.json`` for a new study; refuse to continue one of other settings."""
+def _check_settings(cfg: StudyConfig) -> bool:
+    """Refuse to continue a study of other settings, or to write into a session; True
+    when ``out`` holds no study yet (:func:`_write_settings` after the storage opened)."""
     path = Path(cfg.out) / STUDY_FILE
     settings = json.loads(json.dumps(cfg.settings()))
+    if (Path(cfg.out) / SESSION_FILE).exists():
+        raise SessionError(f"{cfg.out} is a recorded session; give a new directory for the study")
     if path.exists():
         try:
             stored = json.loads(path.read_text())
@@ -73,15 +78,35 @@ def _check_settings(cfg: StudyConfig) -> None:
                 f"{cfg.out} holds a study of other settings ({', '.join(differ)}); "
                 "continue it with its own settings or give another output directory"
             )
-        if stored.get("storage") != cfg.storage_url:
-            raise SessionError(
-                f"{cfg.out} keeps its trials in {stored.get('storage')}; give that storage "
-                "to continue it"
-            )
-        return
+        if stored.get("storage") != cfg.storage:
+            where = stored.get("storage") or f"its own {DB_FILE}"
+            raise SessionError(f"{cfg.out} keeps its trials in {where}; continue it there")
+        return False
+    return True
+
+
+def _write_settings(cfg: StudyConfig) -> None:
     atomic_json(
-        path, {"study_name": cfg.study_name, "storage": cfg.storage_url, "settings": settings}
+        Path(cfg.out) / STUDY_FILE,
+        {
+            "study_name": cfg.study_name,
+            "storage": cfg.storage,  # None: OUT/study.db
+            "settings": json.loads(json.dumps(cfg.settings())),
+        },
     )
+
+
+def stored_name(out: Path) -> str | None:
+    """The study name ``OUT/study.json`` records (None: no study there yet)."""
+    try:
+        return json.loads((Path(out) / STUDY_FILE).read_text())["study_name"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def one_line(e: Exception) -> str:
+    """The first line of an error from SQLAlchemy (whose messages run to several)."""
+    return (str(e).strip().splitlines() or [type(e).__name__])[0]
 
 
 def open_study(cfg: StudyConfig) -> optuna.Study:
@@ -90,10 +115,13 @@ def open_study(cfg: StudyConfig) -> optuna.Study:
     try:
         storage = optuna.storages.RDBStorage(cfg.storage_url)
     except Exception as e:  # SQLAlchemy's errors: a bad URL, a server that is not there
-        raise SessionError(f"cannot open the study storage {cfg.storage_url}: {e}") from None
+        raise SessionError(
+            f"cannot open the study storage {cfg.storage_url} ({one_line(e)}); check the URL, "
+            "or that the file is an intact SQLite database"
+        ) from None
     return optuna.create_study(
         storage=storage,
-        study_name=cfg.study_name,
+        study_name=stored_name(cfg.out) or cfg.study_name,
         direction=cfg.direction,
         pruner=SuccessRatePruner(cfg.startup_trials) if cfg.prune else None,
         load_if_exists=True,
@@ -265,8 +293,10 @@ def run_study(
 
     out = Path(cfg.out)
     with writer_lock(out, "study"):
-        _check_settings(cfg)
+        new = _check_settings(cfg)
         study = open_study(cfg)
+        if new:
+            _write_settings(cfg)
         interrupted = mark_interrupted(study)
         backend = _backend(cfg)
         recorded = 0
