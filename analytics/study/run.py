@@ -78,7 +78,7 @@ def _check_settings(cfg: StudyConfig) -> bool:
                 f"{cfg.out} holds a study of other settings ({', '.join(differ)}); "
                 "continue it with its own settings or give another output directory"
             )
-        if stored.get("storage") != cfg.storage:
+        if stored.get("storage") not in (cfg.storage, cfg.storage_url):
             where = stored.get("storage") or f"its own {DB_FILE}"
             raise SessionError(f"{cfg.out} keeps its trials in {where}; continue it there")
         return False
