@@ -3,8 +3,8 @@
 Everything here is re-exported by `grasplog` (``grasplog.open_session``, ...) and the
 command line is built on it: ``grasplog record`` calls `record`, ``grasplog replay``
 `replay_sessions` and `apply_policy`, ``grasplog run`` `run`, ``grasplog report``
-`report`, ``grasplog info`` `Session.info`. Other modules are internal: their
-names may move between releases.
+`report`, ``grasplog study`` `study`, ``grasplog info`` `Session.info`. Other modules
+are internal: their names may move between releases.
 
 (Section V's replay is ``replay_sessions``: ``grasplog.replay`` is the package of the
 abort paper's maths.)
@@ -43,6 +43,8 @@ if TYPE_CHECKING:  # heavy modules: imported where they are used
     import polars as pl
 
     from grasplog.analytics.info import SessionInfo
+    from grasplog.analytics.study.config import StudyConfig
+    from grasplog.analytics.study.run import StudyRun
     from grasplog.replay.artifacts import Policy
     from grasplog.replay.live import RunSummary
     from grasplog.replay.protocol import Reapplied, ReplayResult
@@ -62,6 +64,7 @@ __all__ = [
     "run",
     "ReportResult",
     "report",
+    "study",
 ]
 
 PathLike = str | Path
@@ -460,12 +463,18 @@ def report(
     figures: PathLike | None = None,
 ) -> ReportResult:
     """One self-contained HTML page of ``session``: outcomes, Table I, p(t), vision and
-    post-grasp results where they were computed (default: ``derived/report.html``); a
+    post-grasp results where they were computed (default: ``derived/report.html``); of a
+    study directory (``grasplog study``), the study's page (default: ``DIR/report.html``,
+    ``figures`` unused); a
     section whose results are missing names the command that makes them. ``figures``: a
     directory that also gets each figure as a PNG (``fans.png``, ``table1.png``, ...)."""
     from grasplog.analytics.report.page import write_report
+    from grasplog.analytics.report.study import is_study, write_study_report
 
     path = session.path if isinstance(session, Session) else Path(session)
+    if is_study(path):  # a grasp-motion study (grasplog study): its own page
+        written, recorded = write_study_report(path, None if out is None else Path(out))
+        return ReportResult(path=written, grasps=recorded)
     written, data = write_report(
         path,
         None if out is None else Path(out),
@@ -473,3 +482,21 @@ def report(
         figures=None if figures is None else Path(figures),
     )
     return ReportResult(path=written, grasps=len(data.outcomes), missing=list(data.missing))
+
+
+# -- the grasp-motion study --------------------------------------------------------------
+def study(
+    config: StudyConfig,
+    *,
+    progress: Progress | None = None,
+    on_trial: Callable | None = None,
+) -> StudyRun:
+    """Learn the grasp motion (``grasplog study``): Optuna's TPE searches the motion
+    parameters ``config.params``; every trial records a session in ``config.out/trials``
+    and is judged by the replay protocol (expected seconds to a success with abort on
+    held-out grasps, or f); then the best and the default motion are confirmed on fresh
+    grasps. A killed study continues when called again with the same config
+    (docs/study.md). ``on_trial(trial, best)`` is called after each trial."""
+    from grasplog.analytics.study.run import run_study
+
+    return run_study(config, progress=progress, on_trial=on_trial)
