@@ -18,8 +18,10 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}"
 # the documentation site, strict: a broken reference or link fails (nothing is downloaded)
 .venv/bin/mkdocs build --strict -q --site-dir "$(mktemp -d)"
 set +e
-# one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process
-.venv/bin/python -P -m pytest -n "${PYTEST_WORKERS:-auto}" "$@"
+# one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process.
+# --dist loadfile: a file's tests share one process, so a module fixture (a recorded
+# session, a study) is built once, not once per process
+.venv/bin/python -P -m pytest -n "${PYTEST_WORKERS:-auto}" --dist loadfile "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then

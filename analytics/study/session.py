@@ -89,7 +89,8 @@ def judge(session_dir: Path, replay: ReplayConfig) -> Judged:
     Raises :class:`grasplog.schemas.ground.errors.DataError` when the grasps cannot
     support the protocol (too few successes or failures).
     """
-    from grasplog.replay.artifacts import derived_dir, layout_of, save_replay
+    from grasplog.replay.artifacts import derived_dir, save_replay
+    from grasplog.replay.layout import layout_of
     from grasplog.replay.protocol import run_protocol
     from grasplog.schemas.recording.reader import read_session
 

@@ -116,8 +116,8 @@ def check_session_fields(path: Path, session: dict) -> None:
         ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
         if ok and key == "grasps":
             ok = value >= 0
-        if ok and key == "scene_version":
-            ok = value >= 1
+        if ok and key == "scene_version":  # 0: an imported session, of no simulated scene
+            ok = value >= (0 if session.get("kind") == "imported" else 1)
         if not ok:
             raise SessionError(
                 f"{path}: damaged session file ({key!r} must be {what}, "

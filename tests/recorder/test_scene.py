@@ -76,7 +76,7 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     assert SCENE_VERSION == 4
     assert p.grasp_duration == p.total_duration == pytest.approx(3.4)
     assert p.signature_duration(1) == pytest.approx(2.5)
-    trace = SimpleNamespace(grasp_id=3, approach={})
+    trace = SimpleNamespace(grasp_id=3, approach={}, bin=None)  # a fresh-bin grasp
     session = {"session_id": "x", "seed": 1, "scene": p.to_dict(), "versions": {}}
     old = grasp_metadata(trace, session)
     assert old["scene_version"] == "1" and float(old["grasp_duration"]) == pytest.approx(2.5)
