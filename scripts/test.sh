@@ -19,9 +19,9 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}"
 .venv/bin/mkdocs build --strict -q --site-dir "$(mktemp -d)"
 set +e
 # one test process per core (pytest-xdist); PYTEST_WORKERS=0 runs them in this process.
-# --dist loadfile: a file's tests share one process, so a module fixture (a recorded
-# session, a study) is built once, not once per process
-.venv/bin/python -P -m pytest -n "${PYTEST_WORKERS:-auto}" --dist loadfile "$@"
+# --dist loadgroup: the files tests/conftest.py groups (a module fixture: a recorded
+# session, a study) run on one process each, which builds the fixture once
+.venv/bin/python -P -m pytest -n "${PYTEST_WORKERS:-auto}" --dist loadgroup "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then

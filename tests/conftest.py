@@ -45,3 +45,40 @@ def no_module_imported_by_its_folder_name():
 
     wrong = sorted(m for m in sys.modules if m.split(".")[0] in OLD_TOP_LEVEL)
     assert not wrong, f"imported by folder name, not grasplog.*: {wrong[:5]}"
+
+
+#: the files whose tests take longest (a recorded session of their own, a real study, an
+#: installed wheel, a Ray cluster, live runs): they run first, so that the workers end
+#: together, are marked ``slow`` (``pytest -m "not slow"`` is the quick lane), and each
+#: of those with a module fixture runs on one worker, which builds the fixture once
+SLOW_FILES = {
+    "cli/test_examples.py": True,  # True: a module fixture, kept on one worker
+    "study/test_study.py": True,
+    "cli/test_wheel.py": True,
+    "recorder/test_ray_backend.py": False,
+    "analytics/test_postgrasp_plots.py": False,
+    "replay/test_live.py": False,
+    "replay/test_live_task.py": True,
+    "replay/test_crossfit.py": True,
+    "analytics/test_report.py": True,
+    "schemas/test_session_lock.py": False,
+    "recorder/test_recording.py": False,
+    "recorder/test_sequential.py": False,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    root = Path(__file__).parent
+
+    def slow_file(item) -> str | None:
+        name = Path(item.path).relative_to(root).as_posix()
+        return name if name in SLOW_FILES else None
+
+    for item in items:
+        name = slow_file(item)
+        if name is not None:
+            item.add_marker(pytest.mark.slow)
+            if SLOW_FILES[name]:
+                item.add_marker(pytest.mark.xdist_group(name))
+    order = list(SLOW_FILES)
+    items.sort(key=lambda it: order.index(n) if (n := slow_file(it)) else len(order))
