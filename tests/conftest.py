@@ -55,7 +55,7 @@ SLOW_FILES = {
     "cli/test_examples.py": True,  # True: a module fixture, kept on one worker
     "study/test_study.py": True,
     "cli/test_wheel.py": True,
-    "recorder/test_ray_backend.py": True,  # one Ray cluster (a module fixture)
+    "recorder/test_ray_backend.py": False,
     "analytics/test_postgrasp_plots.py": False,
     "replay/test_live.py": False,
     "replay/test_live_task.py": True,
