@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 from grasplog.replay.chain import expected_time
+from grasplog.schemas.ground.stats import percentile_interval
 
 __all__ = [
     "BinGrasps",
@@ -209,9 +210,7 @@ def block_bootstrap(
         pick = rng.integers(0, len(labels), len(labels))
         idx = np.concatenate([rows[j] for j in pick])
         values[b] = estimate(BinGrasps(*(a[idx] for a in g)))
-    values = np.where(np.isfinite(values), values, np.inf)
-    lo = float(np.quantile(values, 0.025, method="lower"))
-    return point, (lo, float(np.quantile(values, 0.975, method="higher")))
+    return point, percentile_interval(np.where(np.isfinite(values), values, np.inf))
 
 
 def dependent_estimate(

@@ -33,6 +33,7 @@ from grasplog.recorder.session import (
 from grasplog.replay.config import RunConfig
 from grasplog.schemas.ground.errors import ConfigError, DataError, SessionError
 from grasplog.schemas.ground.files import atomic_json
+from grasplog.schemas.ground.stats import percentile_interval
 from grasplog.schemas.provenance import check_resume
 from grasplog.schemas.recording.layout import (
     SESSION_FILE,
@@ -469,8 +470,7 @@ def measured_tau(
     with np.errstate(divide="ignore", invalid="ignore"):
         boot = cost[idx].sum(axis=1) / wins[idx].sum(axis=1)
     boot = np.where(np.isfinite(boot), boot, np.inf)  # a resample without a success: inf
-    lo = float(np.quantile(boot, 0.025, method="lower"))
-    return tau, (lo, float(np.quantile(boot, 0.975, method="higher")))
+    return tau, percentile_interval(boot)
 
 
 def describe(summary: RunSummary, T: float, R: float) -> str:
