@@ -8,6 +8,7 @@ engine is the one ``[tool.uv] constraint-dependencies`` pins: a package upgraded
 from __future__ import annotations
 
 import re
+import sysconfig
 import tomllib
 from collections import defaultdict
 from importlib.metadata import distributions, version
@@ -28,12 +29,27 @@ def _locked() -> dict[str, set[str]]:
     return out
 
 
+def _installed():
+    """The distributions installed in the environment's own site-packages.
+
+    Not ``distributions()`` over ``sys.path``: importing setuptools appends its
+    ``_vendor`` folder to ``sys.path``, and the copies of packaging and platformdirs it
+    vendors there are part of setuptools, not packages the lock installs.
+    """
+    site = sorted({sysconfig.get_paths()[key] for key in ("purelib", "platlib")})
+    return list(distributions(path=site))
+
+
 def test_every_installed_package_the_lock_names_has_the_locked_version():
     locked = _locked()
     assert {"mujoco", "mujoco-core", "numpy", "rerun-sdk", "ray", "pytest"} <= set(locked)
+    import setuptools  # noqa: F401  (puts its _vendor folder on sys.path, as other tests may)
+
+    installed = _installed()
+    assert {"mujoco", "numpy", "pytest"} <= {_canonical(d.metadata["Name"]) for d in installed}
     wrong = sorted(
         f"{dist.metadata['Name']} {dist.version} (lock: {', '.join(sorted(locked[name]))})"
-        for dist in distributions()
+        for dist in installed
         if (name := _canonical(dist.metadata["Name"])) in locked
         and dist.version not in locked[name]
     )
