@@ -12,6 +12,8 @@ coordinates ``HeldMarker.r`` / ``HeldMarker.theta`` of the recording.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -354,10 +356,15 @@ def write_plots(out_dir: Path) -> list[Path]:
     res = read_postgrasp_results(Path(out_dir))
     plots = Path(out_dir) / PLOTS_DIR
     plots.mkdir(parents=True, exist_ok=True)
-    figures = [
+    return [_save(draw(res), plots / name) for name, draw in figures(res)]
+
+
+def figures(res: PostgraspResults) -> list[tuple[str, Callable[[PostgraspResults], Figure]]]:
+    """``(file name, figure factory)`` of every figure :func:`write_plots` draws, in order:
+    one requirement figure per task of the grids file."""
+    return [
         ("prior.png", prior_figure),
         ("posterior_example.png", posterior_figure),
-        *((f"requirement_{t}.png", lambda r, t=t: requirement_figure(r, t)) for t in res.tasks),
+        *((f"requirement_{t}.png", partial(requirement_figure, task=t)) for t in res.tasks),
         ("calibration.png", calibration_figure),
     ]
-    return [_save(draw(res), plots / name) for name, draw in figures]

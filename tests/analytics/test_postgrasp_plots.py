@@ -13,7 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from grasplog.analytics.postgrasp.plots import write_plots
+from grasplog.analytics.postgrasp.files import read_postgrasp_results
+from grasplog.analytics.postgrasp.plots import figures, requirement_figure, write_plots
 from grasplog.schemas.ground.errors import DataError
 
 TASKS = ("place", "drop")
@@ -192,21 +193,47 @@ def test_write_plots_draws_every_figure_as_a_non_blank_png(tmp_path):
         assert img is not None, path
         assert img.shape[0] > 300 and img.shape[1] > 600, (path, img.shape)
         assert img.std() > 20, path  # axes, heatmaps and points, not a blank canvas
-        assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50, path  # colour maps drawn
+        assert _colours(img) > 50, path  # colour maps drawn
     assert not list((out / "plots").glob("*.tmp"))
-    # one calibration row per task: the figure grows with the tasks
-    one = write_plots(write_artifacts(tmp_path / "one", tasks=("insert",)))
-    assert [p.name for p in one][2] == "requirement_insert.png"
-    assert cv2.imread(str(one[-1])).shape[0] < cv2.imread(str(paths[-1])).shape[0]
+
+
+def _colours(img: np.ndarray) -> int:
+    """How many distinct colours an 8-bit BGR image holds (each pixel packed into one
+    integer: ``np.unique(..., axis=0)`` on the rows takes seconds per figure)."""
+    b, g, r = (img[..., k].astype(np.uint32) for k in range(3))
+    return len(np.unique((r << 16) | (g << 8) | b))
+
+
+def _pixels(fig) -> np.ndarray:
+    """The figure drawn on its Agg canvas, as an RGB array (what savefig would encode)."""
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3]
+
+
+def test_the_figures_follow_the_tasks_of_the_artifacts(tmp_path):
+    """One requirement figure per task, and one calibration row per task: the calibration
+    figure of one task is shorter than that of two (its size, without drawing it)."""
+    two = read_postgrasp_results(write_artifacts(tmp_path / "two"))
+    one = read_postgrasp_results(write_artifacts(tmp_path / "one", tasks=("insert",)))
+    assert [name for name, _ in figures(one)] == [
+        "prior.png",
+        "posterior_example.png",
+        "requirement_insert.png",
+        "calibration.png",
+    ]
+
+    def height(res) -> float:
+        return dict(figures(res))["calibration.png"](res).get_size_inches()[1]
+
+    assert height(one) < height(two)
 
 
 def test_the_requirement_figure_shows_the_task_data(tmp_path):
     """Figures of two tasks with different trials and phi are different images."""
-    out = write_artifacts(tmp_path / "postgrasp")
-    write_plots(out)
-    place, drop = (cv2.imread(str(out / "plots" / f"requirement_{t}.png")) for t in TASKS)
+    res = read_postgrasp_results(write_artifacts(tmp_path / "postgrasp"))
+    place, drop = (_pixels(requirement_figure(res, t)) for t in TASKS)
     assert place.shape == drop.shape
-    assert np.mean(place != drop) > 0.01
+    assert place.std() > 20 and np.mean(place != drop) > 0.01
 
 
 # --------------------------------------------------------------------------- errors
