@@ -23,12 +23,14 @@ from __future__ import annotations
 import json
 import time
 import uuid
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
 from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
+from grasplog.recorder.pool_cache import cached_pool, store_pool
 from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
 from grasplog.schemas.ground.errors import SessionError
@@ -185,7 +187,9 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
 
 
 def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
-    """The settled bin pool: loaded if cached and valid, else settled and cached."""
+    """The settled bin pool: the session's own copy if there is a valid one, else the
+    machine's cached pool of the same scene and seed (:mod:`grasplog.recorder.pool_cache`),
+    else settled now; kept in the session and the cache."""
     params = SceneParams.from_dict(session["scene"])
     path = Path(session_dir) / BIN_POOL_FILE
     if path.exists():
@@ -193,9 +197,12 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
             with np.load(path) as z:
                 if int(z["seed"]) == session["seed"] and len(z["pool"]) == params.bin_pool:
                     return z["pool"]
-        except (OSError, ValueError, KeyError):
-            pass  # damaged cache: settle again
-    pool = settle_bin_pool(params, session["seed"])
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # damaged copy: settle again
+    pool = cached_pool(params, session["seed"])  # settled by an earlier session
+    if pool is None:
+        pool = settle_bin_pool(params, session["seed"])
+        store_pool(params, session["seed"], pool)
     # np.savez adds ".npz" to a name without it: write through an open file
     atomic_write(path, lambda tmp: _save_npz(tmp, pool=pool, seed=session["seed"]))
     return pool

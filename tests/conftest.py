@@ -18,6 +18,25 @@ from grasplog.recorder.session import record_session
 from helpers import QUICK_SCENE, TINY_SEED  # noqa: E402
 
 
+def pytest_configure(config):
+    """One cache of settled bin pools for this run (grasplog.recorder.pool_cache), shared
+    by its workers and the commands they start, and removed after: never the user's."""
+    if hasattr(config, "workerinput"):
+        return  # an xdist worker: the controller's folder is in the environment it inherited
+    import tempfile
+
+    config._grasplog_cache = tempfile.mkdtemp(prefix="grasplog-test-cache-")
+    os.environ["GRASPLOG_CACHE_DIR"] = config._grasplog_cache
+
+
+def pytest_unconfigure(config):
+    import shutil
+
+    folder = getattr(config, "_grasplog_cache", None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 @pytest.fixture(scope="session")
 def tiny_session(tmp_path_factory) -> Path:
     """A recorded session of 6 grasps (seed ``TINY_SEED``), shared read-only by many tests:
