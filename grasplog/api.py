@@ -468,10 +468,14 @@ def report(
     ``figures`` unused); a
     section whose results are missing names the command that makes them. ``figures``: a
     directory that also gets each figure as a PNG (``fans.png``, ``table1.png``, ...)."""
+    path = session.path if isinstance(session, Session) else Path(session)
+    if not path.is_dir():  # its one-line error, before the figures' libraries load
+        from grasplog.schemas.recording.layout import load_session
+
+        load_session(path)
     from grasplog.analytics.report.page import write_report
     from grasplog.analytics.report.study import is_study, write_study_report
 
-    path = session.path if isinstance(session, Session) else Path(session)
     if is_study(path):  # a grasp-motion study (grasplog study): its own page
         written, recorded = write_study_report(path, None if out is None else Path(out))
         return ReportResult(path=written, grasps=recorded)

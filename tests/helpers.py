@@ -18,6 +18,9 @@ QUICK_SCENE = SceneParams(bin_pool=2)
 #: first six grasps hold 0, 1, 6, 1, 0 and 2 markers (QUICK_SCENE), the mix of failures of
 #: both kinds and successes the tests need (conftest.tiny_session checks it still does)
 TINY_SEED = 6
+#: the seed of the commands the tests run on the default scene: one seed, so that its bins
+#: are settled once a run and every other session reads them from the bin-pool cache
+CLI_SEED = "7"
 
 
 def assert_refuses_non_mcap_and_missing(read, folder: Path, name: str, match: str) -> None:

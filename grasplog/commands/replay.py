@@ -305,15 +305,21 @@ def command(
 
     With --thresholds, evaluate a saved policy on recorded grasps (no re-simulation).
     """
-    from grasplog.api import apply_policy, replay_sessions
-    from grasplog.replay.artifacts import load_policy
     from grasplog.replay.config import check_abort_cost, check_bootstrap
+    from grasplog.schemas.recording.layout import load_session
 
-    # check every argument before the (long) read of the sessions
+    # check every argument before the (long) read of the sessions, and before the
+    # models' libraries load (seconds): a wrong path or option answers at once
     check_bootstrap(bootstrap)
     check_abort_cost(abort_cost)
+    for session in sessions:
+        load_session(session)
+    from grasplog.api import apply_policy, replay_sessions
+
     stages = {"fit": "fitting M_i", "search": "choosing", "compare": "reference"}
     if thresholds is not None:
+        from grasplog.replay.artifacts import load_policy
+
         load_policy(thresholds)  # a bad path fails before the read
         # R given on the command line (0 included) overrides the policy's own
         given = click.get_current_context().get_parameter_source("abort_cost")

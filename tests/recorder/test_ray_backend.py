@@ -16,7 +16,7 @@ from grasplog.recorder.session import record_session
 from grasplog.schemas.ground.errors import GrasplogError
 from grasplog.schemas.recording.layout import pending_grasps
 from grasplog.schemas.recording.reader import read_grasp, read_session
-from helpers import QUICK_SCENE, TINY_SEED, run_cli
+from helpers import CLI_SEED, QUICK_SCENE, TINY_SEED, run_cli
 
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'grasplog[ray]')")
 
@@ -177,7 +177,7 @@ def test_model_fits_on_ray_are_the_local_fits(ray_backend):
 def test_record_command_on_ray_then_resume_locally(tmp_path):
     out = tmp_path / "cli"
     res = run_cli(
-        "record", "--grasps", "2", "--seed", "3", "--backend", "ray", "--workers", "2",
+        "record", "--grasps", "2", "--seed", CLI_SEED, "--backend", "ray", "--workers", "2",
         "--out", str(out), "--quiet",
     )  # fmt: skip
     assert res.returncode == 0, res.stderr

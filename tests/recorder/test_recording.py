@@ -23,6 +23,7 @@ from grasplog.schemas.recording.layout import grasp_path, load_session, pending_
 from grasplog.schemas.recording.reader import read_grasp, read_session
 from grasplog.schemas.recording.writer import encode_jpeg
 from helpers import (
+    CLI_SEED,
     QUICK_SCENE,
     TINY_SEED,
     assert_refuses_non_mcap_and_missing,
@@ -270,8 +271,9 @@ def test_workers_do_not_outlive_a_killed_recording(tmp_path):
     """kill -9 of the recording process alone: its workers stop instead of lingering."""
     out = tmp_path / "orphans"
     proc = start_cli(
-        "record", "--grasps", "40", "--seed", "2", "--out", str(out), "--workers", "2", "--quiet"
-    )
+        "record", "--grasps", "40", "--seed", CLI_SEED, "--out", str(out), "--workers", "2",
+        "--quiet",
+    )  # fmt: skip
     wait_for_grasp_files(out, 1, proc)
     children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True)
     pids = [int(p) for p in children.stdout.split()]

@@ -15,6 +15,7 @@ from grasplog.replay.live import ABORT_COST, measured_tau, run_live
 from grasplog.schemas.ground.errors import ConfigError, DataError
 from grasplog.schemas.recording.reader import read_grasp, read_session
 from helpers import (
+    CLI_SEED,
     QUICK_SCENE,
     TINY_SEED,
     rerun_mcap_check,
@@ -103,7 +104,8 @@ def test_a_run_is_not_resumed_under_another_engine(tmp_path):
     session = json.loads((out / "session.json").read_text())
     session["versions"]["mujoco"] = "3.9.9"
     (out / "session.json").write_text(json.dumps(session))
-    res = run_cli("run", "--policy", "never", "--successes", "2", "--out", str(out), "--resume")
+    res = run_cli("run", "--policy", "never", "--successes", "2", "--seed", CLI_SEED,
+                  "--out", str(out), "--resume")  # fmt: skip
     assert res.returncode == 1
     assert "MuJoCo 3.9.9" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert len(list((out / "grasps").glob("*.mcap"))) == 1
@@ -123,12 +125,14 @@ def test_measured_tau_is_total_time_over_successes():
 def test_kill_9_and_resume_lose_and_double_nothing(tmp_path):
     out = tmp_path / "killed"
     proc = start_cli(
-        "run", "--policy", "never", "--successes", "40", "--out", str(out), "-q", new_session=True
-    )
+        "run", "--policy", "never", "--successes", "40", "--seed", CLI_SEED, "--out", str(out),
+        "-q", new_session=True,
+    )  # fmt: skip
     wait_for_grasp_files(out, 3, proc)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    res = run_cli("run", "--policy", "never", "--successes", "2", "--out", str(out), "--resume")
+    res = run_cli("run", "--policy", "never", "--successes", "2", "--seed", CLI_SEED,
+                  "--out", str(out), "--resume")  # fmt: skip
     assert res.returncode == 0, res.stderr
     files = sorted((out / "grasps").glob("grasp_*.mcap"))
     ids = [int(p.stem.split("_")[1]) for p in files]

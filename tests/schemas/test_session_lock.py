@@ -8,13 +8,13 @@ import signal
 import pytest
 from grasplog.schemas.ground.errors import SessionError
 from grasplog.schemas.recording.lock import LOCK_FILE, writer_lock
-from helpers import run_cli, start_cli, wait_for_grasp_files
+from helpers import CLI_SEED, run_cli, start_cli, wait_for_grasp_files
 
 
 def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_taken_over(tmp_path):
     out = tmp_path / "s"
-    first = start_cli("record", "--grasps", "300", "-j", "1", "-q", "--out", str(out),
-                      new_session=True)  # fmt: skip
+    first = start_cli("record", "--grasps", "300", "-j", "1", "-q", "--seed", CLI_SEED,
+                      "--out", str(out), new_session=True)  # fmt: skip
     try:
         wait_for_grasp_files(out, 1, first)
         assert first.poll() is None, first.communicate()
