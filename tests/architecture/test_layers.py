@@ -59,10 +59,10 @@ def module_path(module: str) -> Path | None:
     return None
 
 
-def imported_modules(path: Path):
-    """``(line, module)`` of every grasplog import in a file (``from a import b`` gives
-    ``a.b`` when that is a module, else ``a``)."""
-    tree = ast.parse(path.read_text())
+def imported_modules(path: Path, text: str | None = None, probes=()):
+    """``(line, module)`` of every grasplog import in a file, or in ``text`` (``from a
+    import b`` gives ``a.b`` when that is a module, one of ``probes`` included, else ``a``)."""
+    tree = ast.parse(path.read_text() if text is None else text)
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
@@ -71,8 +71,9 @@ def imported_modules(path: Path):
             for alias in node.names:
                 sub = f"{node.module}.{alias.name}"
                 where = module_path(sub)
-                is_module = where is not None and (
-                    where.with_suffix(".py").exists() or (where / "__init__.py").exists()
+                is_module = sub in probes or (
+                    where is not None
+                    and (where.with_suffix(".py").exists() or (where / "__init__.py").exists())
                 )
                 yield node.lineno, sub if is_module else node.module
 
@@ -83,17 +84,28 @@ def source_files() -> list[Path]:
     )
 
 
-def upward_imports() -> list[str]:
-    found = []
+def _modules(probes: dict[str, str]):
+    """``(name, path, text)`` of every source module, and of the ``probes`` (module name ->
+    source text: modules that exist only for a test, never written into the tree, where a
+    test running beside it on another worker would see them)."""
     for path in source_files():
-        mine = layer_of(module_name(path))
+        yield module_name(path), path, None
+    for name, text in probes.items():
+        yield name, Path(f"<probe {name}>"), text
+
+
+def upward_imports(probes: dict[str, str] | None = None) -> list[str]:
+    found = []
+    probes = probes or {}
+    for name, path, text in _modules(probes):
+        mine = layer_of(name)
         assert mine is not None, f"{path} belongs to no layer: add its package to LAYERS"
-        for line, target in imported_modules(path):
+        for line, target in imported_modules(path, text, probes):
             theirs = layer_of(target)
             if theirs is not None and theirs > mine:
+                where = path.relative_to(ROOT) if text is None else path
                 found.append(
-                    f"{path.relative_to(ROOT)}:{line} ({LAYERS[mine][0]}) imports "
-                    f"{target} ({LAYERS[theirs][0]})"
+                    f"{where}:{line} ({LAYERS[mine][0]}) imports {target} ({LAYERS[theirs][0]})"
                 )
     return found
 
@@ -104,12 +116,9 @@ def test_every_import_runs_down_a_layer():
 
 def test_the_check_sees_an_upward_import():
     """The walk is not vacuous: a ground module importing the CLI is reported."""
-    fake = ROOT / "schemas" / "ground" / "_layer_probe.py"
-    fake.write_text("from grasplog import cli\n")
-    try:
-        assert any("_layer_probe" in f for f in upward_imports())
-    finally:
-        fake.unlink()
+    probe = {"grasplog.schemas.ground._layer_probe": "from grasplog import cli\n"}
+    assert any("_layer_probe" in f for f in upward_imports(probe))
+    assert not any("_layer_probe" in f for f in upward_imports())
 
 
 #: runs ``--help`` of the group and of every command registered in it, groups included
@@ -164,14 +173,17 @@ def test_config_modules_are_light(module):
 MAX_MODULE_LINES = 800
 
 
-def import_cycles() -> list[list[str]]:
+def import_cycles(probes: dict[str, str] | None = None) -> list[list[str]]:
     """The import cycles among grasplog's modules (every import, at module level, inside a
-    function or under ``TYPE_CHECKING``): Tarjan's strongly connected components."""
+    function or under ``TYPE_CHECKING``), and the ``probes`` (see :func:`_modules`):
+    Tarjan's strongly connected components."""
     graph: dict[str, set[str]] = {}
-    for path in source_files():
-        here = module_name(path)
+    probes = probes or {}
+    for here, path, text in _modules(probes):
         graph.setdefault(here, set()).update(
-            t for _, t in imported_modules(path) if t.startswith("grasplog") and t != here
+            t
+            for _, t in imported_modules(path, text, probes)
+            if t.startswith("grasplog") and t != here
         )
     index: dict[str, int] = {}
     low: dict[str, int] = {}
@@ -209,20 +221,16 @@ def test_no_module_imports_itself_round_a_cycle():
 
 def test_the_check_sees_a_cycle():
     """Two probe modules that import each other are one cycle."""
-    ground = ROOT / "schemas" / "ground"
-    (ground / "_cycle_a.py").write_text("from grasplog.schemas.ground import _cycle_b\n")
-    (ground / "_cycle_b.py").write_text(
-        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
-        "    from grasplog.schemas.ground import _cycle_a\n"
-    )
-    try:
-        assert [
-            "grasplog.schemas.ground._cycle_a",
-            "grasplog.schemas.ground._cycle_b",
-        ] in import_cycles()
-    finally:
-        (ground / "_cycle_a.py").unlink()
-        (ground / "_cycle_b.py").unlink()
+    probes = {
+        "grasplog.schemas.ground._cycle_a": "from grasplog.schemas.ground import _cycle_b\n",
+        "grasplog.schemas.ground._cycle_b": (
+            "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+            "    from grasplog.schemas.ground import _cycle_a\n"
+        ),
+    }
+    cycle = ["grasplog.schemas.ground._cycle_a", "grasplog.schemas.ground._cycle_b"]
+    assert cycle in import_cycles(probes)
+    assert cycle not in import_cycles()
 
 
 def test_no_module_is_over_800_lines():
