@@ -27,7 +27,6 @@ Example::
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -306,9 +305,7 @@ def replay_sessions(
 
     ``labels``: ``"truth"`` (the simulator) or ``"vision"`` (``grasplog vision``'s counts).
     """
-    from grasplog.replay.artifacts import derived_dir, save_replay
-    from grasplog.replay.layout import layout_of
-    from grasplog.replay.protocol import run_protocol
+    from grasplog.replay.artifacts import derived_dir, replay_and_save
     from grasplog.schemas.ground.errors import DataError
 
     dirs = _sessions(sessions)
@@ -317,15 +314,13 @@ def replay_sessions(
     if out.exists() and not out.is_dir():
         raise DataError(f"{out} exists and is not a directory")
     data, success, notes = _read(dirs, labels, config.workers, progress)
-    result = run_protocol(data.signature, success, config, progress=progress, rate=data.rate)
+    result = replay_and_save(data, success, config, out, progress=progress)
     slow = result.models.unconverged()
     if slow:
         notes.append(
             f"{slow} of the fitted RVMs stopped at max_iter before their marginal "
             "likelihood fully converged (they are still usable)"
         )
-    scene = json.loads(data.records[0].metadata.get("scene", "null"))
-    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data), scene)
     return ReplayRun(result=result, data=data, success=success, out=out, notes=notes)
 
 

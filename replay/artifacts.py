@@ -30,8 +30,9 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 from grasplog.replay.chain import abort_indices
-from grasplog.replay.layout import Layout
-from grasplog.replay.protocol import ReplayResult, TableRow
+from grasplog.replay.config import ReplayConfig
+from grasplog.replay.layout import Layout, layout_of
+from grasplog.replay.protocol import ReplayResult, TableRow, run_protocol
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.files import (
     atomic_bytes,
@@ -43,6 +44,7 @@ from grasplog.schemas.ground.files import (
     read_parquet,
     versioned_pickle,
 )
+from grasplog.schemas.ground.progress import Progress
 from grasplog.schemas.recording.layout import DERIVED as RECORDING_DERIVED
 
 DERIVED = Path(RECORDING_DERIVED, "replay")
@@ -128,6 +130,20 @@ def _curves(by_n: dict) -> dict:
         str(n): {part: [q.as_dict() for q in curve] for part, curve in parts.items()}
         for n, parts in by_n.items()
     }
+
+
+def replay_and_save(
+    data, success, config: ReplayConfig, out: Path, progress: Progress | None = None
+) -> ReplayResult:
+    """Section V on the grasps of ``data`` (a
+    :class:`grasplog.schemas.recording.reader.SessionData`) labelled ``success``: run the
+    protocol and write its artefacts into ``out``, as ``grasplog replay`` does. The one
+    path from read grasps to a saved replay (the API's ``replay_sessions`` and a study's
+    trials both take it)."""
+    result = run_protocol(data.signature, success, config, progress=progress, rate=data.rate)
+    scene = json.loads(data.records[0].metadata.get("scene", "null"))
+    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data), scene)
+    return result
 
 
 def save_replay(

@@ -10,7 +10,6 @@ work on it, and its ``derived/replay`` is what ``replay`` writes.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -89,20 +88,13 @@ def judge(session_dir: Path, replay: ReplayConfig) -> Judged:
     Raises :class:`grasplog.schemas.ground.errors.DataError` when the grasps cannot
     support the protocol (too few successes or failures).
     """
-    from grasplog.replay.artifacts import derived_dir, save_replay
-    from grasplog.replay.layout import layout_of
-    from grasplog.replay.protocol import run_protocol
+    from grasplog.replay.artifacts import derived_dir, replay_and_save
     from grasplog.schemas.recording.reader import read_session
 
     data = read_session(session_dir, workers=max(1, replay.workers))
     success = data.success
-    result = run_protocol(data.signature, success, replay, rate=data.rate)
-    scene = json.loads(data.records[0].metadata.get("scene", "null"))
-    save_replay(
-        derived_dir(session_dir), result, data.session_ids, data.grasp_ids, success,
-        layout_of(data), scene,
-    )  # fmt: skip
-    T = SceneParams.from_dict(scene).grasp_duration
+    result = replay_and_save(data, success, replay, derived_dir(session_dir))
+    T = float(data.grasp_duration)
     row = result.recommended_row
     held = row.holdout
     lo, hi = held.tau_ci
