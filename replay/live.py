@@ -34,6 +34,7 @@ from grasplog.replay.config import RunConfig
 from grasplog.schemas.ground.errors import ConfigError, DataError, SessionError
 from grasplog.schemas.ground.files import atomic_json
 from grasplog.schemas.ground.stats import percentile_interval
+from grasplog.schemas.ground.text import ASCII_DASH, number
 from grasplog.schemas.provenance import check_resume
 from grasplog.schemas.recording.layout import (
     SESSION_FILE,
@@ -478,7 +479,7 @@ def describe(summary: RunSummary, T: float, R: float) -> str:
     n = len(summary.attempts)
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
     tau, _ = measured_tau(summary.attempts, T, R, bootstrap=0)
-    shown = f"{tau:.3f}" if np.isfinite(tau) else "-"
+    shown = number(tau, dash=ASCII_DASH)
     tasks = [a.task for a in summary.attempts if a.task is not None]
     if not any(a.task_mode for a in summary.attempts):
         return f"{n} attempts, {aborted} aborted, tau/T {shown}"

@@ -31,6 +31,7 @@ from grasplog.analytics.postgrasp.files import (
 )
 from grasplog.schemas.ground.files import atomic_write
 from grasplog.schemas.ground.inhand import perpendicular_offset
+from grasplog.schemas.ground.text import number
 from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -259,7 +260,7 @@ def _task_text(res: PostgraspResults, task: str) -> str:
 
 
 def _num(v, spec: str = ".3f") -> str:
-    return "–" if v is None or not np.isfinite(v) else format(float(v), spec)
+    return number(v, spec)
 
 
 def _error_bars(y: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

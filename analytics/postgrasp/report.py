@@ -6,16 +6,15 @@ rejection (Fig. 4 right), each rule scored with its own predicted probabilities.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from grasplog.analytics.postgrasp.config import task_eps
 from grasplog.analytics.postgrasp.decision import MOST_LIKELY
 from grasplog.analytics.postgrasp.results import PostgraspEvaluation, RuleResult
+from grasplog.schemas.ground.text import ASCII_DASH, number
 
 
 def _f(v: float, spec: str = ".3f") -> str:
-    return format(v, spec) if math.isfinite(v) else "-"
+    return number(v, spec, dash=ASCII_DASH)
 
 
 def _render_rule(r: RuleResult, threshold: float) -> list[str]:

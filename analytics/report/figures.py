@@ -15,6 +15,7 @@ import numpy as np
 import polars as pl
 from grasplog.analytics.report.settled import settled_fraction
 from grasplog.replay.protocol import information_n
+from grasplog.schemas.ground.text import DASH, INFINITY, number
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator
@@ -43,14 +44,7 @@ class Panel:
 
 def fmt(x, spec: str = ".3f") -> str:
     """A number for a table: ``–`` when unknown, ``∞`` when infinite."""
-    if x is None:
-        return "–"
-    x = float(x)
-    if math.isnan(x):
-        return "–"
-    if math.isinf(x):
-        return "∞" if x > 0 else "-∞"
-    return format(x, spec)
+    return number(x, spec, infinity=INFINITY)
 
 
 def _num(x) -> float:
@@ -77,7 +71,7 @@ def bin_panel(states: list[dict], grasp_ids: np.ndarray, outcomes: np.ndarray) -
     dep = dependence(outcomes == 1, chain, grasp_ids, left)
 
     def rate(won: int, k: int) -> str:
-        return fmt(100 * won / k, ".1f") if k else "–"
+        return fmt(100 * won / k, ".1f") if k else DASH
 
     rows = [["all grasps", str(dep.overall[1]), rate(*dep.overall)]]
     rows += [

@@ -18,6 +18,7 @@ from grasplog.analytics.view.style import (
     VISION_COLOUR,
 )
 from grasplog.analytics.view.timelines import indexes
+from grasplog.schemas.ground.text import INFINITY, number
 from grasplog.schemas.recording.layout import grasp_files
 
 
@@ -130,10 +131,14 @@ def log_tau(table: dict, rec) -> None:
     )
 
 
-def fmt(x: float, pattern: str = "{:.2f}") -> str:
-    if math.isnan(x):
-        return "–"
-    return "∞" if math.isinf(x) else pattern.format(x)
+def fmt(x: float, spec: str = ".2f") -> str:
+    return number(x, spec, infinity=INFINITY)
+
+
+def _percent(fraction: float) -> str:
+    """A fraction as ``12.5%``; a dash when unknown."""
+    shown = fmt(100 * fraction, ".1f")
+    return shown + "%" if math.isfinite(fraction) else shown
 
 
 def _tau(row: dict, key: str) -> float:
@@ -155,11 +160,10 @@ def tau_markdown(table: dict) -> str:
         lo, hi = (float("nan") if c is None else float(c) for c in ci[:2])
         if math.isinf(_tau(r, "tau_holdout")):
             hi = float("inf")
-        pct = "{:.1f}%"
         out.append(
             f"| {r['n']} | {fmt(_tau(r, 'tau_tuned'))} | {fmt(_tau(r, 'tau_holdout'))} | "
-            f"{fmt(lo)}–{fmt(hi)} | {fmt(100 * value(r, 'improvement_tuned'), pct)} | "
-            f"{fmt(100 * value(r, 'improvement_holdout'), pct)} |"
+            f"{fmt(lo)}–{fmt(hi)} | {_percent(value(r, 'improvement_tuned'))} | "
+            f"{_percent(value(r, 'improvement_holdout'))} |"
         )
     if "baseline_tau" in table:
         out += ["", f"No early abort (τ = T/f): {fmt(value(table, 'baseline_tau'))}"]

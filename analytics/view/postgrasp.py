@@ -26,6 +26,7 @@ from grasplog.analytics.view.style import (
     RULE_COLOURS,
     TRUTH_COLOUR,
 )
+from grasplog.schemas.ground.text import DASH
 
 
 def _log_grid_map(entity: str, values: np.ndarray, vmax: float | None, rec) -> None:
@@ -179,11 +180,11 @@ def postgrasp_markdown(res: PostgraspResults) -> str:
             cells = [
                 f"{fmt(curve['success_rate'][at[f]])} (n={curve['n_accepted'][at[f]]})"
                 if f in at
-                else "–"
+                else DASH
                 for f in fractions
             ]
             out.append(
-                f"| {t} | {RULE_LABELS[rule]} | {fmt(value(r, 'ece'), '{:.3f}')} | "
+                f"| {t} | {RULE_LABELS[rule]} | {fmt(value(r, 'ece'), '.3f')} | "
                 + " | ".join(cells)
                 + f" | {fmt(value(r, 'accepted_success_rate'))} |"
             )

@@ -34,6 +34,7 @@ from grasplog.replay.config import (
     ReplayConfig,
 )
 from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.text import ASCII_DASH, number
 
 #: how the tables name the --labels (the simulator's truth was "sim" when they were drawn)
 LABELS_SHOWN = {"truth": "sim", "vision": "vision"}
@@ -44,7 +45,7 @@ def _pct(x: float) -> str:
 
 
 def _tau(x: float) -> str:
-    return f"{x:.3f}" if math.isfinite(x) else ("inf" if x > 0 else "-")
+    return number(x, dash=ASCII_DASH, infinity="inf")
 
 
 def _fmt_ci(ev) -> str:
@@ -213,7 +214,7 @@ def _print_information(result, console) -> None:
     hold = info.get("holdout")
 
     def num(x):
-        return f"{x:.3f}" if math.isfinite(x) else "-"
+        return number(x, dash=ASCII_DASH)
 
     for i, q in enumerate(info["crossfit"]):
         cells = [f"{q.t:.3f}", num(q.auc), num(hold[i].auc) if hold else "-", num(q.brier)]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
@@ -20,6 +19,7 @@ from grasplog.options import (
     workers_option,
 )
 from grasplog.replay.config import ReplayConfig
+from grasplog.schemas.ground.text import ASCII_DASH, number
 
 HELP = {
     "params": "Motion parameters and their ranges, NAME=LOW:HIGH,... (motion only: "
@@ -38,13 +38,10 @@ HELP = {
 
 
 def _fmt(x, spec: str = ".2f") -> str:
-    return (
-        format(x, spec)
-        if isinstance(x, float) and math.isfinite(x)
-        else "-"
-        if x is None
-        else str(x)
-    )
+    """A float or None as the study's table shows it; anything else (a count) as is."""
+    if x is None or isinstance(x, float):
+        return number(x, spec, dash=ASCII_DASH, infinity="inf")
+    return str(x)
 
 
 def _print_trials(rows: list[dict], objective: str) -> None:
