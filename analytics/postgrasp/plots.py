@@ -17,6 +17,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
+from grasplog.analytics.figure import new_figure, save_png
 from grasplog.analytics.postgrasp.decision import BELIEF, MOST_LIKELY
 from grasplog.analytics.postgrasp.files import (
     ERROR_INDEX,
@@ -29,16 +30,13 @@ from grasplog.analytics.postgrasp.files import (
     read_postgrasp_results,
     rejection_points,
 )
-from grasplog.schemas.ground.files import atomic_write
 from grasplog.schemas.ground.inhand import perpendicular_offset
 from grasplog.schemas.ground.text import number
 from matplotlib import colormaps
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 PLOTS_DIR = "plots"
-DPI = 100
 MM = 1e3  # metres to millimetres
 RULE_COLOURS = {RULE_KEY[BELIEF]: "#1f77b4", RULE_KEY[MOST_LIKELY]: "#e6550d"}
 SUCCESS_COLOUR = "#08306b"  # dark: successes (Fig. 3 left)
@@ -62,17 +60,12 @@ def _display(axis: str, values: np.ndarray) -> np.ndarray:
 
 
 def _new_figure(width: float, height: float, constrained: bool = True) -> Figure:
-    """A figure on the Agg canvas; ``constrained`` lays it out (twice the drawing time)."""
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained" if constrained else None)
+    """:func:`grasplog.analytics.figure.new_figure`, with room between a colour bar and
+    the next panel."""
+    fig = new_figure(width, height, constrained)
     if constrained:
-        fig.get_layout_engine().set(wspace=0.06)  # room between a colour bar and the next panel
-    FigureCanvasAgg(fig)
+        fig.get_layout_engine().set(wspace=0.06)
     return fig
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    """Write the figure as PNG atomically (a reader never sees half a file)."""
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=DPI))
 
 
 def _cell_mass(density: np.ndarray, axis) -> np.ndarray:
@@ -357,7 +350,7 @@ def write_plots(out_dir: Path) -> list[Path]:
     res = read_postgrasp_results(Path(out_dir))
     plots = Path(out_dir) / PLOTS_DIR
     plots.mkdir(parents=True, exist_ok=True)
-    return [_save(draw(res), plots / name) for name, draw in figures(res)]
+    return [save_png(draw(res), plots / name) for name, draw in figures(res)]
 
 
 def figures(res: PostgraspResults) -> list[tuple[str, Callable[[PostgraspResults], Figure]]]:

@@ -13,14 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
+from grasplog.analytics.figure import new_figure
 from grasplog.analytics.report.settled import settled_fraction
 from grasplog.replay.protocol import information_n
 from grasplog.schemas.ground.text import DASH, INFINITY, number
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator
 
-DPI = 100
 SUCCESS = "#1f77b4"
 FAILURE = "#d62728"
 TUNED = "#1f77b4"
@@ -50,12 +49,6 @@ def fmt(x, spec: str = ".3f") -> str:
 def _num(x) -> float:
     """A number of a JSON artefact (``null`` is NaN; an infinite tau is stored as null)."""
     return float("nan") if x is None else float(x)
-
-
-def new_figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 # --------------------------------------------------------------------------- outcomes

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 from pathlib import Path
 
+from grasplog.analytics.figure import png_bytes
 from grasplog.analytics.report import figures as rf
 from grasplog.analytics.report.data import ReportData, read_report_data
 from grasplog.analytics.stats import wilson_interval
@@ -37,14 +37,8 @@ td:first-child, th:first-child { text-align: left; }
 """
 
 
-def _png_bytes(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=rf.DPI)
-    return buf.getvalue()
-
-
 def _png(fig) -> str:
-    return base64.b64encode(_png_bytes(fig)).decode("ascii")
+    return base64.b64encode(png_bytes(fig)).decode("ascii")
 
 
 def _table(columns: list[str], rows: list[list[str]], cls: str = "") -> str:
@@ -178,5 +172,5 @@ def write_report(
     if figures is not None:
         Path(figures).mkdir(parents=True, exist_ok=True)
         for key, panel in _panels(data):
-            atomic_bytes(Path(figures) / f"{key}.png", _png_bytes(panel.figure))
+            atomic_bytes(Path(figures) / f"{key}.png", png_bytes(panel.figure))
     return atomic_text(out, page), data

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import math
 import warnings
 from pathlib import Path
 
-from grasplog.analytics.report.figures import DPI, fmt
+from grasplog.analytics.figure import png_bytes
+from grasplog.analytics.report.figures import fmt
 from grasplog.analytics.report.page import REPORT_FILE, STYLE, _table
 from grasplog.analytics.study.config import CONFIRMATION_FILE, DB_FILE, STUDY_FILE
 from grasplog.schemas.ground.errors import ConfigError, SessionError
@@ -73,9 +73,7 @@ def _plots(study) -> list[tuple[str, str, str]]:
             many = hasattr(axes, "flat")
             fig = (axes.flat[0] if many else axes).figure
             fig.set_size_inches(3.6 * len(axes.flat) + 1.6 if many else 7.0, 4.2)
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
-            drawn.append((title, base64.b64encode(buf.getvalue()).decode("ascii"), ""))
+            drawn.append((title, base64.b64encode(png_bytes(fig, tight=True)).decode("ascii"), ""))
             plt.close(fig)
         except Exception as e:  # too few complete trials for this plot
             drawn.append((title, "", str(e).split("\n")[0]))
