@@ -17,6 +17,18 @@ from grasplog.schemas.ground.errors import ConfigError
 #: the post-grasp tasks the simulator has stations for (schemas/ground/assets/tasks.xml)
 TASKS = ("place", "drop", "insert")
 
+
+def check_task(task: str, setting: str = "task") -> str:
+    """``task`` if the simulator has a station for it; else a :class:`ConfigError` of
+    ``setting`` (the one "unknown task" check of the simulator, the evaluation and the
+    CLI)."""
+    if task not in TASKS:
+        raise ConfigError(
+            setting, f"names an unknown task {task!r}; choose from {', '.join(TASKS)}"
+        )
+    return task
+
+
 #: Version of the scene's recorded meaning, written into every grasp file and session.json.
 #: 1: the signature spanned descend + close + lift (T = 2.5 s), although the outcome is
 #: counted 0.9 s later, after presenting the hand to the camera.  2: the signature spans

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-from grasplog.recorder.config import TASKS
+from grasplog.recorder.config import check_task
 from grasplog.recorder.exact import min_jerk, quat_x, quat_z
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.geometry import TASKS_XML, task_marker_geometry
@@ -408,13 +408,12 @@ def run_trial(
 
     Raises
     ------
-    ValueError
+    schemas.ground.errors.ConfigError
         Unknown task.
     schemas.ground.errors.DataError
         ``state`` or ``action`` not a finite (3,) vector.
     """
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+    check_task(task)
     state = _check_state(state, "state")
     action = _check_state(action, "action")
     model = _model(params)

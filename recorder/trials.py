@@ -193,7 +193,8 @@ def record_trials(
     dict trial_id -> success of the trials run now (re-used ones are read back by
     :func:`grasplog.schemas.recording.trials.read_trials`).
     """
-    from grasplog.recorder.tasks import TASKS, TaskParams
+    from grasplog.recorder.config import TASKS
+    from grasplog.recorder.tasks import TaskParams
     from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
     from grasplog.schemas.provenance import package_versions
     from grasplog.schemas.recording.layout import clear_partial_writes

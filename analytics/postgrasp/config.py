@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from grasplog.recorder.config import TASKS, check_task
 from grasplog.schemas.ground.errors import ConfigError, DataError
 
 DEFAULT_EPS = {
@@ -41,7 +42,7 @@ class EvalConfig:
     See :func:`grasplog.analytics.postgrasp.evaluation.evaluate_states`.
     """
 
-    tasks: tuple[str, ...] = ("place", "drop", "insert")
+    tasks: tuple[str, ...] = TASKS
     n_sensing: int = 2000
     n_trials: int = 1000
     n_validation: int = 500
@@ -108,7 +109,8 @@ def task_eps(eps_half_width, task: str) -> tuple[float, float, float]:
     else:
         value = eps_half_width
     if value is None:
-        raise ConfigError("tasks", f"unknown task {task!r}; choose from {', '.join(DEFAULT_EPS)}")
+        check_task(task, "tasks")  # every task of the simulator has its DEFAULT_EPS
+        raise ConfigError("eps_half_width", f"gives no half widths for {task!r}")
     return tuple(float(v) for v in check_eps(value))
 
 

@@ -114,11 +114,11 @@ def load_task_stage(directory: Path, task: str, threshold: float) -> TaskStage:
     import hashlib
 
     from grasplog.analytics.postgrasp.files import MODELS_FILE, load_models
+    from grasplog.recorder.config import check_task
     from grasplog.recorder.scene import SIGNATURE_JOINTS
-    from grasplog.recorder.tasks import TASKS, TaskParams
+    from grasplog.recorder.tasks import TaskParams
 
-    if task not in TASKS:
-        raise ConfigError("task", f"must be one of {', '.join(TASKS)} (got {task!r})")
+    check_task(task)
     check_probability("task_threshold", threshold)
     directory = Path(directory)
     models = load_models(directory)

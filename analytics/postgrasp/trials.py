@@ -171,10 +171,9 @@ def run_task_trials(
     TaskTrials
         Read back from the recorded files.
     """
-    from grasplog.recorder.tasks import TASKS
+    from grasplog.recorder.config import TASKS, check_task
 
-    if task not in TASKS:
-        raise DataError(f"unknown task {task!r}: choose from {', '.join(TASKS)}")
+    check_task(task)
     if n_trials < 1:
         raise ConfigError("n_trials", f"must be at least 1 (got {n_trials})")
     if not isinstance(states, GraspStates):

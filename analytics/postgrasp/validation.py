@@ -64,7 +64,7 @@ def validate_task(
     -------
     belief, most_likely : RuleResult
     """
-    from grasplog.recorder.tasks import TASKS
+    from grasplog.recorder.config import TASKS
 
     runner = TrialRunner() if runner is None else runner
     n = len(validation)

@@ -29,8 +29,8 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
-from grasplog.recorder.config import TASKS
-from grasplog.schemas.ground.errors import DataError
+from grasplog.recorder.config import TASKS, check_task
+from grasplog.schemas.ground.errors import ConfigError, DataError
 
 _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEFAULT_EPS.items())
 
@@ -38,12 +38,10 @@ _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEF
 def parse_tasks(text: str) -> tuple[str, ...]:
     """``place,drop`` -> ``("place", "drop")``; a one-line error for unknown names."""
     names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [t for t in names if t not in TASKS]
-    if bad or not names:
-        raise DataError(
-            f"--tasks: unknown task {', '.join(map(repr, bad)) or '(none given)'}; "
-            f"choose from {','.join(TASKS)}"
-        )
+    if not names:
+        raise ConfigError("tasks", f"names no task; choose from {', '.join(TASKS)}")
+    for name in names:
+        check_task(name, "tasks")
     return tuple(dict.fromkeys(names))
 
 
@@ -57,8 +55,8 @@ def parse_eps(values: tuple[str, ...], tasks: tuple[str, ...]) -> dict:
     for text in values:
         name, sep, rest = text.partition("=")
         targets = [name.strip()] if sep else list(tasks)
-        if sep and name.strip() not in TASKS:
-            raise DataError(f"--eps: unknown task {name.strip()!r} in {text!r}")
+        if sep:
+            check_task(name.strip(), "eps_half_width")
         try:
             triple = tuple(float(v) for v in (rest if sep else text).split(","))
         except ValueError:

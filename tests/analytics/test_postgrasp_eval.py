@@ -171,8 +171,8 @@ def test_load_models_missing_is_a_clear_error(tmp_path):
 @pytest.mark.parametrize(
     ("option", "value", "needle"),
     [
-        ("--tasks", "place,juggle", "--tasks: unknown task 'juggle'"),
-        ("--eps", "juggle=1,2,3", "--eps: unknown task 'juggle'"),
+        ("--tasks", "place,juggle", "--tasks names an unknown task 'juggle'"),
+        ("--eps", "juggle=1,2,3", "--eps names an unknown task 'juggle'"),
     ],
 )
 def test_cli_bad_tasks_or_eps_is_a_one_line_error(tiny_session, option, value, needle):

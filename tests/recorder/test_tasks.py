@@ -5,8 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from grasplog.recorder.config import TASKS
 from grasplog.recorder.tasks import (
-    TASKS,
     TASKS_XML,
     TaskParams,
     build_task_model,
@@ -15,7 +15,7 @@ from grasplog.recorder.tasks import (
     station_geoms,
     wrap_axis_error,
 )
-from grasplog.schemas.ground.errors import DataError
+from grasplog.schemas.ground.errors import ConfigError, DataError
 
 STATES = [
     np.array([0.0, 0.0, 0.0]),
@@ -131,7 +131,7 @@ def test_release_errors_are_the_in_hand_action_error() -> None:
 
 
 def test_bad_inputs_raise() -> None:
-    with pytest.raises(ValueError, match="unknown task"):
+    with pytest.raises(ConfigError, match="unknown task"):
         run_trial("throw", np.zeros(3), np.zeros(3), seed=0)
     with pytest.raises(DataError, match="shape"):
         run_trial("place", np.zeros(2), np.zeros(3), seed=0)
@@ -160,3 +160,16 @@ def test_trajectory_is_sampled_from_the_release_when_asked() -> None:
     t = sampled.trajectory[:, 0]
     assert t[0] == 0.0 and np.allclose(np.diff(t), 0.01)
     np.testing.assert_allclose(sampled.trajectory[-1, 1:], plain.final_pose)
+
+
+def test_one_task_list_and_one_unknown_task_check():
+    """The simulator's TASKS are the evaluation's default tasks and the keys of its
+    perturbation widths; every layer refuses an unknown task with the one ConfigError."""
+    from grasplog.analytics.postgrasp.config import DEFAULT_EPS, EvalConfig, task_eps
+    from grasplog.recorder.config import TASKS, check_task
+
+    assert EvalConfig().tasks == TASKS and tuple(DEFAULT_EPS) == TASKS
+    assert [check_task(t) for t in TASKS] == list(TASKS)
+    for refuse in (lambda: check_task("fly"), lambda: task_eps(DEFAULT_EPS, "fly")):
+        with pytest.raises(ConfigError, match="unknown task 'fly'; choose from place, drop"):
+            refuse()
