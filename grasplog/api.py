@@ -32,8 +32,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from grasplog.analytics.postgrasp.config import THRESHOLD
 from grasplog.recorder.config import RecordConfig
-from grasplog.replay.config import ReplayConfig, RunConfig
+from grasplog.replay.config import BOOTSTRAP, ReplayConfig, RunConfig
 from grasplog.schemas.ground.errors import SessionError
 from grasplog.schemas.ground.progress import Progress
 
@@ -339,7 +340,7 @@ def apply_policy(
     policy: PathLike,
     *,
     abort_cost: float | None = None,
-    bootstrap: int = 1000,
+    bootstrap: int = BOOTSTRAP,
     labels: str = "truth",
     workers: int = 1,
     progress: Progress | None = None,
@@ -388,7 +389,7 @@ def run(
     seed: int | None = None,
     bin: str | None = None,
     task: str | None = None,
-    task_threshold: float = 0.5,
+    task_threshold: float = THRESHOLD,
     postgrasp: PathLike | None = None,
     max_attempts: int | None = None,
     refill: str | None = None,

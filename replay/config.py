@@ -41,6 +41,10 @@ def check_bootstrap(resamples: int) -> None:
         raise ConfigError("bootstrap", "must be >= 0 (0 turns the confidence intervals off)")
 
 
+#: resamples of every bootstrap interval of tau (Table I, a reapplied policy, a live run)
+BOOTSTRAP = 1000
+
+
 @dataclass(frozen=True)
 class ReplayConfig:
     """Options of ``grasplog replay``.
@@ -64,7 +68,7 @@ class ReplayConfig:
     classifier: str = "rvm"  # "rvm" | "logistic" | "hgb"
     variance: float | None = None  # PCA retained variance (None: 0.99 state, 0.95 prefix)
     seed: int = 0  # split, folds and evolutionary-search seed
-    bootstrap: int = 1000  # bootstrap resamples for confidence intervals
+    bootstrap: int = BOOTSTRAP  # bootstrap resamples for confidence intervals
     protocol: str = "crossfit"
     features: str | None = None  # None: "state" for crossfit, "prefix" for paper
     holdout: float = 0.25  # crossfit: share of grasps that neither train, tune nor choose

@@ -30,7 +30,7 @@ from grasplog.recorder.session import (
     simulator,
     start_session,
 )
-from grasplog.replay.config import RunConfig
+from grasplog.replay.config import BOOTSTRAP, RunConfig
 from grasplog.schemas.ground.errors import ConfigError, DataError, SessionError
 from grasplog.schemas.ground.files import atomic_json
 from grasplog.schemas.ground.stats import percentile_interval
@@ -457,7 +457,7 @@ def run_live(
 
 
 def measured_tau(
-    attempts: list[Attempt], T: float, R: float, bootstrap: int = 1000, seed: int = 0
+    attempts: list[Attempt], T: float, R: float, bootstrap: int = BOOTSTRAP, seed: int = 0
 ) -> tuple[float, tuple[float, float]]:
     """Total time / successes (finished tasks with ``--task``) in units of T, with a
     bootstrap 95% CI over attempts."""

@@ -23,7 +23,7 @@ from grasplog.replay.chain import (
     simulate_chain,
     transition_from_reach,
 )
-from grasplog.replay.config import ReplayConfig
+from grasplog.replay.config import BOOTSTRAP, ReplayConfig
 from grasplog.replay.information import information_curve
 from grasplog.replay.models import AbortPointModels
 from grasplog.replay.policy import choose
@@ -141,7 +141,9 @@ class Evaluation:
         return asdict(self)
 
 
-def tau_bootstrap(p, success, cutoffs, abort_cost: float, bootstrap=1000, seed=0) -> np.ndarray:
+def tau_bootstrap(
+    p, success, cutoffs, abort_cost: float, bootstrap=BOOTSTRAP, seed=0
+) -> np.ndarray:
     """``bootstrap`` values of Prop. 1 (abort paper) for fixed cut-offs, each on grasps
     resampled with replacement (the resamples behind :func:`evaluate_cutoffs`'s CI; the
     arguments are its)."""
@@ -164,7 +166,7 @@ def evaluate_cutoffs(
     success: np.ndarray,
     cutoffs: np.ndarray,
     abort_cost: float,
-    bootstrap: int = 1000,
+    bootstrap: int = BOOTSTRAP,
     seed: int = 0,
 ) -> Evaluation:
     """Prop. 1 with the P_i of Eq. 5 (abort paper) for fixed cut-offs, plus a bootstrap 95% CI."""

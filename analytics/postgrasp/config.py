@@ -35,6 +35,10 @@ MIN_GP_SAMPLES = 5
 """The fewest samples a Gaussian-process fit of the sensing model may be given."""
 
 
+#: abort a post-grasp task when its best action's Eq. 3 success probability is below this
+THRESHOLD = 0.5
+
+
 @dataclass
 class EvalConfig:
     """Sizes and seeds of an evaluation: the one place of their defaults.
@@ -46,7 +50,7 @@ class EvalConfig:
     n_sensing: int = 2000
     n_trials: int = 1000
     n_validation: int = 500
-    threshold: float = 0.5
+    threshold: float = THRESHOLD
     seed: int = 0
     eps_half_width: dict = field(default_factory=lambda: dict(DEFAULT_EPS))
     grid_shape: tuple[int, ...] = (16, 16, 24)

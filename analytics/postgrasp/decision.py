@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from grasplog.analytics.postgrasp.config import THRESHOLD
 from grasplog.analytics.postgrasp.grid import StateGrid
 from grasplog.analytics.postgrasp.requirement import TaskRequirement, requirement_matrix
 from grasplog.schemas.ground.errors import DataError
@@ -111,7 +112,7 @@ def decide(
     posterior: np.ndarray,
     requirement: Requirement,
     grid: StateGrid,
-    threshold: float = 0.5,
+    threshold: float = THRESHOLD,
     probabilities: np.ndarray | None = None,
     rule: str = BELIEF,
 ) -> Decision:
@@ -175,7 +176,7 @@ class GraspDecision:
 
 
 def decide_grasp(
-    models: dict, z: np.ndarray, threshold: float = 0.5, tasks: Sequence[str] | None = None
+    models: dict, z: np.ndarray, threshold: float = THRESHOLD, tasks: Sequence[str] | None = None
 ) -> dict[str, GraspDecision]:
     """Eq. 3 for one end-of-grasp reading ``z``: per task (all, or ``tasks``) the best ``p``,
     its success probability, abort or not; and the most likely pose with its Eq. 3

@@ -7,7 +7,11 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from grasplog.analytics.postgrasp.config import check_probability, session_directories
+from grasplog.analytics.postgrasp.config import (
+    THRESHOLD,
+    check_probability,
+    session_directories,
+)
 from grasplog.analytics.postgrasp.decision import GraspDecision, decide_grasp
 from grasplog.analytics.postgrasp.files import POSTGRASP_DIR, load_models
 
@@ -24,7 +28,7 @@ class RecordedDecision:
 
 
 def decide_session(
-    session_dir: Path, grasp_ids: Sequence[int], models_dir: Path | None = None, threshold=0.5
+    session_dir: Path, grasp_ids: Sequence[int], models_dir: Path | None = None, threshold=THRESHOLD
 ) -> Iterator[RecordedDecision]:
     """Eq. 3 (:func:`decide_grasp`) for recorded grasps of a session, one after the other.
 
