@@ -88,6 +88,12 @@ class TaskParams:
     still_speed: float = 0.01  # m/s
     still_spin: float = 0.1  # rad/s
 
+    def motion_time(self, task: str) -> float:
+        """Seconds of simulated motion of an executed ``task`` (:func:`run_trial`): the
+        insertion's push, then the task's settle time."""
+        settle = float(getattr(self, f"{check_task(task)}_duration"))
+        return settle + self.push_duration if task == "insert" else settle
+
     def __post_init__(self) -> None:
         if not MARKER_RADIUS < self.drop_hole / 2 < PLATE_HALF_EXTENT:
             raise ValueError(
@@ -426,7 +432,7 @@ def run_trial(
     data.qpos[:3], data.qpos[3:7] = pos, quat
     data.qvel[:3] = rng.normal(0.0, params.speed_noise, 3)
     data.qvel[3:6] = rng.normal(0.0, params.spin_noise, 3)
-    duration = getattr(params, f"{task}_duration")
+    duration = getattr(params, f"{task}_duration")  # the settle time (motion_time: the whole)
     every = 0
     if sample_rate is not None:
         if not sample_rate > 0:

@@ -20,12 +20,6 @@ from grasplog.schemas.ground.stats import percentile_interval
 TASK_SEED_TAG = 0x7A5C  # mixes the run seed and the attempt into a trial's release seed
 
 
-def task_duration(task: str, params) -> float:
-    """Seconds of simulated motion of an executed task (:func:`grasplog.recorder.tasks.run_trial`)."""
-    D = float(getattr(params, f"{task}_duration"))
-    return D + float(params.push_duration) if task == "insert" else D
-
-
 @dataclass
 class TaskStage:
     """The post-grasp models of one task, with the threshold below which it is aborted."""
@@ -179,7 +173,7 @@ def predicted_task_tau(
         return None
     predicted, outcomes = got
     keep = predicted >= stage.threshold
-    D = task_duration(stage.task, stage.params) / T
+    D = stage.params.motion_time(stage.task) / T
 
     def parts(k, o):
         a = k.mean(axis=-1)

@@ -13,7 +13,6 @@ from grasplog.analytics.postgrasp.task_stage import (
     expected_task_time,
     load_task_stage,
     predicted_task_tau,
-    task_duration,
 )
 from grasplog.replay.config import RunConfig
 from grasplog.replay.live import ABORT_COST, _recorded_attempts, measured_tau, run_live
@@ -95,7 +94,7 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(never_abort_run):
         (spec,) = [r.spec for r in read_trials(trial.parent) if r.spec.trial_id == a]
         np.testing.assert_array_equal(spec.state, inhand_state(rec.held[0]))
         np.testing.assert_array_equal(spec.action, d.p_best)
-        assert rec.task["duration"] == pytest.approx(task_duration("drop", stage.params), abs=0.02)
+        assert rec.task["duration"] == pytest.approx(stage.params.motion_time("drop"), abs=0.02)
         assert rerun_mcap_check(rec.path).returncode == 0
     assert wins, "seeded: the run's 6 attempts hold a success (a regression if not)"
 
