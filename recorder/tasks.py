@@ -211,11 +211,6 @@ def _check_state(v: np.ndarray, what: str) -> np.ndarray:
     return arr
 
 
-def wrap_axis_error(da: float) -> float:
-    """Wrap an axis-angle difference (period pi) into ``[-pi/2, pi/2)``."""
-    return float(wrap_axis(da))
-
-
 def release_errors(state: np.ndarray, action: np.ndarray) -> tuple[float, float, float]:
     """World-frame release errors of the true marker relative to the believed one.
 

@@ -283,7 +283,7 @@ def load_policy(path: Path) -> Policy:
         )
     if path.is_dir():
         path = path / CUTOFFS_FILE
-    cutoffs, cost, doc = _read_thresholds(path)
+    cutoffs, cost, doc = read_thresholds(path)
     ref = doc.get("models") if isinstance(doc, dict) else None
     if not isinstance(ref, dict) or "sha256" not in ref:
         raise DataError(
@@ -310,16 +310,11 @@ def load_policy(path: Path) -> Policy:
     )
 
 
-def load_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None]:
-    """Read a cut-offs file: ``{"cutoffs": [..]}`` or ``{"cutoffs": {"n": [..], ...}}``.
-
-    Returns ``({n: cutoffs}, abort_cost or None)``.
-    """
-    cutoffs, cost, _ = _read_thresholds(Path(path))
-    return cutoffs, cost
-
-
-def _read_thresholds(path: Path):
+def read_thresholds(path: Path) -> tuple[dict[int, np.ndarray], float | None, dict]:
+    """Read a cut-offs file (what :func:`load_policy` reads first): ``{"cutoffs": [..]}``
+    or ``{"cutoffs": {"n": [..], ...}}``; ``({n: cutoffs}, abort_cost or None, the
+    document)``, or a DataError naming what is wrong."""
+    path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no such thresholds file")
     try:

@@ -50,11 +50,6 @@ def prefix_length(i: int, n: int, n_samples: int) -> int:
     return max(1, int(np.floor(i * n_samples / n + 1e-9)))
 
 
-def prefix_features(signature: np.ndarray, length: int) -> np.ndarray:
-    """Flatten the prefix ``signature[:, :length, :]`` of a (K, S, C) array to (K, length*C)."""
-    return signature[:, :length, :].reshape(signature.shape[0], -1)
-
-
 def n_components_for(X: np.ndarray, variance: float, max_components: int) -> int:
     """Fewest principal components of ``X`` retaining ``variance`` (capped)."""
     limit = max(1, min(max_components, X.shape[0] - 1, X.shape[1]))

@@ -13,9 +13,9 @@ from grasplog.recorder.tasks import (
     release_errors,
     run_trial,
     station_geoms,
-    wrap_axis_error,
 )
 from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.inhand import wrap_axis
 
 STATES = [
     np.array([0.0, 0.0, 0.0]),
@@ -114,7 +114,7 @@ def test_release_errors_map_palm_errors_to_world() -> None:
     p = np.array([0.0, 0.0, 0.0])  # believed axis along palm x -> world down
     lateral, down, tilt = release_errors(np.array([0.002, 0.005, 0.1]), p)
     assert (lateral, down, tilt) == pytest.approx((0.005, 0.002, 0.1))
-    assert wrap_axis_error(np.pi - 0.05) == pytest.approx(-0.05)  # axis angle period pi
+    assert wrap_axis(np.pi - 0.05) == pytest.approx(-0.05)  # axis angle period pi
 
 
 def test_release_errors_are_the_in_hand_action_error() -> None:

@@ -6,11 +6,12 @@ import json
 
 import numpy as np
 import pytest
-from grasplog.replay.artifacts import load_models, load_thresholds, save_replay
+from grasplog.replay.artifacts import load_models, read_thresholds, save_replay
 from grasplog.replay.chain import abort_indices, baseline_expected_time
 from grasplog.replay.config import ReplayConfig
+from grasplog.replay.features import abort_point_features
 from grasplog.replay.layout import Layout
-from grasplog.replay.models import AbortPointModels, prefix_features, prefix_length
+from grasplog.replay.models import AbortPointModels, prefix_length
 from grasplog.replay.protocol import evaluate_cutoffs, run_protocol, split_crossfit, split_grasps
 from grasplog.schemas.ground.errors import ConfigError, DataError
 from helpers import run_cli
@@ -34,7 +35,8 @@ def test_prefix_lengths_follow_abort_points():
     assert [prefix_length(i, 4, 40) for i in range(1, 5)] == [10, 20, 30, 40]
     assert prefix_length(1, 64, 40) == 1  # never empty
     sig = np.arange(2 * 6 * 3).reshape(2, 6, 3)
-    np.testing.assert_array_equal(prefix_features(sig, 2), sig[:, :2, :].reshape(2, 6))
+    prefix = abort_point_features(sig[:, :2, :], "prefix", rate=100.0)
+    np.testing.assert_array_equal(prefix, sig[:, :2, :].reshape(2, 6))
 
 
 @pytest.mark.parametrize("features", ["prefix", "state"])
@@ -152,7 +154,7 @@ def test_artifacts_round_trip_and_thresholds_file(replayed, tmp_path):
     save_replay(tmp_path, result, np.array(["s"] * len(ids)), ids, success, LAYOUT)
     saved = load_models(tmp_path)
     assert len(saved["split"]["train"]) == len(result.split.train)
-    cutoffs, cost = load_thresholds(tmp_path / "cutoffs.json")
+    cutoffs, cost, _ = read_thresholds(tmp_path / "cutoffs.json")
     assert set(cutoffs) == {1, 2, 4, 8} and cost == 0.0
     table = json.loads((tmp_path / "table.json").read_text())
     assert [r["n"] for r in table["rows"]] == [1, 2, 4, 8]
@@ -179,7 +181,7 @@ def test_bad_thresholds_files(tmp_path, doc, match):
     path = tmp_path / "t.json"
     path.write_text(json.dumps(doc))
     with pytest.raises(DataError, match=match):
-        load_thresholds(path)
+        read_thresholds(path)
 
 
 def test_degenerate_data_gets_clear_errors():
