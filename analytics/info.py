@@ -178,8 +178,10 @@ def _ranges(ids: list[int]) -> str:
 def render_info(info: SessionInfo) -> str:
     """Human-readable report of :func:`session_info`."""
     s = info.session
+    # an imported session has no simulation seed (session.json holds a placeholder 0)
+    origin = "imported" if is_imported(s) else f"seed {s['seed']}"
     lines = [
-        f"session   {info.path}  (id {s['session_id']}, seed {s['seed']}, "
+        f"session   {info.path}  (id {s['session_id']}, {origin}, "
         f"schema v{s['schema_version']}, created {s.get('created', '?')})",
         (
             f"attempts  {info.complete + info.aborted}: {info.complete} ran to the end, "
@@ -276,7 +278,7 @@ def info_dict(info: SessionInfo) -> dict:
     return {
         "path": str(info.path),
         "session_id": s.get("session_id"),
-        "seed": s.get("seed"),
+        "seed": None if is_imported(s) else s.get("seed"),
         "created": s.get("created"),
         "scene_version": session_scene_version(s),
         **({"kind": s["kind"], "source": s.get("source")} if "kind" in s else {}),

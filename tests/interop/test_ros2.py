@@ -136,6 +136,7 @@ def test_an_imported_session_replays_reports_and_refuses_run(robot, replayed, tm
     assert [r["n"] for r in replayed["rows"]] == [1, 2, 4]
     info = grasplog("info", str(session_dir))
     assert info.returncode == 0 and "source    ROS 2 bag" in info.stdout
+    assert ", imported, schema" in info.stdout and "seed" not in info.stdout.splitlines()[0]
     # what the report shows (read_report_data); drawing it (matplotlib) costs seconds here
     from grasplog.analytics.report.data import read_report_data
     from grasplog.analytics.report.page import summary_rows
