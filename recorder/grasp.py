@@ -28,6 +28,7 @@ from grasplog.recorder.exact import (
 )
 from grasplog.recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
 from grasplog.schemas.ground.inhand import in_hold
+from grasplog.schemas.recording.decisions import LiveDecision, LiveTaskDecision
 
 STATION_X = 0.38  # metres, x of the palm camera station
 STATION_Z = 0.33  # metres, wrist height over the camera
@@ -55,36 +56,6 @@ class HeldMarker:
     theta: float  # radians, polar angle of the marker centre in the palm plane
     axis_angle: float  # radians in [0, pi), direction of the marker axis in the palm plane
     tilt: float  # radians, angle between the marker axis and the palm plane
-
-
-@dataclass(frozen=True)
-class LiveDecision:
-    """Rule (1) at one abort point of a live attempt: abort at t_i if p_i < pi_i."""
-
-    t: float  # seconds, t_i
-    abort_point: int  # i, 1-based
-    n_abort_points: int
-    probability: float  # p_i
-    cutoff: float  # pi_i
-    abort: bool
-
-
-@dataclass(frozen=True)
-class LiveTaskDecision:
-    """The post-grasp stage of a live attempt that held one marker (``grasplog run --task``).
-
-    Post-grasp paper, Sec. II-C: the action ``p_best`` of Eq. 3 is executed, or the task is
-    aborted when its success probability is below ``threshold``.
-    """
-
-    task: str
-    action: tuple[float, float, float]  # p_best (x_palm m, y_palm m, theta rad)
-    probability: float  # post-grasp paper, Eq. 3: success probability of p_best
-    threshold: float
-    execute: bool
-    success: bool  # outcome of the executed action (False when aborted)
-    trial_seed: int
-    duration: float  # seconds of simulated task motion (0 when aborted)
 
 
 T_ABORT_BACK = 0.4  # seconds, an abort moves the closed hand back over the bin, up...

@@ -50,7 +50,8 @@ from grasplog.schemas.timebase import TIME_ORIGIN_KEY, grasp_origin_ns
 def _decision(message_type: type[Message], t: float, grasp_id: int, decision) -> Message:
     """A decision message (``AbortDecision``, ``TaskDecision``) stamped at ``t``: every
     field but ``timestamp`` and ``grasp_id`` is the same-named field of ``decision``
-    (:class:`~grasplog.recorder.grasp.LiveDecision`, :class:`~grasplog.recorder.grasp.LiveTaskDecision`)."""
+    (:class:`~grasplog.schemas.recording.decisions.LiveDecision`,
+    :class:`~grasplog.schemas.recording.decisions.LiveTaskDecision`)."""
     names = [f.name for f in message_type.DESCRIPTOR.fields]
     fields = {n: getattr(decision, n) for n in names if n not in ("timestamp", "grasp_id")}
     return message_type(timestamp=stamp(t), grasp_id=grasp_id, **fields)

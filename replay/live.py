@@ -15,7 +15,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
 
@@ -36,6 +36,7 @@ from grasplog.schemas.ground.files import atomic_json
 from grasplog.schemas.ground.stats import percentile_interval
 from grasplog.schemas.ground.text import ASCII_DASH, number
 from grasplog.schemas.provenance import check_resume
+from grasplog.schemas.recording.decisions import LiveTaskDecision
 from grasplog.schemas.recording.layout import (
     SESSION_FILE,
     clear_partials,
@@ -175,7 +176,7 @@ class Attempt:
     success: bool
     n_held: int
     task_mode: bool = False  # the run has a post-grasp task: it counts finished tasks
-    task: dict | None = None  # the TaskDecision of a successful grasp (reader's fields)
+    task: LiveTaskDecision | None = None  # the post-grasp decision of a successful grasp
 
     def cost(self, T: float, R: float) -> float:
         """Seconds charged by Prop. 1 (abort paper): T for a success, t_i + R aborted,
@@ -183,7 +184,7 @@ class Attempt:
         if self.success:
             if self.task is None:
                 return T
-            return T + (self.task["duration"] if self.task["execute"] else R)
+            return T + (self.task.duration if self.task.execute else R)
         if self.aborted_at is not None:
             return self.aborted_at + R
         return T + R
@@ -193,7 +194,7 @@ class Attempt:
         """A success of the run: the grasp, or with a task the executed task."""
         if not self.task_mode:
             return self.success
-        return self.task is not None and bool(self.task["success"])
+        return self.task is not None and bool(self.task.success)
 
 
 @dataclass
@@ -329,16 +330,15 @@ def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
 
 
 def _attempt_record(a: int, trace, task_mode: bool) -> Attempt:
-    task = None if trace.task is None else asdict(trace.task)  # the reader's fields
     return Attempt(
-        a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, task
+        a, trace.duration, trace.aborted_at, trace.success, trace.n_held, task_mode, trace.task
     )
 
 
 def _limit_error(cfg: RunConfig, summary: RunSummary, a: int) -> DataError:
     if cfg.task is not None:
         tasks = [x.task for x in summary.attempts if x.task is not None]
-        executed = sum(t["execute"] for t in tasks)
+        executed = sum(t.execute for t in tasks)
         return DataError(
             f"{a} attempts gave {summary.successes} of {cfg.successes} finished tasks "
             f"({len(tasks)} successful grasps, {executed} tasks executed, "
@@ -483,7 +483,7 @@ def describe(summary: RunSummary, T: float, R: float) -> str:
     tasks = [a.task for a in summary.attempts if a.task is not None]
     if not any(a.task_mode for a in summary.attempts):
         return f"{n} attempts, {aborted} aborted, tau/T {shown}"
-    executed = sum(t["execute"] for t in tasks)
+    executed = sum(t.execute for t in tasks)
     return (
         f"{n} attempts, {aborted} aborted, {executed} tasks executed, "
         f"{len(tasks) - executed} aborted, tau/T {shown}"

@@ -56,8 +56,8 @@ class TaskStage:
         from grasplog.analytics.postgrasp.decision import BELIEF
         from grasplog.analytics.postgrasp.states import inhand_state
         from grasplog.analytics.postgrasp.trials import trial_spec
-        from grasplog.recorder.grasp import LiveTaskDecision
         from grasplog.recorder.trials import execute
+        from grasplog.schemas.recording.decisions import LiveTaskDecision
 
         d = self.decide(trace.position[-1])
         action = tuple(float(v) for v in d.p_best)
@@ -243,11 +243,11 @@ def task_run_report(attempts, stage: TaskStage, policy, n: int, T: float, R: flo
     from grasplog.replay.protocol import evaluate_cutoffs, tau_bootstrap
 
     tasks = [a.task for a in attempts if a.task is not None]
-    executed = [t for t in tasks if t["execute"]]
+    executed = [t for t in tasks if t.execute]
     tau, tau_ci = measured_tau(attempts, T, ABORT_COST, bootstrap, seed)
-    won = sum(t["success"] for t in executed)
+    won = sum(t.success for t in executed)
     won_ci = wilson_interval(won, len(executed)) if executed else (float("nan"),) * 2
-    claimed = float(np.mean([t["probability"] for t in executed])) if executed else float("nan")
+    claimed = float(np.mean([t.probability for t in executed])) if executed else float("nan")
     got = holdout_probabilities(policy, n) if policy is not None else None
     tau_g = prediction = None
     if got is not None:

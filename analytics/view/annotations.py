@@ -12,6 +12,7 @@ import math
 import polars as pl
 from grasplog.analytics.view.sources import GraspView, vision_poses
 from grasplog.analytics.view.vision_steps import VisionRun
+from grasplog.schemas.recording.decisions import LiveTaskDecision
 
 
 def _pose_row(label: str, x: float, y: float, angle: float) -> str:
@@ -50,18 +51,18 @@ def _abort_line(prob: pl.DataFrame | None, n: int | None) -> str:
     return head + f"not aborted; final p = {prob['p'][-1]:.2f}"
 
 
-def _task_line(task: dict | None) -> str:
+def _task_line(task: LiveTaskDecision | None) -> str:
     """The post-grasp decision of a live attempt with a task (``grasplog run --task``)."""
     if task is None:
         return ""
-    x, y, axis = task["action"]
-    head = f"**Task {task['task']}** (Eq. 3): "
-    if not task["execute"]:
-        return head + f"aborted, P = {task['probability']:.2f} < {task['threshold']:.2f}"
-    result = "succeeded" if task["success"] else "failed"
+    x, y, axis = task.action
+    head = f"**Task {task.task}** (Eq. 3): "
+    if not task.execute:
+        return head + f"aborted, P = {task.probability:.2f} < {task.threshold:.2f}"
+    result = "succeeded" if task.success else "failed"
     return head + (
         f"executed p = ({1000 * x:.1f} mm, {1000 * y:.1f} mm, {math.degrees(axis):.0f}°) "
-        f"with P = {task['probability']:.2f}: {result}"
+        f"with P = {task.probability:.2f}: {result}"
     )
 
 

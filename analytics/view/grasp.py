@@ -118,10 +118,10 @@ def _live_rows(view: GraspView) -> pl.DataFrame:
     d = view.record.decisions
     return pl.DataFrame(
         {
-            "t": [x[0] for x in d],
-            "p": [x[3] for x in d],
-            "cutoff": [x[4] for x in d],
-            "aborted": [bool(x[5]) and view.record.aborted_at is not None for x in d],
+            "t": [x.t for x in d],
+            "p": [x.probability for x in d],
+            "cutoff": [x.cutoff for x in d],
+            "aborted": [bool(x.abort) and view.record.aborted_at is not None for x in d],
         }
     )
 

@@ -25,6 +25,7 @@ from grasplog.schemas.ground.errors import RecordingError, SchemaVersionError, S
 from grasplog.schemas.ground.geometry import compose
 from grasplog.schemas.ground.progress import Progress, report
 from grasplog.schemas.recording.damage import READ_ERRORS, describe, stream_records
+from grasplog.schemas.recording.decisions import LiveDecision, LiveTaskDecision
 from grasplog.schemas.recording.layout import (
     grasp_files,
     grasp_id_of,
@@ -70,14 +71,13 @@ class GraspRecord:
     image_time: float | None = None  # seconds
     complete: bool = True
     problem: str = ""
-    #: live attempts (``grasplog run``): rule (1)'s decisions as (t, i, n, p_i, pi_i, abort)
-    decisions: list[tuple[float, int, int, float, float, bool]] = field(default_factory=list)
+    #: live attempts (``grasplog run``): rule (1)'s decisions (t, i, n, p_i, pi_i, abort)
+    decisions: list[LiveDecision] = field(default_factory=list)
     aborted_at: float | None = None  # seconds: a live attempt aborted at this t_i < T
     #: (n_markers, 7) world poses (x y z qw qx qy qz) in the last ``/bin/markers`` message
     final_marker_poses: np.ndarray | None = None
-    #: live attempts with a post-grasp task (``grasplog run --task``): the ``TaskDecision``
-    #: fields (task, action, probability, threshold, execute, success, trial_seed, duration)
-    task: dict | None = None
+    #: live attempts with a post-grasp task (``grasplog run --task``): its decision
+    task: LiveTaskDecision | None = None
     #: the last two ``/bin/markers`` messages as (t seconds, bytes)
     marker_snapshots: list[tuple[float, bytes]] = field(default_factory=list)
     #: (topic, schema name, message count) of an intact file, in channel order
@@ -251,7 +251,7 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
                     outcome = msg
                 elif topic == topics.ABORT.name:
                     decisions.append(
-                        (
+                        LiveDecision(
                             t,
                             msg.abort_point,
                             msg.n_abort_points,
@@ -261,16 +261,16 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
                         )
                     )
                 elif topic == topics.TASK_DECISION.name:
-                    task = {
-                        "task": msg.task,
-                        "action": tuple(msg.action),
-                        "probability": msg.probability,
-                        "threshold": msg.threshold,
-                        "execute": msg.execute,
-                        "success": msg.success,
-                        "trial_seed": int(msg.trial_seed),
-                        "duration": msg.duration,
-                    }
+                    task = LiveTaskDecision(
+                        task=msg.task,
+                        action=tuple(msg.action),
+                        probability=msg.probability,
+                        threshold=msg.threshold,
+                        execute=msg.execute,
+                        success=msg.success,
+                        trial_seed=int(msg.trial_seed),
+                        duration=msg.duration,
+                    )
                 elif topic == topics.PALM_IMAGE.name:
                     image = bytes(msg.data)
                     image_time = t
@@ -318,7 +318,7 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
         problem = "no outcome message (grasp did not finish)"
     enc_t_arr = np.asarray(enc_t)
     grid = signature_grid(duration, rate)
-    aborted_at = next((d[0] for d in decisions if d[5] and d[0] < grid[-1] - 1e-9), None)
+    aborted_at = next((d.t for d in decisions if d.abort and d.t < grid[-1] - 1e-9), None)
     if aborted_at is not None and len(enc_t_arr) >= 2:
         # an aborted live attempt: its signature ends at the abort (NaN after it) by design
         signature = np.full((len(grid), len(channel_names)), np.nan)

@@ -89,12 +89,12 @@ def test_every_successful_grasp_is_followed_by_its_eq3_action(never_abort_run):
             continue
         wins += 1
         d = decide_grasp(stage.models, rec.encoder_position[-1], 0.0)["drop"]
-        assert rec.task["execute"] and rec.task["probability"] == d.probability
-        np.testing.assert_array_equal(rec.task["action"], d.p_best)
+        assert rec.task.execute and rec.task.probability == d.probability
+        np.testing.assert_array_equal(rec.task.action, d.p_best)
         (spec,) = [r.spec for r in read_trials(trial.parent) if r.spec.trial_id == a]
         np.testing.assert_array_equal(spec.state, inhand_state(rec.held[0]))
         np.testing.assert_array_equal(spec.action, d.p_best)
-        assert rec.task["duration"] == pytest.approx(stage.params.motion_time("drop"), abs=0.02)
+        assert rec.task.duration == pytest.approx(stage.params.motion_time("drop"), abs=0.02)
         assert rerun_mcap_check(rec.path).returncode == 0
     assert wins, "seeded: the run's 6 attempts hold a success (a regression if not)"
 
@@ -113,9 +113,9 @@ def test_the_rerun_annotation_tells_the_task_decision(never_abort_run):
         if rec.task is None:
             assert "**Task" not in text
         else:
-            outcome = "succeeded" if rec.task["success"] else "failed"
+            outcome = "succeeded" if rec.task.success else "failed"
             assert "**Task drop** (Eq. 3): executed" in text and outcome in text
-            assert f"P = {rec.task['probability']:.2f}" in text
+            assert f"P = {rec.task.probability:.2f}" in text
 
 
 def test_a_threshold_of_one_aborts_every_task(drop_models, tmp_path):
@@ -128,7 +128,7 @@ def test_a_threshold_of_one_aborts_every_task(drop_models, tmp_path):
     assert not (tmp_path / "run" / "trials").exists()
     recs = [read_grasp(tmp_path / "run" / "grasps" / f"grasp_{a:06d}.mcap") for a in range(5)]
     tasks = [r.task for r in recs if r.success]
-    assert all(t is not None and not t["execute"] for t in tasks)
+    assert all(t is not None and not t.execute for t in tasks)
 
 
 def test_resume_restores_the_task_accounting(drop_models, tmp_path):
@@ -179,11 +179,15 @@ def test_expected_task_time_matches_a_simulated_robot():
 
 def test_measured_tau_counts_finished_tasks():
     from grasplog.replay.live import Attempt
+    from grasplog.schemas.recording.decisions import LiveTaskDecision
 
     T, R = 3.4, ABORT_COST
-    done = {"execute": True, "success": True, "duration": 0.8}
-    failed = {"execute": True, "success": False, "duration": 0.8}
-    put_back = {"execute": False, "success": False, "duration": 0.0}
+
+    def decision(execute: bool, success: bool, duration: float) -> LiveTaskDecision:
+        return LiveTaskDecision("drop", (0.0, 0.0, 0.0), 0.9, 0.5, execute, success, 0, duration)
+
+    done, failed = decision(True, True, 0.8), decision(True, False, 0.8)
+    put_back = decision(False, False, 0.0)
     attempts = [
         Attempt(0, T, None, True, 1, True, failed),
         Attempt(1, 1.0, 1.0 - R, False, 0, True),
