@@ -23,14 +23,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from grasplog.recorder import exact, scene
 from grasplog.recorder.config import SceneParams
-from grasplog.schemas.ground.files import atomic_write
+from grasplog.schemas.ground.files import atomic_npz, read_npz
 
 CACHE_ENV = "GRASPLOG_CACHE_DIR"
 POOLS = "bin_pools"
@@ -61,35 +61,21 @@ def pool_key(params: SceneParams, seed: int) -> str:
     return digest.hexdigest()
 
 
-def cached_pool(params: SceneParams, seed: int) -> np.ndarray | None:
-    """The pool another session settled for ``(params, seed)``, or None."""
-    path = _entry(params, seed)
-    if path is None or not path.exists():
-        return None
-    try:
-        with np.load(path) as z:
-            pool = z["pool"]
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None  # damaged: settled again, and the entry rewritten
-    return pool if pool.ndim == 2 and len(pool) == params.bin_pool else None
-
-
-def store_pool(params: SceneParams, seed: int, pool: np.ndarray) -> None:
-    """Keep ``pool`` for the next session of ``(params, seed)``; a failure is ignored."""
-    path = _entry(params, seed)
-    if path is None:
-        return
-    try:
-        atomic_write(path, lambda tmp: _save(tmp, pool))
-    except OSError:
-        pass  # a read-only or full cache folder: the next session settles again
-
-
-def _entry(params: SceneParams, seed: int) -> Path | None:
+def settled_pool(
+    params: SceneParams, seed: int, settle: Callable[[SceneParams, int], np.ndarray]
+) -> np.ndarray:
+    """The pool of ``(params, seed)``: another session's if this machine has it, else
+    ``settle(params, seed)``, kept for the next session (a cache that cannot be written
+    is no error)."""
     folder = cache_dir()
-    return None if folder is None else folder / POOLS / f"{pool_key(params, seed)}.npz"
-
-
-def _save(tmp: Path, pool: np.ndarray) -> None:
-    with open(tmp, "wb") as f:  # np.savez adds ".npz" to a name without it
-        np.savez(f, pool=pool)
+    path = None if folder is None else folder / POOLS / f"{pool_key(params, seed)}.npz"
+    pool = None if path is None else (read_npz(path) or {}).get("pool")
+    if pool is not None and pool.ndim == 2 and len(pool) == params.bin_pool:
+        return pool
+    pool = settle(params, seed)  # none yet, or a damaged entry: rewritten below
+    if path is not None:
+        try:
+            atomic_npz(path, pool=pool)
+        except OSError:
+            pass  # a read-only or full cache folder: the next session settles again
+    return pool

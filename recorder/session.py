@@ -23,18 +23,17 @@ from __future__ import annotations
 import json
 import time
 import uuid
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
 from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
-from grasplog.recorder.pool_cache import cached_pool, store_pool
+from grasplog.recorder.pool_cache import settled_pool
 from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
 from grasplog.schemas.ground.errors import SessionError
-from grasplog.schemas.ground.files import atomic_json, atomic_write
+from grasplog.schemas.ground.files import atomic_json, atomic_npz, read_npz
 from grasplog.schemas.ground.pool import Backend, LocalBackend, WorkerJob
 from grasplog.schemas.ground.progress import Progress, report
 from grasplog.schemas.provenance import check_resume, machine, package_versions
@@ -192,25 +191,13 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     else settled now; kept in the session and the cache."""
     params = SceneParams.from_dict(session["scene"])
     path = Path(session_dir) / BIN_POOL_FILE
-    if path.exists():
-        try:
-            with np.load(path) as z:
-                if int(z["seed"]) == session["seed"] and len(z["pool"]) == params.bin_pool:
-                    return z["pool"]
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-            pass  # damaged copy: settle again
-    pool = cached_pool(params, session["seed"])  # settled by an earlier session
-    if pool is None:
-        pool = settle_bin_pool(params, session["seed"])
-        store_pool(params, session["seed"], pool)
-    # np.savez adds ".npz" to a name without it: write through an open file
-    atomic_write(path, lambda tmp: _save_npz(tmp, pool=pool, seed=session["seed"]))
+    own = read_npz(path) or {}  # missing or damaged: settled again
+    if "seed" in own and int(own["seed"]) == session["seed"]:
+        if len(own.get("pool", ())) == params.bin_pool:
+            return own["pool"]
+    pool = settled_pool(params, session["seed"], settle_bin_pool)
+    atomic_npz(path, pool=pool, seed=session["seed"])
     return pool
-
-
-def _save_npz(tmp: Path, **arrays) -> None:
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
 
 
 # -- worker side ------------------------------------------------------------------------

@@ -63,6 +63,32 @@ def atomic_json(path: Path, obj, *, indent: int = 2, sort_keys: bool = True) -> 
     return atomic_text(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
 
 
+def atomic_npz(path: Path, **arrays) -> Path:
+    """``np.savez`` of ``arrays`` to ``path`` atomically (through an open file: ``np.savez``
+    adds ``.npz`` to a name without it)."""
+    import numpy as np
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+    return atomic_write(path, write)
+
+
+def read_npz(path: Path) -> dict | None:
+    """The arrays of an ``.npz`` file written by :func:`atomic_npz`, or None when it is
+    missing or damaged (for files that can be made again, such as caches)."""
+    import zipfile
+
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+
+
 def versioned_pickle(payload: dict, version: int) -> bytes:
     """The bytes :func:`save_versioned_pickle` writes: ``payload`` with ``"format": version``."""
     return pickle.dumps({**payload, "format": version}, protocol=pickle.HIGHEST_PROTOCOL)

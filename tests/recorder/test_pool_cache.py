@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from grasplog.recorder import pool_cache, session
 from grasplog.recorder.session import bin_pool_for
+from grasplog.schemas.ground.files import read_npz
 from helpers import QUICK_SCENE
 
 SEED = 3
@@ -57,7 +58,7 @@ def test_a_damaged_entry_is_settled_again_and_replaced(tmp_path, monkeypatch, se
     again = bin_pool_for(tmp_path / "b", _session())
     assert len(settles) == 2
     np.testing.assert_array_equal(again, good)  # settling is deterministic in the seed
-    assert pool_cache.cached_pool(ONE_BIN, SEED) is not None  # rewritten whole
+    assert read_npz(entry) is not None  # rewritten whole
 
 
 def test_an_empty_cache_variable_turns_the_cache_off(tmp_path, monkeypatch, settles):
