@@ -465,10 +465,9 @@ def report(
     section whose results are missing names the command that makes them. ``figures``: a
     directory that also gets each figure as a PNG (``fans.png``, ``table1.png``, ...)."""
     path = session.path if isinstance(session, Session) else Path(session)
-    if not path.is_dir():  # its one-line error, before the figures' libraries load
-        from grasplog.schemas.recording.layout import load_session
+    from grasplog.schemas.recording.layout import check_directory
 
-        load_session(path)
+    check_directory(path)  # a wrong path answers before the figures' libraries load
     from grasplog.analytics.report.page import write_report
     from grasplog.analytics.report.study import is_study, write_study_report
 

@@ -64,8 +64,10 @@ class EvalConfig:
         check_at_least("n_sensing", self.n_sensing, MIN_SAMPLES)
         check_at_least("max_gp_samples", self.max_gp_samples, MIN_GP_SAMPLES)
         check_probability("threshold", self.threshold)
+        if not self.tasks:
+            raise ConfigError("tasks", f"names no task; choose from {', '.join(TASKS)}")
         for task in self.tasks:
-            task_eps(self.eps_half_width, task)
+            task_eps(self.eps_half_width, task)  # an unknown task: check_task's error
 
     @classmethod
     def sized(cls, quick: bool = False, **settings) -> EvalConfig:

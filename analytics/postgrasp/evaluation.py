@@ -27,7 +27,7 @@ from grasplog.analytics.postgrasp.states import (
 )
 from grasplog.analytics.postgrasp.trials import TrialRunner, fit_requirement, run_task_trials
 from grasplog.analytics.postgrasp.validation import validate_task
-from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.ground.progress import Progress, in_stage, report
 
 
@@ -62,14 +62,9 @@ def evaluate_states(
     Post-grasp paper: sensing model Sec. II-A, Eq. 2; requirements Sec. II-B; decisions
     Eq. 3; validation Sec. III, Fig. 4.
     """
-    from grasplog.recorder.config import TASKS, check_task
 
     t0 = time.perf_counter()
     config = EvalConfig() if config is None else config
-    if not config.tasks:
-        raise ConfigError("tasks", f"names no task; choose from {', '.join(TASKS)}")
-    for task in config.tasks:
-        check_task(task, "tasks")
     x, z = np.asarray(states.x, dtype=float), np.asarray(states.z, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or z.ndim != 2 or len(z) != len(x):
         raise DataError(f"x must be (N, 3) and z (N, m) with the same N; got {x.shape}, {z.shape}")

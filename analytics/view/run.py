@@ -18,7 +18,7 @@ from pathlib import Path
 
 from grasplog.schemas.ground.errors import ConfigError, GrasplogError
 from grasplog.schemas.ground.progress import Progress, report
-from grasplog.schemas.recording.layout import load_session
+from grasplog.schemas.recording.layout import check_directory
 
 
 class ViewerError(GrasplogError):
@@ -186,8 +186,7 @@ def run_view(cfg: ViewConfig, progress: Progress | None = None) -> ViewRun:
     The session and its results are checked before any viewer is opened.  With ``web``
     the recording stays connected: keep the returned :class:`ViewRun` while serving.
     """
-    if not Path(cfg.session).is_dir():  # its one-line error before Rerun and the models load
-        load_session(cfg.session)
+    check_directory(cfg.session)  # a wrong path answers before Rerun and the models load
     import rerun as rr
     from grasplog.analytics.view.session import APP_ID, log_parts, log_session
     from grasplog.analytics.view.sources import plan_view

@@ -29,8 +29,8 @@ from grasplog.options import (
     threshold_option,
     workers_option,
 )
-from grasplog.recorder.config import TASKS, check_task
-from grasplog.schemas.ground.errors import ConfigError, DataError
+from grasplog.recorder.config import check_task
+from grasplog.schemas.ground.errors import DataError
 
 _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEFAULT_EPS.items())
 
@@ -38,9 +38,7 @@ _EPS_SHOWN = "; ".join(f"{task} " + ",".join(map(str, eps)) for task, eps in DEF
 def parse_tasks(text: str) -> tuple[str, ...]:
     """``place,drop`` -> ``("place", "drop")``; a one-line error for unknown names."""
     names = [t.strip() for t in text.split(",") if t.strip()]
-    if not names:
-        raise ConfigError("tasks", f"names no task; choose from {', '.join(TASKS)}")
-    for name in names:
+    for name in names:  # before parse_eps looks their defaults up; none: EvalConfig says so
         check_task(name, "tasks")
     return tuple(dict.fromkeys(names))
 

@@ -50,13 +50,20 @@ def grasp_id_of(path: Path) -> int | None:
     return int(digits) if digits.isdigit() else None
 
 
+def check_directory(path: Path) -> Path:
+    """``path`` if it is a directory; else the one-line error a command gives (cheap: what
+    a command checks before it loads its libraries)."""
+    path = Path(path)
+    if not path.exists():
+        raise SessionError(f"{path}: no such directory")
+    if not path.is_dir():
+        raise SessionError(f"{path}: not a directory")
+    return path
+
+
 def load_session(session_dir: Path) -> dict:
     """Read ``session.json``; a clear error if the directory is not a session."""
-    session_dir = Path(session_dir)
-    if not session_dir.exists():
-        raise SessionError(f"{session_dir}: no such directory")
-    if not session_dir.is_dir():
-        raise SessionError(f"{session_dir}: not a directory")
+    session_dir = check_directory(session_dir)
     path = session_dir / SESSION_FILE
     if not path.exists():
         raise SessionError(
