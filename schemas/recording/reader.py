@@ -196,107 +196,173 @@ def read_grasp(path: Path, images: bool = True, keep: tuple[str, ...] = ()) -> G
         raise RecordingError(f"{path}: {describe(e)}") from e
 
 
-def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
-    meta: dict | None = None
+@dataclass
+class _Found:
+    """What one pass over a grasp file gathers; the topic handlers below fill it in."""
+
     outcome: GraspOutcome | None = None
-    image = calibration = None
-    camera_k = camera_pose = palm_in_wrist = None
-    marker_snapshots: list[tuple[float, bytes]] = []
-    image_time = None
-    problem = ""
-    decisions = []
-    task = None
-    counts = None
-    raw: dict[str, list[tuple[float, bytes]]] = {name: [] for name in keep}
-    origin = 0
-    decode = {
-        t.name: t.message_type
-        for t in (
-            topics.OUTCOME,
-            topics.CAMERA_INFO,
-            topics.STATIC_TRANSFORMS,
-            topics.ABORT,
-            topics.TASK_DECISION,
-        )
-    }
-    if images:
-        decode[topics.PALM_IMAGE.name] = topics.PALM_IMAGE.message_type
-        decode[topics.CALIBRATION_IMAGE.name] = topics.CALIBRATION_IMAGE.message_type
-    # not yielded one by one: the encoder messages are gathered (decoded together,
-    # below), the wrist pose is only needed last (palm_pose)
+    image: bytes | None = None
+    image_time: float | None = None
+    calibration: bytes | None = None
+    camera_k: np.ndarray | None = None
+    camera_pose: np.ndarray | None = None
+    palm_in_wrist: np.ndarray | None = None
+    decisions: list[LiveDecision] = field(default_factory=list)
+    task: LiveTaskDecision | None = None
+    marker_snapshots: list[tuple[float, bytes]] = field(default_factory=list)
+
+
+def _on_outcome(found: _Found, t: float, msg) -> None:
+    found.outcome = msg
+
+
+def _on_abort(found: _Found, t: float, msg) -> None:
+    found.decisions.append(
+        LiveDecision(t, msg.abort_point, msg.n_abort_points, msg.probability, msg.cutoff, msg.abort)
+    )
+
+
+def _on_task_decision(found: _Found, t: float, msg) -> None:
+    found.task = LiveTaskDecision(
+        task=msg.task,
+        action=tuple(msg.action),
+        probability=msg.probability,
+        threshold=msg.threshold,
+        execute=msg.execute,
+        success=msg.success,
+        trial_seed=int(msg.trial_seed),
+        duration=msg.duration,
+    )
+
+
+def _on_palm_image(found: _Found, t: float, msg) -> None:
+    found.image, found.image_time = bytes(msg.data), t
+
+
+def _on_calibration_image(found: _Found, t: float, msg) -> None:
+    found.calibration = bytes(msg.data)
+
+
+def _on_camera_info(found: _Found, t: float, msg) -> None:
+    found.camera_k = np.array(msg.K, dtype=float).reshape(3, 3)
+
+
+def _on_static_transform(found: _Found, t: float, msg) -> None:
+    if msg.child_frame_id == topics.CAMERA_FRAME:
+        found.camera_pose = _pose7(msg)
+    elif msg.child_frame_id == topics.PALM_FRAME:
+        found.palm_in_wrist = _pose7(msg)
+
+
+def _on_marker_poses(found: _Found, t: float, data: bytes) -> None:
+    """Only the last two messages are kept, undecoded (:func:`marker_array` decodes)."""
+    found.marker_snapshots = [*found.marker_snapshots[-1:], (t, data)]
+
+
+#: topic -> (message type to decode it with, or None for the raw bytes; its handler)
+_HANDLERS = {
+    topics.OUTCOME.name: (topics.OUTCOME.message_type, _on_outcome),
+    topics.CAMERA_INFO.name: (topics.CAMERA_INFO.message_type, _on_camera_info),
+    topics.STATIC_TRANSFORMS.name: (topics.STATIC_TRANSFORMS.message_type, _on_static_transform),
+    topics.ABORT.name: (topics.ABORT.message_type, _on_abort),
+    topics.TASK_DECISION.name: (topics.TASK_DECISION.message_type, _on_task_decision),
+    topics.MARKER_POSES.name: (None, _on_marker_poses),
+}
+_IMAGE_HANDLERS = {  # only with images=True
+    topics.PALM_IMAGE.name: (topics.PALM_IMAGE.message_type, _on_palm_image),
+    topics.CALIBRATION_IMAGE.name: (topics.CALIBRATION_IMAGE.message_type, _on_calibration_image),
+}
+
+
+@dataclass
+class _Scan:
+    """One pass over a grasp file: its metadata, what the handlers found, the gathered
+    encoder messages, the raw messages kept, and the damage met (``problem``)."""
+
+    meta: dict | None
+    origin: int  # ns: the recorded start, times are sim time after it
+    found: _Found
+    skipped: Skipped
+    raw: dict[str, list[tuple[float, bytes]]]
+    counts: dict | None  # per-topic counts of an intact data section, else None
+    problem: str
+
+
+def _scan(path: Path, images: bool, keep: tuple[str, ...]) -> _Scan:
+    handlers = {**_HANDLERS, **(_IMAGE_HANDLERS if images else {})}
+    # not yielded one by one: the encoder messages are gathered (decoded together by
+    # joint_states), the wrist pose is only needed last (the palm pose)
     encoders = topics.ENCODERS.name
-    wanted = {*decode, topics.MARKER_POSES.name, *keep} - {encoders}
     skipped = Skipped(gather=frozenset({encoders}))
+    wanted = {*handlers, *keep} - {encoders}
+    scan = _Scan(None, 0, _Found(), skipped, {name: [] for name in keep}, None, "")
     with open(path, "rb") as f:
         try:
             for meta_record, topic, record in stream_records(f, path, wanted, skipped):
                 if meta_record is not None:
-                    meta = meta_record
-                    origin = origin_of(meta)  # recorded start: times are sim time after it
+                    scan.meta, scan.origin = meta_record, origin_of(meta_record)
                     continue
                 if topic is None:
-                    counts = record  # the data section ended intact
+                    scan.counts = record  # the data section ended intact
                     continue
-                t = (record.log_time - origin) * 1e-9
-                if topic in raw:
-                    raw[topic].append((t, record.data))
-                if topic == topics.MARKER_POSES.name:  # only the last two are kept
-                    marker_snapshots = [*marker_snapshots[-1:], (t, record.data)]
-                    continue
-                msg_type = decode.get(topic)
-                if msg_type is None:
-                    continue
-                msg = msg_type.FromString(record.data)
-                if topic == topics.OUTCOME.name:
-                    outcome = msg
-                elif topic == topics.ABORT.name:
-                    decisions.append(
-                        LiveDecision(
-                            t,
-                            msg.abort_point,
-                            msg.n_abort_points,
-                            msg.probability,
-                            msg.cutoff,
-                            msg.abort,
-                        )
-                    )
-                elif topic == topics.TASK_DECISION.name:
-                    task = LiveTaskDecision(
-                        task=msg.task,
-                        action=tuple(msg.action),
-                        probability=msg.probability,
-                        threshold=msg.threshold,
-                        execute=msg.execute,
-                        success=msg.success,
-                        trial_seed=int(msg.trial_seed),
-                        duration=msg.duration,
-                    )
-                elif topic == topics.PALM_IMAGE.name:
-                    image = bytes(msg.data)
-                    image_time = t
-                elif topic == topics.CALIBRATION_IMAGE.name:
-                    calibration = bytes(msg.data)
-                elif topic == topics.CAMERA_INFO.name:
-                    camera_k = np.array(msg.K, dtype=float).reshape(3, 3)
-                elif topic == topics.STATIC_TRANSFORMS.name:
-                    if msg.child_frame_id == topics.CAMERA_FRAME:
-                        camera_pose = _pose7(msg)
-                    elif msg.child_frame_id == topics.PALM_FRAME:
-                        palm_in_wrist = _pose7(msg)
-            if counts is None:
-                problem = "damaged: the data section has no end record (truncated)"
+                t = (record.log_time - scan.origin) * 1e-9
+                if topic in scan.raw:
+                    scan.raw[topic].append((t, record.data))
+                if topic in handlers:
+                    msg_type, handle = handlers[topic]
+                    data = record.data
+                    handle(scan.found, t, data if msg_type is None else msg_type.FromString(data))
+            if scan.counts is None:
+                scan.problem = "damaged: the data section has no end record (truncated)"
         except SchemaVersionError:
             raise
         except READ_ERRORS as e:
-            problem = describe(e, f.tell())
+            scan.problem = describe(e, f.tell())
+    return scan
+
+
+def _signature(grid, enc_t: np.ndarray, enc_pos: np.ndarray, aborted_at, c: int):
+    """The signature on ``grid`` and whether the encoder stream covers it: an aborted
+    attempt's ends at the abort (NaN after it) by design; a stream that stops early
+    gives NaN and False."""
+    if aborted_at is not None and len(enc_t) >= 2:
+        signature = np.full((len(grid), c), np.nan)
+        upto = grid <= aborted_at + 1e-9
+        signature[upto] = _on_grid(grid[upto], enc_t, enc_pos)
+        return signature, True
+    if len(enc_t) >= 2 and enc_t[-1] >= grid[-1] - 1e-9:
+        return _on_grid(grid, enc_t, enc_pos), True
+    return np.full((len(grid), c), np.nan), False
+
+
+def _held(outcome: GraspOutcome | None) -> list[HeldPose]:
+    if outcome is None:
+        return []
+    return [
+        HeldPose(
+            position=np.array([m.x, m.y, m.z]),
+            quaternion=np.array([m.qw, m.qx, m.qy, m.qz]),
+            r=m.r,
+            theta=m.theta,
+            axis_angle=m.axis_angle,
+            tilt=m.tilt,
+        )
+        for m in outcome.markers
+    ]
+
+
+def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
+    scan = _scan(path, images, keep)
+    meta, found, raw, problem = scan.meta, scan.found, scan.raw, scan.problem
     if meta is None:
         raise RecordingError(
             f"{path}: not a readable grasplog recording"
             + (f" ({problem})" if problem else " (no grasplog metadata)")
         )
     channel_names, duration, rate = check_metadata(path, meta)
-    gathered = skipped.all(encoders)
-    enc_t = [(log_time - origin) * 1e-9 for log_time, _ in gathered]
+    encoders = topics.ENCODERS.name
+    gathered = scan.skipped.all(encoders)
+    enc_t = [(log_time - scan.origin) * 1e-9 for log_time, _ in gathered]
     if encoders in raw:
         raw[encoders] = [(t, data) for t, (_, data) in zip(enc_t, gathered, strict=True)]
     enc_pos, enc_eff, bad = joint_states([data for _, data in gathered], channel_names)
@@ -304,45 +370,24 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
         del enc_t[len(enc_pos) :]
         problem = problem or describe(bad)
     wrist = topics.WRIST_POSE.name  # skipped, unless the caller keeps its messages
-    last_wrist = raw[wrist][-1][1] if raw.get(wrist) else getattr(skipped.last(wrist), "data", None)
+    last_wrist = (
+        raw[wrist][-1][1] if raw.get(wrist) else getattr(scan.skipped.last(wrist), "data", None)
+    )
     palm_pose = None
-    if last_wrist is not None and palm_in_wrist is not None and outcome is not None:
-        palm_pose = compose(
-            _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist)), palm_in_wrist
-        )
-    final_markers = None
-    if marker_snapshots:
-        final_markers = marker_array(marker_snapshots[-1][1])
-    complete = not problem and outcome is not None
-    if not problem and outcome is None:
+    if last_wrist is not None and found.palm_in_wrist is not None and found.outcome is not None:
+        wrist_pose = _pose7(topics.WRIST_POSE.message_type.FromString(last_wrist))
+        palm_pose = compose(wrist_pose, found.palm_in_wrist)
+    complete = not problem and found.outcome is not None
+    if not problem and found.outcome is None:
         problem = "no outcome message (grasp did not finish)"
     enc_t_arr = np.asarray(enc_t)
     grid = signature_grid(duration, rate)
-    aborted_at = next((d.t for d in decisions if d.abort and d.t < grid[-1] - 1e-9), None)
-    if aborted_at is not None and len(enc_t_arr) >= 2:
-        # an aborted live attempt: its signature ends at the abort (NaN after it) by design
-        signature = np.full((len(grid), len(channel_names)), np.nan)
-        upto = grid <= aborted_at + 1e-9
-        signature[upto] = _on_grid(grid[upto], enc_t_arr, enc_pos)
-    elif len(enc_t_arr) >= 2 and enc_t_arr[-1] >= grid[-1] - 1e-9:
-        signature = _on_grid(grid, enc_t_arr, enc_pos)
-    else:
-        signature = np.full((len(grid), len(channel_names)), np.nan)
+    aborted_at = next((d.t for d in found.decisions if d.abort and d.t < grid[-1] - 1e-9), None)
+    signature, covered = _signature(grid, enc_t_arr, enc_pos, aborted_at, len(channel_names))
+    if not covered:
         complete = False
         problem = problem or "encoder stream ends before the end of the grasp"
-    held = []
-    if outcome is not None:
-        held = [
-            HeldPose(
-                position=np.array([m.x, m.y, m.z]),
-                quaternion=np.array([m.qw, m.qx, m.qy, m.qz]),
-                r=m.r,
-                theta=m.theta,
-                axis_angle=m.axis_angle,
-                tilt=m.tilt,
-            )
-            for m in outcome.markers
-        ]
+    snapshots = found.marker_snapshots
     return GraspRecord(
         path=path,
         grasp_id=int(meta["grasp_id"]),
@@ -353,23 +398,25 @@ def _read_grasp(path: Path, images: bool, keep: tuple[str, ...]) -> GraspRecord:
         encoder_t=enc_t_arr,
         encoder_position=enc_pos,
         encoder_effort=enc_eff,
-        n_markers=None if outcome is None else int(outcome.n_markers),
-        held=held,
-        image_jpeg=image,
-        calibration_jpeg=calibration,
-        camera_k=camera_k,
-        camera_pose=camera_pose,
+        n_markers=None if found.outcome is None else int(found.outcome.n_markers),
+        held=_held(found.outcome),
+        image_jpeg=found.image,
+        calibration_jpeg=found.calibration,
+        camera_k=found.camera_k,
+        camera_pose=found.camera_pose,
         palm_pose=palm_pose,
-        image_time=image_time,
+        image_time=found.image_time,
         complete=complete,
         problem=problem,
-        decisions=decisions,
+        decisions=found.decisions,
         aborted_at=aborted_at,
-        palm_in_wrist=palm_in_wrist,
-        final_marker_poses=final_markers,
-        task=task,
-        marker_snapshots=marker_snapshots,
-        topic_counts=[] if counts is None else [(t, s, n) for t, (s, n) in counts.items()],
+        palm_in_wrist=found.palm_in_wrist,
+        final_marker_poses=marker_array(snapshots[-1][1]) if snapshots else None,
+        task=found.task,
+        marker_snapshots=snapshots,
+        topic_counts=[]
+        if scan.counts is None
+        else [(t, s, n) for t, (s, n) in scan.counts.items()],
         raw=raw,
     )
 
