@@ -38,7 +38,7 @@ def main() -> None:
     from grasplog.recorder.session import record_session
     from grasplog.replay.artifacts import load_policy
     from grasplog.replay.config import RunConfig
-    from grasplog.replay.live import ModelPolicy, run_live
+    from grasplog.replay.live import AbortRule, run_live
     from grasplog.schemas.ground.pool import LocalBackend
 
     policy = load_policy(args.policy)
@@ -72,7 +72,7 @@ def main() -> None:
                 RecordConfig(out=out, grasps=args.grasps, seed=args.seed, workers=W, scene=scene)
             )
             rates[f"record, {W} workers"] = args.grasps / (time.perf_counter() - t0)
-        with_models = ModelPolicy(models, args.n, np.zeros(args.n))
+        with_models = AbortRule(models, args.n, np.zeros(args.n))
         contenders = [("live, never", None, None), ("live, models", with_models, None)]
         if W > 1:
             contenders.append((f"live, models, {W} workers", with_models, LocalBackend(W)))

@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # heavy modules: imported where they are used
     from grasplog.analytics.study.config import StudyConfig
     from grasplog.analytics.study.run import StudyRun
     from grasplog.replay.artifacts import Policy
-    from grasplog.replay.live import RunSummary
+    from grasplog.replay.live import RunPolicy, RunSummary, TaskStage
     from grasplog.replay.protocol import Reapplied, ReplayResult
     from grasplog.schemas.ground.pool import Backend
     from grasplog.schemas.recording.reader import GraspRecord, SessionData
@@ -373,9 +373,8 @@ class LiveRun:
     summary: RunSummary  # every attempt: its cost, whether it finished, when it aborted
     config: RunConfig
     session: Session  # the run directory
-    n: int  # abort points of the policy that ran (1: never abort)
-    policy: Policy | None  # the replay run it came from (None: never)
-    stage: object | None  # the post-grasp task stage (None without a task)
+    policy: RunPolicy  # what ran: its rule, n, and the replay run it came from
+    stage: TaskStage | None  # the post-grasp task stage (None without a task)
     notes: list[str] = field(default_factory=list)
     stale_lock: dict | None = None
 
@@ -414,16 +413,16 @@ def run(
     from grasplog.schemas.provenance import check_resume
     from grasplog.schemas.recording.lock import writer_lock
 
-    live, desc, scene, n, loaded = load_run_policy(str(policy), abort_points)
+    chosen = load_run_policy(str(policy), abort_points)
     stage = None
     if task:
         from grasplog.analytics.postgrasp.task_stage import stage_for_run
 
-        stage = stage_for_run(task, task_threshold, postgrasp, loaded)
+        stage = stage_for_run(task, task_threshold, postgrasp, chosen.replay)
     given = {"successes": successes, "seed": seed, "bin": bin, "max_attempts": max_attempts}
     given["refill"] = refill
     config = RunConfig(
-        out=Path(out), scene=scene, policy=desc,
+        out=Path(out), scene=chosen.scene, policy=chosen.record,
         task=stage.describe() if stage is not None else None,
         **{k: v for k, v in given.items() if v is not None},  # else RunConfig's defaults
     )  # fmt: skip
@@ -433,11 +432,11 @@ def run(
         notes = check_resume(out, meta) if resume else []
         report = None if on_attempt is None else (lambda summary: on_attempt(summary, config))
         summary = run_live(
-            config, live, resume=resume, on_attempt=report, run=meta, stage=stage,
+            config, chosen.rule, resume=resume, on_attempt=report, run=meta, stage=stage,
             backend=pool,
         )  # fmt: skip
     return LiveRun(
-        summary=summary, config=config, session=open_session(out), n=n, policy=loaded,
+        summary=summary, config=config, session=open_session(out), policy=chosen,
         stage=stage, notes=notes, stale_lock=stale,
     )  # fmt: skip
 

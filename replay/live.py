@@ -14,10 +14,10 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, Protocol
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
@@ -46,8 +46,9 @@ from grasplog.schemas.recording.layout import (
 ABORT_COST = T_ABORT_BACK + T_ABORT_OPEN  # seconds
 
 
-class ModelPolicy:
-    """Rule (1) with a replay run's models M_i and cut-offs pi_i for ``n`` abort points."""
+class AbortRule:
+    """Rule (1) of the abort paper with a replay run's models M_i and cut-offs pi_i for
+    ``n`` abort points: abort at t_i when p_i < pi_i."""
 
     def __init__(self, models, n: int, cutoffs: np.ndarray):
         self.models = models
@@ -60,60 +61,110 @@ class ModelPolicy:
         return float(self.models.predict_abort_point(prefix)[0]), float(self.cutoffs[i])
 
 
-def live_policy(policy, abort_points: int | None):
-    """What ``grasplog run`` runs of a replay run's policy (:class:`grasplog.replay.artifacts.Policy`).
+@dataclass(frozen=True)
+class RunPolicy:
+    """What ``grasplog run --policy`` runs, resolved once.
 
-    Returns ``(ModelPolicy or None, description for session.json, scene, n)``: ``n`` is
-    ``abort_points`` or the replay's recommendation; all-zero cut-offs are never aborting
-    and need no model calls (None).  Refuses models of another scene version or T.
+    ``rule`` is what the simulator calls at the abort points (None: never abort, no model
+    calls); ``record`` is what ``session.json`` keeps of it (``--resume`` must match it);
+    ``replay`` is the loaded replay run (:class:`grasplog.replay.artifacts.Policy`, None for
+    ``never``) whose held-out grasps give Prop. 1's prediction.
     """
-    layout = policy.layout
-    scene = SceneParams.from_dict(policy.saved.get("scene") or SceneParams().to_dict())
+
+    rule: AbortRule | None
+    record: dict
+    scene: SceneParams
+    n: int  # abort points (1: never abort)
+    replay: object | None = None
+
+    @property
+    def never(self) -> bool:
+        return self.record.get("kind") == "never"
+
+    @property
+    def name(self) -> str:
+        """How the closing lines name it: "never abort" or "n = 16, stopping"."""
+        if self.never:
+            return "never abort"
+        return f"n = {self.n}, {self.record.get('name') or 'cut-offs'}"
+
+
+NEVER = RunPolicy(None, {"kind": "never"}, SceneParams(), 1)
+
+
+class TaskStage(Protocol):
+    """What the live loop needs of a post-grasp stage (``grasplog run --task``); the
+    implementation is :class:`grasplog.analytics.postgrasp.task_stage.TaskStage`, a layer up."""
+
+    task: str  # its trials go to OUT/trials/<task>/
+
+    def describe(self) -> dict:
+        """What ``session.json`` records of the stage (``--resume`` must match it)."""
+        ...
+
+    def act(
+        self, trace, attempt: int, seed: int, session_id: str
+    ) -> tuple[LiveTaskDecision, object | None]:
+        """The post-grasp decision for a successful grasp ``trace`` and, when the task was
+        executed, the trial to :meth:`write` (no I/O)."""
+        ...
+
+    def write(self, trial, directory: Path, versions: dict) -> Path:
+        """Write an executed trial of :meth:`act` into ``directory``."""
+        ...
+
+
+def resolve_policy(replay, abort_points: int | None) -> RunPolicy:
+    """The :class:`RunPolicy` of a loaded replay run (:class:`grasplog.replay.artifacts.Policy`)
+    with ``abort_points`` (None: the n the replay recommends).
+
+    All-zero cut-offs never abort and get no rule (no model calls). Refuses models of
+    another scene version or T.
+    """
+    layout = replay.layout
+    scene = SceneParams.from_dict(replay.saved.get("scene") or SceneParams().to_dict())
     if layout.scene_version != SCENE_VERSION:
         raise DataError(
-            f"{policy.path}: its models were trained on grasps of scene version "
+            f"{replay.path}: its models were trained on grasps of scene version "
             f"{layout.scene_version}, this grasplog simulates scene version {SCENE_VERSION}; "
             "record a session with this grasplog and run 'grasplog replay' on it"
         )
     if abs(layout.grasp_duration - scene.grasp_duration) > 1e-9:
-        raise DataError(f"{policy.path}: its models expect T = {layout.grasp_duration} s")
-    n = abort_points if abort_points is not None else (policy.recommended or {}).get("n")
+        raise DataError(f"{replay.path}: its models expect T = {layout.grasp_duration} s")
+    n = abort_points if abort_points is not None else (replay.recommended or {}).get("n")
     if n is None:
-        raise DataError(f"{policy.path} recommends no n; choose one with --abort-points")
-    if n not in policy.cutoffs:
-        raise DataError(
-            f"{policy.path} has cut-offs for n = {', '.join(map(str, sorted(policy.cutoffs)))}; "
-            f"not for --abort-points {n}"
+        raise ConfigError("abort_points", f"is needed: {replay.path} recommends no n")
+    if n not in replay.cutoffs:
+        raise ConfigError(
+            "abort_points",
+            f"{n} has no cut-offs in {replay.path}; it has n = "
+            f"{', '.join(map(str, sorted(replay.cutoffs)))}",
         )
-    cutoffs = policy.cutoffs[n]
-    live = ModelPolicy(policy.saved["models"], n, cutoffs) if np.any(cutoffs > 0) else None
-    desc = {
-        "kind": "models" if live is not None else "never",
-        "path": str(policy.path),
-        "models_sha256": policy.sha256,
+    cutoffs = replay.cutoffs[n]
+    rule = AbortRule(replay.saved["models"], n, cutoffs) if np.any(cutoffs > 0) else None
+    record = {
+        "kind": "models" if rule is not None else "never",
+        "path": str(replay.path),
+        "models_sha256": replay.sha256,
         "n": int(n),
         "cutoffs": [float(c) for c in cutoffs],
-        "name": policy.policies.get(n, ""),
+        "name": replay.policies.get(n, ""),
     }
-    return live, desc, scene, int(n)
+    return RunPolicy(rule, record, scene, int(n), replay)
 
 
-def load_run_policy(policy: str | Path, abort_points: int | None):
+def load_run_policy(policy: str | Path, abort_points: int | None) -> RunPolicy:
     """What ``grasplog run --policy`` runs: ``"never"`` or a replay run (its directory or
-    its cutoffs.json), with ``abort_points`` (None: the n the replay recommends).
-
-    Returns ``(ModelPolicy or None, description for session.json, scene, n, Policy or
-    None)`` (see :func:`live_policy`; the last is the loaded
-    :class:`grasplog.replay.artifacts.Policy`).
-    """
+    its cutoffs.json), with ``abort_points`` (None: the n the replay recommends)."""
     from grasplog.replay.artifacts import load_policy
 
     if str(policy) == "never":
         if abort_points not in (None, 1):
-            raise ConfigError("policy", "never has no abort points; leave out --abort-points")
-        return None, {"kind": "never"}, SceneParams(), 1, None
-    loaded = load_policy(Path(policy))
-    return (*live_policy(loaded, abort_points), loaded)
+            raise ConfigError(
+                "abort_points", "has nothing to choose: the policy never has no abort points"
+            )
+        return NEVER
+    return resolve_policy(load_policy(Path(policy)), abort_points)
 
 
 def refuse_parallel_sequential() -> NoReturn:
@@ -121,7 +172,7 @@ def refuse_parallel_sequential() -> NoReturn:
     raise ConfigError(
         "bin",
         "sequential runs one attempt after the other (each starts from the bin "
-        "the last one left); leave out --workers and --backend",
+        "the last one left); run it with one local worker",
     )
 
 
@@ -236,18 +287,18 @@ def prepare_run(cfg: RunConfig, resume: bool) -> dict:
     differs = [
         name
         for name, was, now in (
-            ("policy (--policy, --abort-points or its models)", live["policy"], cfg.policy),
-            ("--bin", live["bin"], cfg.bin),
-            ("--refill", str(run_refill(run)), str(cfg.refill_rule)),
-            ("--seed", run["seed"], cfg.seed),
-            ("--task, --task-threshold or post-grasp models", live.get("task"), cfg.task),
+            ("policy (its models or abort points)", live["policy"], cfg.policy),
+            ("bin", live["bin"], cfg.bin),
+            ("refill", str(run_refill(run)), str(cfg.refill_rule)),
+            ("seed", run["seed"], cfg.seed),
+            ("task (its threshold or post-grasp models)", live.get("task"), cfg.task),
         )
         if was != now
     ]
     if differs:
         raise SessionError(
-            f"{out} was run with another {', '.join(differs)}; --resume continues it as "
-            "it was, so pass the same options"
+            f"{out} was run with another {', '.join(differs)}; resuming continues it as "
+            "it was, so give the same settings"
         )
     if cfg.successes != live["successes"]:
         live["successes"] = cfg.successes
@@ -265,7 +316,7 @@ def _recorded_attempts(out: Path, task_mode: bool) -> tuple[list[Attempt], objec
     while (path := grasp_path(out, len(attempts))).exists():
         rec = read_grasp(path, images=False)
         if not rec.complete:
-            raise SessionError(f"{path}: {rec.problem}; delete it and --resume to run it again")
+            raise SessionError(f"{path}: {rec.problem}; delete it and resume to run it again")
         attempts.append(
             Attempt(
                 len(attempts),
@@ -286,12 +337,15 @@ def run_refill(run: dict) -> RefillRule:
     return RefillRule.from_dict(run.get("live", {}).get("refill"))
 
 
-def _attempt(sim, a: int, policy, stage, seed: int, session_id: str, keep_bin: bool = False):
+def _attempt(
+    sim, a: int, rule: AbortRule | None, stage: TaskStage | None, seed: int, session_id: str,
+    keep_bin: bool = False,
+):  # fmt: skip
     """One attempt: the grasp with rule (1), then the task stage if the grasp succeeded.
 
     Returns ``(trace, trial)``; ``trial`` is the executed task trial to write, or None."""
-    decide = policy.decide if policy is not None else None
-    checkpoints = policy.checkpoints if policy is not None else ()
+    decide = rule.decide if rule is not None else None
+    checkpoints = rule.checkpoints if rule is not None else ()
     trace = sim.run(a, decide=decide, checkpoints=checkpoints, keep_bin=keep_bin)
     trial = None
     if stage is not None and trace.success:
@@ -307,11 +361,11 @@ def _staged(out: Path, a: int) -> Path:
     return Path(out) / STAGED_DIR / f"grasp_{a:06d}.mcap"
 
 
-def _setup_worker(out: str, run: dict, scene, pool, policy, stage) -> None:
+def _setup_worker(out: str, run: dict, scene, pool, rule, stage) -> None:
     check_resume(f"run {run['session_id']}", run)  # a worker of another engine
     sim, K, calibration = simulator(scene, run["seed"], pool)
     _worker.update(
-        out=Path(out), run=run, sim=sim, K=K, calibration=calibration, policy=policy, stage=stage
+        out=Path(out), run=run, sim=sim, K=K, calibration=calibration, rule=rule, stage=stage
     )
 
 
@@ -322,7 +376,7 @@ def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
 
     w = _worker
     run, stage = w["run"], w["stage"]
-    trace, trial = _attempt(w["sim"], a, w["policy"], stage, run["seed"], run["session_id"])
+    trace, trial = _attempt(w["sim"], a, w["rule"], stage, run["seed"], run["session_id"])
     if trial is not None:
         stage.write(trial, w["out"] / STAGED_DIR, run["versions"])
     write_grasp(_staged(w["out"], a), trace, run, w["calibration"], w["K"])
@@ -343,115 +397,145 @@ def _limit_error(cfg: RunConfig, summary: RunSummary, a: int) -> DataError:
             f"{a} attempts gave {summary.successes} of {cfg.successes} finished tasks "
             f"({len(tasks)} successful grasps, {executed} tasks executed, "
             f"{len(tasks) - executed} aborted): the post-grasp models rarely succeed or "
-            "abort (nearly) every task; check them, or --resume with a higher --max-attempts"
+            "abort (nearly) every task; check them, or resume with a higher max_attempts"
         )
     return DataError(
         f"{a} attempts gave {summary.successes} of {cfg.successes} successes "
         f"({sum(x.aborted_at is not None for x in summary.attempts)} aborted): the "
         "policy aborts (nearly) everything or the scene rarely succeeds; check the "
-        "cut-offs, or --resume with a higher --max-attempts"
+        "cut-offs, or resume with a higher max_attempts"
     )
 
 
-def run_live(
-    cfg: RunConfig,
-    policy: ModelPolicy | None,
-    resume: bool = False,
-    on_attempt: Callable[[RunSummary], None] | None = None,
-    run: dict | None = None,
-    stage=None,
-    backend=None,
-) -> RunSummary:
-    """Attempt grasps with ``policy`` (None: never abort) until ``cfg.successes`` succeed.
+@dataclass
+class _Loop:
+    """What both ways of running attempts share: the run directory, its session.json, the
+    policy's rule and the task stage."""
 
-    ``on_attempt(summary)`` is called at the start and after every attempt counted.
-    ``stage``: an :class:`grasplog.analytics.postgrasp.task_stage.TaskStage` (``cfg.task`` describes it); then
-    every successful grasp is followed by its task and ``cfg.successes`` counts finished
-    tasks. ``backend`` (:mod:`grasplog.schemas.ground.pool`) runs fresh-bin attempts in parallel: they
-    come back in attempt order and are written and counted here, so the run is the one a
-    single process makes; attempts still in flight at the target are dropped. A
-    sequential bin runs in this process, one attempt after the other.
+    cfg: RunConfig
+    run: dict
+    out: Path
+    pool: object  # the settled bin pool
+    rule: AbortRule | None
+    stage: TaskStage | None
 
-    Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
-    (every attempt written so far is kept; ``--resume`` with a higher limit goes on).
-    """
+
+def _sequential_attempts(loop: _Loop, start: int, last) -> Iterator[Attempt]:
+    """Attempts one after the other in this process, the bin carried from one to the next;
+    each is yielded once its files are in place."""
     from grasplog.recorder.grasp_file import write_grasp
-    from grasplog.schemas.ground.pool import InProcessBackend, WorkerJob
-    from grasplog.schemas.recording.trials import trial_path
 
-    keep = cfg.bin == "sequential"
-    if keep and backend is not None and backend.workers > 1:
-        refuse_parallel_sequential()
-    run = run or prepare_run(cfg, resume)
-    out = Path(cfg.out)
-    clear_partials(out)
-    summary = RunSummary()
-    task_mode = stage is not None
-    if task_mode != (cfg.task is not None):
-        raise ValueError("run_live: pass the task stage that cfg.task describes")
-    done, last = _recorded_attempts(out, task_mode) if resume else ([], None)
-    summary.attempts = done
-    summary.resumed = len(done)
-    pool = bin_pool_for(out, run)
-    t0 = time.perf_counter()
-    if on_attempt:
-        on_attempt(summary)
-
-    def taken(attempt: Attempt) -> None:
-        """Count an attempt whose file is in place."""
-        summary.attempts.append(attempt)
-        run["grasps"] = attempt.attempt + 1
-        atomic_json(out / SESSION_FILE, run)
-        if on_attempt:
-            on_attempt(summary)
-
-    a = len(done)
-    if keep:  # one simulator here, the bin carried from attempt to attempt
-        sim, K, calibration = simulator(cfg.scene, cfg.seed, pool)
+    cfg, run, out, stage = loop.cfg, loop.run, loop.out, loop.stage
+    sim, K, calibration = simulator(cfg.scene, cfg.seed, loop.pool)
+    try:
         bin_ = SequentialBin(sim, run_refill(run), cfg.seed)
         if last is not None:  # a free joint's qpos is its world pose
             state = last.metadata.get("bin")  # runs before bin states were recorded: none
             state = BinState.from_dict(json.loads(state)) if state else BinState(0, 0, 0, 0)
-            bin_.resume_from(state, last.final_marker_poses, len(done) - 1)
-        while summary.successes < cfg.successes:
-            if a >= cfg.attempt_limit:
-                raise _limit_error(cfg, summary, a)
+            bin_.resume_from(state, last.final_marker_poses, start - 1)
+        for a in range(start, cfg.attempt_limit):
             state = bin_.state
-            trace, trial = _attempt(sim, a, policy, stage, cfg.seed, run["session_id"], True)
+            trace, trial = _attempt(sim, a, loop.rule, stage, cfg.seed, run["session_id"], True)
             trace.bin = {"mode": "sequential", "refill": bin_.rule.to_dict(), **state.to_dict()}
             if trial is not None:  # the trial first: an attempt is done once its file exists
                 stage.write(trial, out / "trials" / stage.task, run["versions"])
             write_grasp(grasp_path(out, a), trace, run, calibration, K)
-            taken(_attempt_record(a, trace, task_mode))
+            yield _attempt_record(a, trace, stage is not None)
             # go on from the poses the file recorded (at rest), so that a resumed run
             # continues exactly where an uninterrupted one would
             bin_.after_grasp(a)
-            a += 1
+    finally:
         sim.close()
-    elif summary.successes < cfg.successes:
-        backend = backend or InProcessBackend()
-        staged = out / STAGED_DIR
-        shutil.rmtree(staged, ignore_errors=True)  # attempts a killed run had not taken
-        job = WorkerJob(
-            _worker_attempt, _setup_worker, (str(out), run, cfg.scene, pool, policy, stage)
+
+
+def _pooled_attempts(loop: _Loop, start: int, backend) -> Iterator[Attempt]:
+    """Fresh-bin attempts on ``backend``, taken in attempt order: each is moved from the
+    staging folder into place and yielded. Closing the generator cancels the attempts not
+    started and drops those in flight."""
+    from grasplog.schemas.ground.pool import WorkerJob
+    from grasplog.schemas.recording.trials import trial_path
+
+    out, stage = loop.out, loop.stage
+    staged = out / STAGED_DIR
+    shutil.rmtree(staged, ignore_errors=True)  # attempts a killed run had not taken
+    job = WorkerJob(
+        _worker_attempt,
+        _setup_worker,
+        (str(out), loop.run, loop.cfg.scene, loop.pool, loop.rule, stage),
+    )
+    results = backend.run(job, range(start, loop.cfg.attempt_limit), ordered=True)
+    try:
+        for i, attempt, has_trial in results:
+            if has_trial:  # the trial first: an attempt is done once its file exists
+                where = out / "trials" / stage.task
+                where.mkdir(parents=True, exist_ok=True)
+                os.replace(trial_path(staged, i), trial_path(where, i))
+            os.replace(_staged(out, i), grasp_path(out, i))
+            yield attempt
+    finally:
+        getattr(results, "close", lambda: None)()
+        shutil.rmtree(staged, ignore_errors=True)
+
+
+def run_live(
+    cfg: RunConfig,
+    rule: AbortRule | None,
+    resume: bool = False,
+    on_attempt: Callable[[RunSummary], None] | None = None,
+    run: dict | None = None,
+    stage: TaskStage | None = None,
+    backend=None,
+) -> RunSummary:
+    """Attempt grasps with ``rule`` (None: never abort) until ``cfg.successes`` succeed.
+
+    ``on_attempt(summary)`` is called at the start and after every attempt counted.
+    ``stage``: a :class:`TaskStage` (``cfg.task`` describes it); then every successful
+    grasp is followed by its task and ``cfg.successes`` counts finished tasks. ``backend``
+    (:mod:`grasplog.schemas.ground.pool`) runs fresh-bin attempts in parallel: they come
+    back in attempt order and are counted here, so the run is the one a single process
+    makes; attempts still in flight at the target are dropped. A sequential bin runs in
+    this process, one attempt after the other. Both feed the same accounting: an attempt
+    counts once its files are in place, and ``session.json`` says how many there are.
+
+    Raises :class:`DataError` when ``cfg.attempt_limit`` attempts did not reach the target
+    (every attempt written so far is kept; resuming with a higher limit goes on).
+    """
+    from contextlib import closing
+
+    from grasplog.schemas.ground.pool import InProcessBackend
+
+    sequential = cfg.bin == "sequential"
+    if sequential and backend is not None and backend.workers > 1:
+        refuse_parallel_sequential()
+    task_mode = stage is not None
+    if task_mode != (cfg.task is not None):
+        raise ValueError("run_live: pass the task stage that cfg.task describes")
+    run = run or prepare_run(cfg, resume)
+    out = Path(cfg.out)
+    clear_partials(out)
+    done, last = _recorded_attempts(out, task_mode) if resume else ([], None)
+    summary = RunSummary(attempts=done, resumed=len(done))
+    loop = _Loop(cfg, run, out, bin_pool_for(out, run), rule, stage)
+    t0 = time.perf_counter()
+    if on_attempt:
+        on_attempt(summary)
+    if summary.successes < cfg.successes:
+        attempts = (
+            _sequential_attempts(loop, len(done), last)
+            if sequential
+            else _pooled_attempts(loop, len(done), backend or InProcessBackend())
         )
-        results = backend.run(job, range(a, cfg.attempt_limit), ordered=True)
-        try:
-            for i, attempt, has_trial in results:
-                if has_trial:  # the trial first: an attempt is done once its file exists
-                    where = out / "trials" / stage.task
-                    where.mkdir(parents=True, exist_ok=True)
-                    os.replace(trial_path(staged, i), trial_path(where, i))
-                os.replace(_staged(out, i), grasp_path(out, i))
-                taken(attempt)
-                a = i + 1
+        with closing(attempts):
+            for attempt in attempts:
+                summary.attempts.append(attempt)
+                run["grasps"] = attempt.attempt + 1
+                atomic_json(out / SESSION_FILE, run)
+                if on_attempt:
+                    on_attempt(summary)
                 if summary.successes >= cfg.successes:
                     break
-        finally:  # attempts not started are cancelled, those in flight dropped
-            getattr(results, "close", lambda: None)()
-            shutil.rmtree(staged, ignore_errors=True)
         if summary.successes < cfg.successes:
-            raise _limit_error(cfg, summary, a)
+            raise _limit_error(cfg, summary, len(summary.attempts))
     summary.seconds = time.perf_counter() - t0
     return summary
 
@@ -492,16 +576,19 @@ def describe(summary: RunSummary, T: float, R: float) -> str:
 
 __all__ = [
     "ABORT_COST",
+    "NEVER",
+    "AbortRule",
     "Attempt",
-    "ModelPolicy",
+    "RunPolicy",
+    "TaskStage",
     "RunSummary",
     "attempt_backend",
     "describe",
     "holdout_probabilities",
-    "live_policy",
     "load_run_policy",
     "measured_tau",
     "predicted_tau",
     "prepare_run",
+    "resolve_policy",
     "run_live",
 ]

@@ -24,11 +24,12 @@ from grasplog.recorder.config import TASKS
 from grasplog.replay.config import BIN_MODES, RunConfig
 
 
-def _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed) -> None:
-    """The closing lines of a run with a post-grasp task: measured against predicted."""
+def _report_task(out, summary, stage, name, n, replay, T, R, bootstrap, seed) -> None:
+    """The closing lines of a run with a post-grasp task: measured against predicted
+    (``replay``: the replay run the policy came from, None for never)."""
     from grasplog.analytics.postgrasp.task_stage import task_run_report
 
-    r = task_run_report(summary.attempts, stage, policy, n, T, R, bootstrap, seed)
+    r = task_run_report(summary.attempts, stage, replay, n, T, R, bootstrap, seed)
     click.echo(
         f"{out}: {summary.successes} finished {stage.task} tasks in {r.attempts} attempts "
         f"({r.aborted_grasps} grasps aborted, {r.succeeded_grasps} succeeded; {r.executed} "
@@ -177,40 +178,38 @@ def command(
     if done.stale_lock:
         took_over(done.stale_lock)
     notes(done.notes)
-    summary, stage, n, policy = done.summary, done.stage, done.n, done.policy
-    desc, T = done.config.policy, done.config.scene.grasp_duration
+    summary, stage, ran = done.summary, done.stage, done.policy
+    replay, n, T = ran.replay, ran.n, done.config.scene.grasp_duration
     R = ABORT_COST / T
-    never = desc.get("kind") == "never"
-    name = "never abort" if never else f"n = {n}, {desc.get('name') or 'cut-offs'}"
     if stage is not None:
-        _report_task(out, summary, stage, name, n, policy, T, R, bootstrap, seed)
+        _report_task(out, summary, stage, ran.name, n, replay, T, R, bootstrap, seed)
         return
     tau, (lo, hi) = measured_tau(summary.attempts, T, ABORT_COST, bootstrap, seed)
     aborted = sum(a.aborted_at is not None for a in summary.attempts)
     click.echo(
         f"{out}: {summary.successes} successes in {len(summary.attempts)} attempts "
-        f"({aborted} aborted; R = {ABORT_COST:.2f} s = {R:.3f} T), policy: {name}"
+        f"({aborted} aborted; R = {ABORT_COST:.2f} s = {R:.3f} T), policy: {ran.name}"
         + (f", {summary.resumed} attempts resumed" if summary.resumed else "")
     )
     click.echo(f"measured   tau/T = {tau:.3f} [95% CI {lo:.3f}, {hi:.3f}] (total time / successes)")
-    pred = predicted_tau(policy, n, R, bootstrap) if policy is not None else None
+    pred = predicted_tau(replay, n, R, bootstrap) if replay is not None else None
     if pred is not None:
         plo, phi = pred.tau_ci
         click.echo(
             f"predicted  tau/T = {pred.tau:.3f} [95% CI {plo:.3f}, {phi:.3f}] (Proposition 1 with "
             f"the replay's held-out P_i, R = {R:.3f} T)"
         )
-    elif policy is None:
+    elif replay is None:
         click.echo("predicted  - (pass a replay run as --policy with --abort-points 1 for one)")
-    if policy is not None and done.config.bin == "sequential":
-        _report_sequential(policy, n, R, done.config.refill_rule, bootstrap, seed)
+    if replay is not None and done.config.bin == "sequential":
+        _report_sequential(replay, n, R, done.config.refill_rule, bootstrap, seed)
 
 
-def _report_sequential(policy, n, R, rule, bootstrap, seed) -> None:
+def _report_sequential(replay, n, R, rule, bootstrap, seed) -> None:
     """The bin-state prediction of a sequential run (replay/dependent.py)."""
     from grasplog.replay.sequential import sequential_prediction
 
-    est, why = sequential_prediction(policy, n, R, rule, bootstrap, seed)
+    est, why = sequential_prediction(replay, n, R, rule, bootstrap, seed)
     if est is None:
         click.echo(f"bin states - ({why})")
         return

@@ -162,7 +162,7 @@ def test_a_policy_of_another_scene_version_is_refused(tmp_path):
 
 def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
     """The probability rule (1) saw live is the one replay computes from the file."""
-    from grasplog.replay.live import ModelPolicy
+    from grasplog.replay.live import AbortRule
     from grasplog.replay.models import AbortPointModels
 
     rng = np.random.default_rng(1)
@@ -170,7 +170,7 @@ def test_live_p_equals_the_offline_p_of_the_same_file(tmp_path):
     success = rng.random(80) < 0.4
     models = AbortPointModels(340, "rvm", 0.99, features="state", calibrate=True)
     models.fit(sig, success, [4], folds=np.arange(80) % 4)
-    policy = ModelPolicy(models, 4, np.array([0.2, 0.3, 0.3, 0.0]))
+    policy = AbortRule(models, 4, np.array([0.2, 0.3, 0.3, 0.0]))
     try:
         run_live(_cfg(tmp_path / "run", successes=1, max_attempts=4), policy)
     except DataError:
@@ -194,10 +194,13 @@ def test_a_run_refuses_options_that_do_not_go_together():
     from grasplog.replay.live import attempt_backend, load_run_policy
     from grasplog.schemas.ground.pool import InProcessBackend
 
-    with pytest.raises(ConfigError, match="^policy never has no abort points") as e:
+    with pytest.raises(ConfigError, match="the policy never has no abort points") as e:
         load_run_policy("never", 4)
-    assert e.value.option == "policy"
-    assert load_run_policy("never", None)[1:4] == ({"kind": "never"}, SceneParams(), 1)
+    assert e.value.option == "abort_points"
+    never = load_run_policy("never", None)
+    assert (never.rule, never.record, never.scene, never.n) == (
+        None, {"kind": "never"}, SceneParams(), 1
+    )  # fmt: skip
     for workers, backend in ((2, "local"), (None, "ray")):
         with pytest.raises(ConfigError, match="^bin sequential runs one attempt"):
             attempt_backend("sequential", workers, backend, None)

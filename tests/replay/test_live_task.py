@@ -153,7 +153,7 @@ def test_resume_with_another_task_threshold_is_refused(drop_models, tmp_path):
     with pytest.raises(DataError):
         run_live(_cfg(tmp_path / "run", stage, max_attempts=1), None, stage=stage)
     other = load_task_stage(drop_models, "drop", 0.5)
-    with pytest.raises(Exception, match="--task, --task-threshold"):
+    with pytest.raises(Exception, match="another task \\(its threshold"):
         run_live(_cfg(tmp_path / "run", other, max_attempts=2), None, resume=True, stage=other)
 
 
