@@ -243,7 +243,7 @@ def render_info(info: SessionInfo) -> str:
     if info.partials:
         lines.append(
             f"partial   {info.partials} interrupted write(s) in {GRASP_DIR}/{PARTIAL_DIR} "
-            "(never counted; --resume discards and redoes them)"
+            "(never counted; resuming discards and redoes them)"
         )
     if info.unindexed:
         lines.append(

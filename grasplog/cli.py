@@ -86,8 +86,12 @@ def resume_hint(argv: list[str]) -> str:
 
 def config_message(e: ConfigError) -> str:
     """A setting out of range, named by its flag: ``--grasps must be at least 1 (got 0)``."""
-    flag = FLAG_OF.get(e.option, e.option.replace("_", "-"))
-    return f"--{flag} {e.problem}"
+    return f"{flag_of(e.option)} {e.problem}{e.remedy(flag_of)}"
+
+
+def flag_of(setting: str) -> str:
+    """The command-line flag of a config setting: ``n_markers`` is ``--markers``."""
+    return "--" + FLAG_OF.get(setting, setting.replace("_", "-"))
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     except ConfigError as e:
         _fail(config_message(e))
     except GrasplogError as e:
-        _fail(str(e))
+        _fail(e.message + e.remedy(flag_of) if getattr(e, "message", "") else str(e))
     except OSError as e:
         if e.errno not in _WRITE_ERRNOS:
             raise  # not the user's disk or permissions: a bug, keep the traceback

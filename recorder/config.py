@@ -153,7 +153,7 @@ class RecordConfig:
             raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
         RefillRule.parse(self.refill)  # a ConfigError if it is not a rule
         if self.bin == "fresh" and self.refill != DEFAULT_REFILL:
-            raise ConfigError("refill", "belongs to a sequential bin; add --bin sequential")
+            raise ConfigError("refill", "belongs to a sequential bin", add={"bin": "sequential"})
         if self.chains < 1:
             raise ConfigError("chains", f"must be at least 1 (got {self.chains})")
         if self.bin == "sequential" and self.chains > self.grasps:

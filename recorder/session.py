@@ -32,7 +32,7 @@ from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, s
 from grasplog.recorder.pool_cache import settled_pool
 from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
-from grasplog.schemas.ground.errors import SessionError
+from grasplog.schemas.ground.errors import ResumeError, SessionError
 from grasplog.schemas.ground.files import atomic_json, atomic_npz, read_npz
 from grasplog.schemas.ground.pool import Backend, LocalBackend, WorkerJob
 from grasplog.schemas.ground.progress import Progress, report
@@ -46,6 +46,8 @@ from grasplog.schemas.recording.layout import (
     load_session,
     pending_grasps,
 )
+
+_BIN_SETTINGS = ("bin", "refill", "chains")  # what a resumed session keeps of its bin
 
 
 def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
@@ -98,8 +100,11 @@ def record_config(
         session = load_session(out)
         scene = SceneParams.from_dict(session["scene"])
         if n_markers is not None and n_markers != scene.n_markers:
-            raise SessionError(
-                "--resume continues a session as it was recorded; leave out --markers"
+            raise ResumeError(
+                "n_markers",
+                f"differs from the session being resumed ({scene.n_markers} markers); "
+                "resuming continues it as it was recorded",
+                leave_out=("n_markers",),
             )
         seed = session["seed"] if seed is None else seed
         grasps = session["grasps"] if grasps is None else grasps
@@ -120,8 +125,11 @@ def record_config(
             if name == "refill" and was is not None:
                 value = str(RefillRule.parse(value))
             if value != recorded.get(name):
-                raise SessionError(
-                    "--resume continues a session as it was recorded; leave out the bin options"
+                raise ResumeError(
+                    {"bin_mode": "bin"}.get(name, name),
+                    "differs from the session being resumed; resuming continues it as it was "
+                    "recorded",
+                    leave_out=_BIN_SETTINGS,
                 )
         bin_mode, refill, chains = (recorded.get(k) for k in ("bin_mode", "refill", "chains"))
     else:
@@ -170,14 +178,18 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
         return start_session(out, new_session(cfg))
     session = session_to_resume(out)
     if session_bin(session) != cfg.bin_record:
-        raise SessionError(
-            f"{out} was recorded with another bin (mode, refill rule or chains); --resume "
-            "continues it as it was, so leave out the bin options"
+        raise ResumeError(
+            "bin",
+            f"differs from the bin {out} was recorded with (mode, refill rule or chains); "
+            "resuming continues it as it was",
+            leave_out=_BIN_SETTINGS,
         )
     if session["seed"] != cfg.seed or session["scene"] != cfg.scene.to_dict():
-        raise SessionError(
-            f"{out} was recorded with seed {session['seed']} and its own scene; "
-            "--resume continues it as it was, so leave out --seed and scene options"
+        raise ResumeError(
+            "seed",
+            f"or scene differs: {out} was recorded with seed {session['seed']} and its own "
+            "scene, and resuming continues it as it was",
+            leave_out=("seed", "n_markers"),
         )
     if cfg.grasps > session["grasps"]:
         session["grasps"] = cfg.grasps  # resuming may extend a session
@@ -276,7 +288,7 @@ def _record_segment(item: tuple[int, list[int]]) -> list[tuple[int, int, float]]
         if not rec.complete or "bin" not in rec.metadata:
             raise SessionError(
                 f"{grasp_path(w['dir'], before)}: {rec.problem or 'no bin state'}; "
-                "delete it and --resume to record it again"
+                "delete it and resume to record it again"
             )
         state = BinState.from_dict(json.loads(rec.metadata["bin"]))
         bin_.resume_from(state, rec.final_marker_poses, before)

@@ -158,7 +158,7 @@ def pending_trials(directory: Path, specs: Sequence[TrialSpec], params) -> list[
         elif stored[0].to_json() != spec.to_json() or stored[1] != params_json:
             raise DataError(
                 f"{path} holds a trial of another run (different seed, perturbation, "
-                "models or task parameters); give another --out or delete "
+                "models or task parameters); write into another directory, or delete "
                 f"{Path(directory)} to start over"
             )
     return todo

@@ -379,8 +379,7 @@ def load_probabilities(
     n = max(available) if abort_points is None else int(abort_points)
     if n not in available:
         raise DataError(
-            f"{path}: no results for --abort-points {n}; it has n = "
-            + ", ".join(map(str, available))
+            f"{path}: no results for {n} abort points; it has n = " + ", ".join(map(str, available))
         )
     rows = of_session(frame.filter(pl.col("n") == n), session_id, grasp_ids)
     if rows.is_empty():

@@ -15,7 +15,7 @@ from pathlib import Path
 from grasplog.recorder.bin import BIN_MODES, DEFAULT_REFILL, RefillRule
 from grasplog.recorder.config import SceneParams
 from grasplog.schemas.ground.errors import ConfigError
-from grasplog.schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
+from grasplog.schemas.ground.pool import BACKENDS, address_needs_ray
 
 PROTOCOLS = ("crossfit", "paper")
 CLASSIFIERS = ("rvm", "logistic", "hgb")
@@ -100,8 +100,9 @@ class ReplayConfig:
         if given and self.protocol == "crossfit":
             raise ConfigError(
                 given[0],
-                "belongs to --protocol paper; the cross-fitted protocol takes --holdout and "
-                "--folds and chooses the cut-off policy by cross-validation",
+                "belongs to the paper's protocol (the cross-fitted protocol takes holdout and "
+                "folds and chooses the cut-off policy by cross-validation)",
+                add={"protocol": "paper"},
             )
         object.__setattr__(self, "split", split)  # frozen: the paper's defaults filled in
         object.__setattr__(self, "search", self.search or PAPER_SEARCH)
@@ -119,7 +120,7 @@ class ReplayConfig:
         if self.backend not in BACKENDS:
             raise ConfigError("backend", "must be 'local' or 'ray'")
         if self.address and self.backend != "ray":
-            raise ConfigError("address", ADDRESS_NEEDS_RAY)
+            raise address_needs_ray()
 
     @property
     def feature_set(self) -> str:
@@ -153,7 +154,7 @@ class RunConfig:
             raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
         RefillRule.parse(self.refill)  # a ConfigError if it is not a rule
         if self.bin == "fresh" and self.refill != DEFAULT_REFILL:
-            raise ConfigError("refill", "belongs to a sequential bin; add --bin sequential")
+            raise ConfigError("refill", "belongs to a sequential bin", add={"bin": "sequential"})
         if self.max_attempts is not None and self.max_attempts < 1:
             raise ConfigError("max_attempts", "must be at least 1")
 

@@ -112,7 +112,7 @@ def split_crossfit(success: np.ndarray, holdout: float, folds: int, seed: int) -
             f"too few grasps for {folds}-fold cross-fitting: {int(s_dev.sum())} successes and "
             f"{int((~s_dev).sum())} failures outside the held-out part (needs {need} of each); "
             f"record more grasps (have {len(success)}, {int(success.sum())} successes) "
-            "or use fewer --folds"
+            "or use fewer folds"
         )
     if holdout > 0:
         s_h = success[hold_idx]
@@ -120,7 +120,7 @@ def split_crossfit(success: np.ndarray, holdout: float, folds: int, seed: int) -
             raise DataError(
                 "too few grasps for the protocol: the held-out part has no "
                 + ("success" if s_h.sum() < 1 else "failure")
-                + f"; record more grasps (have {len(success)}) or raise --holdout"
+                + f"; record more grasps (have {len(success)}) or hold out a larger share"
             )
     return Split(train=dev_idx, tune=dev_idx, holdout=hold_idx, folds=fold)
 

@@ -67,7 +67,7 @@ def sequential_prediction(
     if session is None:
         return None, "the policy's replay is not in a sequential session's derived/replay"
     if rule.kind != "below":
-        return None, f"--refill {rule} needs the grasps since a refill as a state"
+        return None, f"the refill rule {rule} needs the grasps since a refill as a state"
     got = holdout_probabilities(policy, n)
     if got is None:
         return None, "the replay has no held-out grasps"

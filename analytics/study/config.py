@@ -16,7 +16,7 @@ from grasplog.analytics.study.motion import ParamRange
 from grasplog.recorder.config import MAX_GRASPS, SceneParams
 from grasplog.replay.config import ReplayConfig
 from grasplog.schemas.ground.errors import ConfigError
-from grasplog.schemas.ground.pool import ADDRESS_NEEDS_RAY, BACKENDS
+from grasplog.schemas.ground.pool import BACKENDS, address_needs_ray
 
 OBJECTIVES = ("time", "success")
 STUDY_FILE = "study.json"
@@ -88,7 +88,7 @@ class StudyConfig:
         if self.backend not in BACKENDS:
             raise ConfigError("backend", f"must be one of {', '.join(BACKENDS)}")
         if self.address and self.backend != "ray":
-            raise ConfigError("address", ADDRESS_NEEDS_RAY)
+            raise address_needs_ray()
         if self.replay.protocol != "crossfit" or self.replay.holdout <= 0:
             raise ConfigError(
                 "protocol",

@@ -45,7 +45,7 @@ class ViewConfig:
         if self.save is not None and self.save.suffix != ".rrd":
             raise ConfigError("save", f"writes a Rerun recording: name it *.rrd (got {self.save})")
         if self.parts is not None and (self.save is not None or self.web):
-            raise ConfigError("parts", "writes files of its own: leave out --save and --web")
+            raise ConfigError("parts", "writes files of its own", leave_out=("save", "web"))
         if self.parts is not None and self.parts.suffix == ".rrd":
             raise ConfigError("parts", f"names a directory, not a file (got {self.parts})")
         if self.part_size < 1:
@@ -82,8 +82,8 @@ def viewer_executable() -> str:
     found = str(beside) if beside.exists() else shutil.which("rerun")
     if not found:
         raise ViewerError(
-            "no Rerun viewer executable ('rerun') found; install rerun-sdk, or use "
-            "--save FILE.rrd / --web"
+            "no Rerun viewer executable ('rerun') found; install rerun-sdk",
+            use={"save": "FILE.rrd", "web": True},
         )
     return found
 
@@ -136,7 +136,7 @@ def start_web_server(web_port: int, grpc_port: int) -> None:
                 return
         time.sleep(0.1)
     server.terminate()
-    raise ViewerError("the Rerun web server did not start; use --save FILE.rrd instead")
+    raise ViewerError("the Rerun web server did not start", use={"save": "FILE.rrd"})
 
 
 def check_display() -> None:
@@ -145,8 +145,9 @@ def check_display() -> None:
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     ):
         raise ViewerError(
-            "cannot open the Rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset); "
-            "use --save FILE.rrd to open it elsewhere, or --web to serve it to a browser"
+            "cannot open the Rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset); save "
+            "a recording to open elsewhere, or serve it to a browser",
+            use={"save": "FILE.rrd", "web": True},
         )
 
 
@@ -174,8 +175,8 @@ def open_sinks(cfg: ViewConfig, rec) -> str | None:
             rr.spawn(executable_path=viewer_executable(), recording=rec)
         except Exception as e:  # the SDK's errors here are not ours to let through raw
             raise ViewerError(
-                f"could not start the Rerun viewer ({type(e).__name__}: {e}); "
-                "use --save FILE.rrd or --web"
+                f"could not start the Rerun viewer ({type(e).__name__}: {e})",
+                use={"save": "FILE.rrd", "web": True},
             ) from e
     return url
 

@@ -21,8 +21,12 @@ from grasplog.schemas.ground.errors import ConfigError, GrasplogError
 
 #: where worker tasks run (:func:`make_backend`); ``record``, ``replay`` and the rest take it
 BACKENDS = ("local", "ray")
-#: the refusal of an ``address`` without ``--backend ray`` (the ``address`` field's message)
-ADDRESS_NEEDS_RAY = "names a Ray cluster; add --backend ray"
+
+
+def address_needs_ray() -> ConfigError:
+    """The refusal of an ``address`` without the Ray backend (every config that takes both)."""
+    return ConfigError("address", "names a Ray cluster", add={"backend": "ray"})
+
 
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
 
@@ -208,8 +212,8 @@ def import_ray():
     try:
         import ray
     except ImportError:
-        raise GrasplogError(
-            "--backend ray needs Ray: pip install 'grasplog[ray]' (or pip install ray)"
+        raise ConfigError(
+            "backend", "ray needs Ray: pip install 'grasplog[ray]' (or pip install ray)"
         ) from None
     return ray
 
@@ -299,6 +303,6 @@ def make_backend(name: str = "local", workers: int = 0, address: str | None = No
         raise ConfigError("backend", f"must be one of {', '.join(BACKENDS)} (got {name!r})")
     if name == "local":
         if address:
-            raise ConfigError("address", ADDRESS_NEEDS_RAY)
+            raise address_needs_ray()
         return LocalBackend(workers)
     return RayBackend(address, workers)

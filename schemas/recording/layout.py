@@ -137,7 +137,8 @@ def create_session_dir(out: Path) -> None:
     out = Path(out)
     if (out / SESSION_FILE).exists():
         raise SessionError(
-            f"{out} already holds a session; add --resume to continue it, or choose another --out"
+            f"{out} already holds a session: continue it, or choose another directory",
+            use={"resume": True},
         )
     if out.exists() and not out.is_dir():
         raise SessionError(f"{out} exists and is not a directory")

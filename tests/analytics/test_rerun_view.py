@@ -234,6 +234,7 @@ def test_view_limits_to_the_grasps_asked_for(tiny_session, tmp_path):
         (["--grasp", "x"], "--grasp takes grasp ids"),
         (["--save", "out.txt"], "name it *.rrd"),
         ([], "no display"),
+        ([], "serve it to a browser; use --save FILE.rrd or --web"),
     ],
 )
 def test_view_errors_are_one_line(tiny_session, args, needle):

@@ -72,6 +72,7 @@ def test_record_resume_keeps_the_recorded_scene(tiny_session, tmp_path):
     out = run_cli("record", "--out", str(copy), "--resume", "--markers", str(markers))
     assert out.returncode == 1
     assert out.stderr.strip() == (
-        "grasplog: error: --resume continues a session as it was recorded; leave out --markers"
+        f"grasplog: error: --markers differs from the session being resumed ({markers - 1} "
+        "markers); resuming continues it as it was recorded; leave out --markers"
     )
     assert sorted(p.name for p in copy.rglob("*")) == before

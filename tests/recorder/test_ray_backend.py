@@ -122,7 +122,7 @@ def test_ray_results_in_order_and_task_errors_as_they_are(ray_backend):
 
 
 def test_backend_options_are_checked_in_one_line(tmp_path):
-    with pytest.raises(GrasplogError, match="^address names a Ray cluster; add --backend ray"):
+    with pytest.raises(GrasplogError, match="^address names a Ray cluster; set backend='ray'"):
         make_backend("local", 1, "10.0.0.1:6379")
     out = tmp_path / "s"
     res = run_cli("record", "--out", str(out), "--address", "10.0.0.1:6379", "--grasps", "1")

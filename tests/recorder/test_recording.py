@@ -217,7 +217,7 @@ def test_workers_do_not_change_outcomes(tiny_session, tmp_path):
 
 
 def test_existing_session_needs_resume(tiny_session):
-    with pytest.raises(SessionError, match="already holds a session; add --resume"):
+    with pytest.raises(SessionError, match="already holds a session: continue it"):
         prepare_session(RecordConfig(out=tiny_session, grasps=6, seed=3), resume=False)
 
 

@@ -73,9 +73,9 @@ def test_a_sequential_session_is_set_by_its_seed_and_resumes_to_the_same_bits(tm
     again = record_session(record_config(a, workers=1, resume=True), resume=True)
     assert again["recorded"] == 1 and path.read_bytes() == before
     assert rerun_mcap_check(path).returncode == 0
-    with pytest.raises(SessionError, match="leave out the bin options"):
+    with pytest.raises(SessionError, match="leave bin and refill and chains unset"):
         record_config(a, bin_mode="fresh", resume=True)
-    with pytest.raises(SessionError, match="leave out the bin options"):
+    with pytest.raises(SessionError, match="leave bin and refill and chains unset"):
         record_config(a, refill="every:3", resume=True)
 
 

@@ -243,7 +243,8 @@ def test_vision_labels_replace_simulator_truth(tiny_session, tmp_path):
         (["--abort-cost", "nan"], "--abort-cost must be a finite number"),
         (["--abort-cost", "inf"], "--abort-cost must be a finite number"),
         (["--bootstrap", "-5"], "--bootstrap must be >= 0"),
-        (["--split", "0.5,0.5,0"], "--split belongs to --protocol paper"),
+        (["--split", "0.5,0.5,0"], "--split belongs to the paper's protocol"),
+        (["--split", "0.5,0.5,0"], "cross-validation); add --protocol paper"),
         (["--thresholds", "nowhere.json"], "no such replay run"),
     ],
 )
@@ -292,7 +293,7 @@ def test_split_and_search_belong_to_the_paper_protocol():
         cfg = ReplayConfig(protocol=protocol)
         assert (cfg.split, cfg.search) == (PAPER_SPLIT, PAPER_SEARCH)
     assert ReplayConfig(protocol="paper", split=(0.6, 0.2, 0.2)).split == (0.6, 0.2, 0.2)
-    with pytest.raises(ConfigError, match="^search belongs to --protocol paper") as e:
+    with pytest.raises(ConfigError, match="^search belongs to the paper's protocol") as e:
         ReplayConfig(search="stopping")
     assert e.value.option == "search"
     with pytest.raises(ConfigError, match="^split belongs"):
