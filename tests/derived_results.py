@@ -10,6 +10,85 @@ from grasplog.schemas.recording.layout import grasp_files, load_session
 from grasplog.schemas.recording.reader import read_grasp
 
 
+def write_replay_run(session: Path, ns=(1, 2, 4), seed: int = 3) -> Path:
+    """``derived/replay`` of ``session`` written by the replay's own writer (``save_replay``).
+
+    Only the p_i are invented (uniform at random: the tiny session is too small to fit
+    models); the split, the evaluation of every cut-off (Prop. 1 with its bootstrap CI),
+    the information curves and the files are the protocol's. n = 2 aborts at its first
+    abort point below p = 0.5; n = 4's cut-offs abort every grasp, so its held-out tau is
+    infinite (written as null with its reason). Returns the run's directory."""
+    from grasplog.replay.artifacts import derived_dir, save_replay
+    from grasplog.replay.config import ReplayConfig
+    from grasplog.replay.information import information_curve
+    from grasplog.replay.layout import layout_of
+    from grasplog.replay.models import AbortPointModels
+    from grasplog.replay.protocol import ReplayResult, Split, TableRow, evaluate_cutoffs
+    from grasplog.schemas.recording.reader import read_session
+
+    data = read_session(session)
+    success = data.success
+    K = len(success)
+    hold = np.arange(K)[::3]
+    train = np.setdiff1d(np.arange(K), hold)
+    folds = np.zeros(K, dtype=int)
+    folds[train] = np.arange(len(train)) % 2
+    split = Split(train=train, tune=train, holdout=hold, folds=folds[train])
+    cfg = ReplayConfig(abort_points=tuple(ns), folds=2, bootstrap=50)
+    rng = np.random.default_rng(seed)
+    rows, probabilities, information = [], {}, {}
+    for n in ns:
+        p = rng.uniform(size=(K, n))
+        cutoffs = np.zeros(n)
+        if n == 2:
+            cutoffs[0] = 0.5
+        elif n == 4:
+            cutoffs[:] = 1.0
+        tuned = evaluate_cutoffs(p[train], success[train], cutoffs, cfg.abort_cost, 50)
+        held = evaluate_cutoffs(p[hold], success[hold], cutoffs, cfg.abort_cost, 50)
+        rows.append(TableRow(n=n, cutoffs=[float(c) for c in cutoffs], search_seconds=0.0,
+                             tuned=tuned, holdout=held, tau_monte_carlo=tuned.tau,
+                             policy="never" if n == 1 else "exact",
+                             cv={"never": tuned.tau}))  # fmt: skip
+        probabilities[n] = p
+        information[n] = {
+            "crossfit": information_curve(p[train], success[train]),
+            "holdout": information_curve(p[hold], success[hold]),
+        }
+    never = evaluate_cutoffs(probabilities[1][:, :1], success, np.zeros(1), cfg.abort_cost, 0).tau
+    models = AbortPointModels(n_samples=data.signature.shape[1], classifier="rvm", variance=0.95)
+    result = ReplayResult(cfg, split, models, rows, probabilities, never, never,
+                          information=information, recommended=ns[1])  # fmt: skip
+    out = derived_dir(session)
+    save_replay(out, result, data.session_ids, data.grasp_ids, success, layout_of(data))
+    return out
+
+
+def fit_postgrasp(session: Path, tasks=("place", "insert")) -> Path:
+    """``derived/postgrasp`` of ``session`` as ``grasplog postgrasp run`` writes it: the
+    framework fitted and validated by ``evaluate_states`` (real task trials in MuJoCo) and
+    saved by its writers. Only the in-hand states are synthetic (a sensor map of the state
+    plus noise): the tiny session holds too few single-marker grasps. Returns the directory."""
+    from grasplog.analytics.postgrasp.config import EvalConfig
+    from grasplog.analytics.postgrasp.evaluation import evaluate_states
+    from grasplog.analytics.postgrasp.files import save_evaluation, save_grids, save_models
+    from grasplog.analytics.postgrasp.states import GraspStates
+
+    rng = np.random.default_rng(0)
+    n = 40
+    x = np.c_[rng.uniform(-0.02, 0.02, (n, 2)), rng.uniform(0, np.pi, n)]
+    feats = np.c_[x[:, 0] * 20, x[:, 1] * 20, np.cos(2 * x[:, 2]), np.sin(2 * x[:, 2])]
+    z = np.c_[feats, feats[:, 0] + feats[:, 1]] + rng.normal(0, 0.02, (n, 5))
+    states = GraspStates(x, x.copy(), z, [("synthetic", i) for i in range(n)])
+    cfg = EvalConfig(tasks=tuple(tasks), n_sensing=30, n_trials=40, n_validation=10, seed=1,
+                     grid_shape=(8, 8, 6), bins=5)  # fmt: skip
+    out = Path(session) / "derived" / "postgrasp"
+    ev = evaluate_states(states, cfg, out=out)
+    for write in (save_models, save_grids, save_evaluation):
+        write(ev, out)
+    return out
+
+
 def replay_probability_rows(session: Path, ns, values) -> list[dict]:
     """Rows of ``derived/replay/probabilities.parquet`` (held-out split): one per grasp of
     ``session``, n of ``ns`` and abort point i; ``values(rec, n, i)`` gives the row's

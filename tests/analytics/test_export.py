@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import polars as pl
 import pytest
+from derived_results import write_replay_run
 from grasplog.schemas.recording.layout import grasp_files, load_session
 from grasplog.schemas.recording.reader import read_grasp
 from helpers import run_cli
@@ -54,15 +55,13 @@ def test_export_round_trips_the_readers_signatures_and_outcomes(two_sessions, tm
 
 
 def test_export_carries_the_replay_split(tiny_session, tmp_path):
+    """The split each grasp had in the replay run, as the replay's writer recorded it."""
     session = tmp_path / "s"
     shutil.copytree(tiny_session, session)
-    sid = load_session(session)["session_id"]
-    ids = [read_grasp(p, images=False).grasp_id for p in grasp_files(session)]
-    split = {g: ("holdout" if g % 3 == 0 else "crossfit") for g in ids}
-    (session / "derived" / "replay").mkdir(parents=True)
-    pl.DataFrame(
-        {"session_id": [sid] * len(ids), "grasp_id": ids, "split": [split[g] for g in ids]}
-    ).write_parquet(session / "derived" / "replay" / "probabilities.parquet")
+    run = write_replay_run(session)
+    written = pl.read_parquet(run / "probabilities.parquet").unique(["grasp_id", "split"])
+    split = dict(zip(written["grasp_id"], written["split"], strict=True))
+    assert set(split.values()) == {"crossfit", "holdout"}
     res = run_cli("export", str(session), "--out", str(tmp_path / "x"), "-q")
     assert res.returncode == 0, res.stderr
     outcomes = pl.read_parquet(tmp_path / "x" / "outcomes.parquet")

@@ -1,8 +1,9 @@
 """``grasplog report``: the HTML page of a session, read back as a user's browser would.
 
-The session is the tiny recorded one with real vision results (``grasplog vision``) and
-replay and post-grasp artefacts written to their file contracts (the replay protocol
-needs more grasps than a test can record quickly).  Numbers are read out of the page's
+The session is the tiny recorded one with real vision results (``grasplog vision``), a
+replay run and post-grasp results written by their own writers (tests/derived_results.py:
+the replay's p_i and the post-grasp in-hand states are synthetic, because the protocols
+need more grasps than a test can record quickly).  Numbers are read out of the page's
 tables and compared with the artefacts; a real headless Chromium loads the page.
 """
 
@@ -14,12 +15,11 @@ import json
 import shutil
 import subprocess
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import polars as pl
 import pytest
-from derived_results import replay_probability_rows, write_postgrasp_results
+from derived_results import fit_postgrasp, write_replay_run
 from grasplog.analytics.report.figures import fmt, tau_panel
 from grasplog.analytics.report.settled import held_count, read_held_trace
 from grasplog.schemas.recording.layout import grasp_files
@@ -69,61 +69,6 @@ class Page(HTMLParser):
             self.cell.append(data)
 
 
-def write_replay_artefacts(session: Path) -> None:
-    """table.json (one infinite held-out tau, stored as null), information.json, p_i."""
-    T = read_grasp(grasp_files(session)[0], images=False).grasp_duration
-    out = session / "derived" / "replay"
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for k, n in enumerate((1, 2, 4)):
-        rows.append(
-            {
-                "n": n,
-                "policy": "never" if n == 1 else "exact",
-                "tau_tuned": 3.1 - 0.2 * k,
-                "tau_tuned_ci": [2.8 - 0.2 * k, 3.5 - 0.2 * k],
-                "tau_holdout": None if n == 4 else 3.2 - 0.1 * k,
-                "tau_holdout_ci": [None, None] if n == 4 else [2.9, 3.6],
-                "improvement_holdout": None if n == 4 else 0.03 * k,
-            }
-        )
-    table = {
-        "baseline_tau": 3.1,
-        "recommended_n": 2,
-        "config": {"abort_points": [1, 2, 4]},
-        "rows": rows,
-        "null_values": {"rows[2].tau_holdout": "infinite: with these cut-offs no grasp ..."},
-    }
-    (out / "table.json").write_text(json.dumps(table))
-    rng = np.random.default_rng(3)
-    curves = {
-        str(n): {
-            part: [
-                {
-                    "abort_point": i,
-                    "t": i / n,
-                    "grasps": 6,
-                    "auc": float(rng.uniform(0.5, 1)),
-                    "brier": float(rng.uniform(0, 0.3)),
-                    "ece": float(rng.uniform(0, 0.1)),
-                }
-                for i in range(1, n + 1)
-            ]
-            for part in ("crossfit", "holdout")
-        }
-        for n in (1, 2, 4)
-    }
-    (out / "information.json").write_text(json.dumps({"curves": curves, "compare_curves": {}}))
-
-    def values(r, n, i) -> dict:
-        return dict(t=i * T / n, p=float(rng.uniform()), cutoff=0.1 * i if n == 2 else 0.0,
-                    aborted=n == 2 and i == 1 and r.grasp_id % 2 == 0, rejected=False,
-                    success=r.success)  # fmt: skip
-
-    prob = replay_probability_rows(session, (1, 2, 4), values)
-    pl.DataFrame(prob).write_parquet(out / "probabilities.parquet")
-
-
 @pytest.fixture(scope="module")
 def reported(tiny_session, tmp_path_factory):
     """A copy of the tiny session with every derived result, and its report."""
@@ -131,8 +76,8 @@ def reported(tiny_session, tmp_path_factory):
     shutil.copytree(tiny_session, session)
     out = run_cli("vision", str(session), "-q")
     assert out.returncode == 0, out.stderr
-    write_replay_artefacts(session)
-    write_postgrasp_results(session, tasks=("place", "insert"))
+    write_replay_run(session)
+    fit_postgrasp(session, tasks=("place", "insert"))
     html = session / "derived" / "report.html"
     out = run_cli("report", str(session), "-q", "--figures", str(session / "figures"))
     assert out.returncode == 0, out.stderr
@@ -175,9 +120,13 @@ def test_report_numbers_equal_the_artefacts(reported):
     assert rows[0][:3] == ["n", "policy", "τ tuned"]
     for cells, r in zip(rows[1:], table["rows"], strict=True):
         assert cells[0] == f"{r['n']}{' *' if r['n'] == table['recommended_n'] else ''}"
-        assert cells[2] == fmt(r["tau_tuned"])
-        assert cells[3] == f"{fmt(r['tau_tuned_ci'][0])}–{fmt(r['tau_tuned_ci'][1])}"
+        # a tau stored as null is infinite (table.json's null_values says why)
+        assert cells[2] == ("∞" if r["tau_tuned"] is None else fmt(r["tau_tuned"]))
         assert cells[4] == ("∞" if r["tau_holdout"] is None else fmt(r["tau_holdout"]))
+        if r["tau_tuned"] is not None:
+            assert cells[3] == f"{fmt(r['tau_tuned_ci'][0])}–{fmt(r['tau_tuned_ci'][1])}"
+    assert any(r["tau_tuned"] is None for r in table["rows"]), "n = 4 aborts every grasp"
+    assert set(table["null_values"]) >= {"rows[2].tau_tuned", "rows[2].tau_holdout"}
     info = json.loads((derived / "replay" / "information.json").read_text())
     (rows,) = page.sections["information"]["tables"]
     for cells, h, c in zip(
