@@ -426,7 +426,7 @@ def run(
         task=stage.describe() if stage is not None else None,
         **{k: v for k, v in given.items() if v is not None},  # else RunConfig's defaults
     )  # fmt: skip
-    pool = attempt_backend(config.bin, workers, backend, address)
+    pool = attempt_backend(config.bin, workers, backend, address, attempts=config.successes)
     with writer_lock(out, "run") as stale:
         meta = prepare_run(config, resume)
         notes = check_resume(out, meta) if resume else []

@@ -34,7 +34,7 @@ from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
 from grasplog.schemas.ground.errors import ResumeError, SessionError
 from grasplog.schemas.ground.files import atomic_json, atomic_npz, read_npz
-from grasplog.schemas.ground.pool import Backend, LocalBackend, WorkerJob
+from grasplog.schemas.ground.pool import Backend, WorkerJob
 from grasplog.schemas.ground.progress import Progress, report
 from grasplog.schemas.provenance import check_resume, machine, package_versions
 from grasplog.schemas.recording.layout import (
@@ -213,7 +213,8 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
 
 
 # -- worker side ------------------------------------------------------------------------
-_worker: dict = {}
+#: seconds one grasp takes here (simulate, render, write: about 2 to 3 grasps/s per core)
+GRASP_SECONDS = 0.4
 
 
 def simulator(params: SceneParams, seed: int, pool: np.ndarray):
@@ -226,26 +227,21 @@ def simulator(params: SceneParams, seed: int, pool: np.ndarray):
     return sim, sim.intrinsics(), encode_jpeg(sim.render_calibration(), params.jpeg_quality)
 
 
-def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> None:
-    """Set up a recording worker (any backend): the simulator and the calibration image."""
+def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> dict:
+    """A recording worker's context (any backend): the simulator and the calibration image."""
     check_resume(f"session {session['session_id']}", session)  # a worker of another engine
     params = SceneParams.from_dict(session["scene"])
     sim, K, calibration = simulator(params, session["seed"], pool)
-    _worker.update(dir=Path(session_dir), session=session, sim=sim, K=K, calibration=calibration)
+    return {"dir": Path(session_dir), "session": session, "sim": sim, "K": K,
+            "calibration": calibration}  # fmt: skip
 
 
-def _record_one(grasp_id: int) -> tuple[int, int, float]:
+def _record_one(w: dict, grasp_id: int) -> tuple[int, int, float]:
     from grasplog.recorder.grasp_file import write_grasp
 
     t0 = time.perf_counter()
-    trace = _worker["sim"].run(grasp_id)
-    write_grasp(
-        grasp_path(_worker["dir"], grasp_id),
-        trace,
-        _worker["session"],
-        _worker["calibration"],
-        _worker["K"],
-    )
+    trace = w["sim"].run(grasp_id)
+    write_grasp(grasp_path(w["dir"], grasp_id), trace, w["session"], w["calibration"], w["K"])
     return grasp_id, trace.n_held, time.perf_counter() - t0
 
 
@@ -270,14 +266,13 @@ def chain_todo(session_dir: Path, session: dict) -> list[list[int]]:
     return todo
 
 
-def _record_segment(item: tuple[int, list[int]]) -> list[tuple[int, int, float]]:
+def _record_segment(w: dict, item: tuple[int, list[int]]) -> list[tuple[int, int, float]]:
     """Grasps ``ids`` of bin chain ``chain`` in a worker, one after another, going on from
     the chain's previous file (or a first fill): ``[(grasp_id, n_held, seconds)]``."""
     from grasplog.recorder.grasp_file import write_grasp
     from grasplog.schemas.recording.reader import read_grasp
 
     chain, ids = item
-    w = _worker
     session, sim = w["session"], w["sim"]
     spec = session["bin"]
     chains = spec["chains"]
@@ -346,7 +341,7 @@ def record_session(
     pool = bin_pool_for(out, session)
     t0 = time.perf_counter()
     done = already
-    backend = backend or LocalBackend(cfg.workers)
+    backend = backend or Backend.for_items(len(todo), cfg.workers, GRASP_SECONDS)
     if session_bin(session) is not None:
         todo = [g for ids in chain_todo(out, session) for g in ids]
         summary["skipped"] = already = session["grasps"] - len(todo)

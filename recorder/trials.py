@@ -16,7 +16,6 @@ an error (another run's trials), never silently overwritten.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -110,17 +109,18 @@ def write_trial(spec: TrialSpec, result, directory: Path, params, versions: dict
 
 
 # -- workers --------------------------------------------------------------------------------
-_worker: dict = {}
+TRIAL_SECONDS = 0.1  # one task trial here (simulate and write)
 
 
-def _init_worker(directory: str, params, versions: dict) -> None:
-    _worker.update(dir=Path(directory), params=params, versions=versions)
+def _init_worker(directory: str, params, versions: dict) -> tuple:
+    return Path(directory), params, versions
 
 
-def _run_spec(spec: TrialSpec) -> tuple[int, bool]:
+def _run_spec(ctx: tuple, spec: TrialSpec) -> tuple[int, bool]:
     """Run one trial and write its file atomically; returns ``(trial_id, success)``."""
-    result = execute(spec, _worker["params"])
-    write_trial(spec, result, _worker["dir"], _worker["params"], _worker["versions"])
+    directory, params, versions = ctx
+    result = execute(spec, params)
+    write_trial(spec, result, directory, params, versions)
     return spec.trial_id, bool(result.success)
 
 
@@ -195,7 +195,7 @@ def record_trials(
     """
     from grasplog.recorder.config import TASKS
     from grasplog.recorder.tasks import TaskParams
-    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.ground.pool import Backend, WorkerJob
     from grasplog.schemas.provenance import package_versions
     from grasplog.schemas.recording.layout import clear_partial_writes
 
@@ -215,9 +215,7 @@ def record_trials(
     versions = package_versions()
     results: dict[int, bool] = {}
     if backend is None:
-        workers = workers or os.cpu_count() or 1
-        small = workers == 1 or len(todo) <= 40  # a pool would only slow these down
-        backend = InProcessBackend() if small else LocalBackend(workers)
+        backend = Backend.for_items(len(todo), workers, TRIAL_SECONDS)
     job = WorkerJob(_run_spec, _init_worker, (str(directory.resolve()), params, versions))
     for trial_id, ok in backend.run(job, todo, chunk=16 if backend.workers > 1 else 1):
         results[trial_id] = ok

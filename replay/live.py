@@ -176,18 +176,22 @@ def refuse_parallel_sequential() -> NoReturn:
     )
 
 
-def attempt_backend(bin_mode: str, workers: int | None, backend: str, address: str | None):
-    """Where the attempts of a run go (:mod:`grasplog.schemas.ground.pool`): None for a sequential bin
-    (:func:`run_live` runs it here), this process for one local worker, else a pool of
-    ``workers`` (None or 0: one per core) on ``backend`` (``"local"`` or ``"ray"``)."""
-    from grasplog.schemas.ground.pool import InProcessBackend, make_backend
+def attempt_backend(
+    bin_mode: str, workers: int | None, backend: str, address: str | None, attempts: int = 0
+):  # fmt: skip
+    """Where the attempts of a run go (:mod:`grasplog.schemas.ground.pool`): None for a
+    sequential bin (:func:`run_live` runs it here); on ``backend`` ``"local"``, what
+    ``Backend.for_items`` chooses for at least ``attempts`` attempts on ``workers`` (None
+    or 0: one per core); else a Ray cluster."""
+    from grasplog.recorder.session import GRASP_SECONDS
+    from grasplog.schemas.ground.pool import Backend, make_backend
 
     if bin_mode == "sequential":
         if (workers not in (None, 1)) or backend != "local":
             refuse_parallel_sequential()
         return None
-    if backend == "local" and workers == 1 and not address:
-        return InProcessBackend()
+    if backend == "local" and not address:
+        return Backend.for_items(max(1, attempts), workers or 0, GRASP_SECONDS)
     return make_backend(backend, workers or 0, address)
 
 
@@ -354,27 +358,25 @@ def _attempt(
 
 
 STAGED_DIR = ".staged"  # a run's finished attempts not yet taken in order (pool workers)
-_worker: dict = {}  # in a worker process: the simulator and policy of the run
 
 
 def _staged(out: Path, a: int) -> Path:
     return Path(out) / STAGED_DIR / f"grasp_{a:06d}.mcap"
 
 
-def _setup_worker(out: str, run: dict, scene, pool, rule, stage) -> None:
+def _setup_worker(out: str, run: dict, scene, pool, rule, stage) -> dict:
+    """An attempt worker's context: the run's simulator, rule and task stage."""
     check_resume(f"run {run['session_id']}", run)  # a worker of another engine
     sim, K, calibration = simulator(scene, run["seed"], pool)
-    _worker.update(
-        out=Path(out), run=run, sim=sim, K=K, calibration=calibration, rule=rule, stage=stage
-    )
+    return {"out": Path(out), "run": run, "sim": sim, "K": K, "calibration": calibration,
+            "rule": rule, "stage": stage}  # fmt: skip
 
 
-def _worker_attempt(a: int) -> tuple[int, Attempt, bool]:
+def _worker_attempt(w: dict, a: int) -> tuple[int, Attempt, bool]:
     """A fresh-bin attempt in a worker (it depends only on the seed and ``a``), written
     complete to the run's staging folder; the loop takes it in attempt order."""
     from grasplog.recorder.grasp_file import write_grasp
 
-    w = _worker
     run, stage = w["run"], w["stage"]
     trace, trial = _attempt(w["sim"], a, w["rule"], stage, run["seed"], run["session_id"])
     if trial is not None:

@@ -151,15 +151,12 @@ def _inner_halves(y: np.ndarray, seed: int) -> np.ndarray:
     return first
 
 
-_fit_args: dict = {}  # a backend worker's fit arguments, shared by all its tasks
+def _fit_setup(*args) -> tuple:
+    return args  # a backend worker's fit arguments, shared by all its tasks
 
 
-def _fit_setup(*args) -> None:
-    _fit_args["args"] = args
-
-
-def _fit_task(task):
-    return _fit_one(task, *_fit_args["args"])
+def _fit_task(args: tuple, task):
+    return _fit_one(task, *args)
 
 
 def _fit_one(task, signature, success, classifier, variance, features, rate, seed, calibrate):

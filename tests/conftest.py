@@ -15,6 +15,7 @@ os.environ["PYTHONSAFEPATH"] = "1"
 
 from grasplog.recorder.config import RecordConfig
 from grasplog.recorder.session import record_session
+from grasplog.schemas.ground.pool import LocalBackend
 from helpers import QUICK_SCENE, TINY_SEED  # noqa: E402
 
 
@@ -45,7 +46,8 @@ def tiny_session(tmp_path_factory) -> Path:
     from grasplog.schemas.recording.reader import read_session
 
     out = tmp_path_factory.mktemp("sessions") / "tiny"
-    record_session(RecordConfig(out=out, grasps=6, seed=TINY_SEED, workers=2, scene=QUICK_SCENE))
+    cfg = RecordConfig(out=out, grasps=6, seed=TINY_SEED, workers=2, scene=QUICK_SCENE)
+    record_session(cfg, backend=LocalBackend(2))  # on a pool: tests compare it with one process
     held = read_session(out).n_markers
     assert {0, 1} <= set(held.tolist()) and held.max() >= 2, f"tiny session holds {held}"
     return out

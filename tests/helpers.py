@@ -117,19 +117,21 @@ def damage(data: bytes, kind: str, rng) -> bytes:
 _pool_state: dict = {"setups": 0}
 
 
-def pool_setup(tag: str) -> None:
-    """A job's per-worker setup: counts how often this process was set up."""
+def pool_setup(tag: str) -> dict:
+    """A job's per-worker setup: counts how often this process was set up; its context
+    holds the tag."""
     _pool_state["setups"] += 1
-    _pool_state["tag"] = tag
+    return {"tag": tag}
 
 
-def pool_task(item: int) -> tuple[int, int, int, str]:
-    """``(item squared, worker pid, setups of this worker, tag)``; fails on item 13."""
+def pool_task(ctx: dict, item: int) -> tuple[int, int, int, str]:
+    """``(item squared, worker pid, setups of this worker, the context's tag)``; fails on
+    item 13."""
     import os
 
     if item == 13:
         raise ValueError("item 13 is unlucky")
-    return item * item, os.getpid(), _pool_state["setups"], _pool_state["tag"]
+    return item * item, os.getpid(), _pool_state["setups"], ctx["tag"]
 
 
 def reads_the_same(a, b) -> bool:

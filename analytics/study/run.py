@@ -34,7 +34,7 @@ from grasplog.analytics.study.pruner import SuccessRatePruner, running_value
 from grasplog.analytics.study.session import judge, record_until, recorded_counts
 from grasplog.schemas.ground.errors import DataError, SessionError
 from grasplog.schemas.ground.files import atomic_json
-from grasplog.schemas.ground.pool import Backend, InProcessBackend, make_backend
+from grasplog.schemas.ground.pool import Backend, make_backend
 from grasplog.schemas.ground.progress import Progress, report
 from grasplog.schemas.recording.layout import SESSION_FILE
 from grasplog.schemas.recording.lock import writer_lock
@@ -156,9 +156,10 @@ def mark_interrupted(study: optuna.Study) -> int:
 
 
 def _backend(cfg: StudyConfig) -> Backend | None:
+    """Ray, or None: each recording then picks its own (Backend.for_items)."""
     if cfg.backend == "ray":
         return make_backend("ray", cfg.workers, cfg.address)
-    return InProcessBackend() if cfg.workers == 1 else None
+    return None
 
 
 def ask_motion(

@@ -16,7 +16,6 @@ frame and the calibration image, run :func:`grasplog.analytics.vision.pipeline.r
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -72,7 +71,10 @@ def evaluate_record(
     return row, result
 
 
-def _evaluate_path(path: str) -> tuple[str, GraspVision | None, str]:
+VISION_SECONDS = 0.04  # the four steps on one grasp's frames here (37 ms measured)
+
+
+def _evaluate_path(_, path: str) -> tuple[str, GraspVision | None, str]:
     """Worker: one grasp file -> (path, row or None, problem)."""
     try:
         record, problem = read_usable(Path(path), images=True)
@@ -117,11 +119,10 @@ def run_session(
             f"{session_dir}: no grasp recordings; record some with "
             f"'grasplog record --out {session_dir}'"
         )
-    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.ground.pool import Backend, WorkerJob
 
     if backend is None:
-        n_workers = (os.cpu_count() or 1) if workers == 0 else max(1, workers)
-        backend = InProcessBackend() if n_workers == 1 else LocalBackend(n_workers)
+        backend = Backend.for_items(len(files), max(1, workers) if workers else 0, VISION_SECONDS)
     t0 = time.perf_counter()
     rows, damaged = [], []
     paths = [str(f.resolve()) for f in files]

@@ -2,7 +2,8 @@
 
 A :class:`WorkerJob` says "set up a worker once, then run a task per item"; a
 :class:`Backend` runs it (``local``: a spawn process pool, ``ray``: a Ray cluster,
-in-process for small batches).  Details: docs/recording.md, "The worker pool".
+in-process for small batches: :meth:`Backend.for_items` is the one rule for when a pool
+pays).  Details: docs/recording.md, "The worker pool".
 """
 
 from __future__ import annotations
@@ -29,19 +30,28 @@ def address_needs_ray() -> ConfigError:
 
 
 RAY_TASK_RETRIES = 3  # reruns of a task whose worker process died
+#: seconds a local pool costs before its first result: spawning the workers and importing
+#: the task's modules (a bare pool of 2 took 1.7 s here, one importing MuJoCo about 3 s)
+POOL_START_SECONDS = 2.0
 
 
 @dataclass(frozen=True)
 class WorkerJob:
-    """What each worker runs: ``setup(*setup_args)`` once per process, then ``task(item)``.
+    """What each worker runs: ``ctx = setup(*setup_args)`` once per process, then
+    ``task(ctx, item)`` for each of its items (``ctx`` is None without a ``setup``).
 
-    ``setup`` and ``task`` must be module-level functions (they are pickled by name);
-    ``setup`` usually keeps its state in a module-level dict that ``task`` reads.
+    ``setup`` and ``task`` must be module-level functions (they are pickled by name). The
+    context stays in the worker (a simulator, open models): the backend keeps it, so no
+    user needs a module-level dict of worker state.
     """
 
-    task: Callable[[Any], Any]
-    setup: Callable[..., None] | None = None
+    task: Callable[[Any, Any], Any]
+    setup: Callable[..., Any] | None = None
     setup_args: tuple = ()
+
+    def context(self) -> Any:
+        """This process's context for the job: what ``setup`` returns."""
+        return None if self.setup is None else self.setup(*self.setup_args)
 
 
 def exit_with_parent(parent: int) -> None:
@@ -69,8 +79,8 @@ def _chunks(items: Sequence, size: int) -> list[tuple[int, list]]:
     return [(i, list(items[i : i + size])) for i in range(0, len(items), size)]
 
 
-def _run_chunk(task: Callable, chunk: list) -> list:
-    return [task(item) for item in chunk]
+def _run_chunk(task: Callable, ctx: Any, chunk: list) -> list:
+    return [task(ctx, item) for item in chunk]
 
 
 def _in_order(tagged: Iterator[tuple[int, list]], n_items: int, ordered: bool) -> Iterator:
@@ -95,6 +105,19 @@ class Backend:
 
     name = ""
     workers = 1
+
+    @staticmethod
+    def for_items(n_items: int, workers: int = 0, item_seconds: float = 1.0) -> Backend:
+        """Where a batch of ``n_items`` runs on this machine: the one rule every command
+        uses. ``workers`` processes (0: one per core) save about ``n_items * item_seconds
+        * (1 - 1 / workers)`` seconds and cost :data:`POOL_START_SECONDS` to start, so
+        a pool is started only when it saves more than that; else this process runs them.
+        ``item_seconds`` is what one item takes here (the caller's measured figure)."""
+        if workers < 0:
+            raise ConfigError("workers", f"must be 0 (one per core) or more (got {workers})")
+        workers = workers or os.cpu_count() or 1
+        saved = n_items * item_seconds * (1 - 1 / workers)
+        return LocalBackend(workers) if saved > POOL_START_SECONDS else InProcessBackend()
 
     def run(
         self,
@@ -128,17 +151,18 @@ class InProcessBackend(Backend):
     workers = 1
 
     def _run_chunks(self, job, chunks, in_flight):
-        if job.setup is not None:
-            job.setup(*job.setup_args)
+        ctx = job.context()
         for start, chunk in chunks:
-            yield start, _run_chunk(job.task, chunk)
+            yield start, _run_chunk(job.task, ctx, chunk)
 
 
-def _local_worker_init(parent: int, setup: Callable | None, setup_args: tuple) -> None:
+_local_context: dict = {}  # in a local pool's worker process: its job's context
+
+
+def _local_worker_init(parent: int, job: WorkerJob) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
     exit_with_parent(parent)
-    if setup is not None:
-        setup(*setup_args)
+    _local_context["ctx"] = job.context()
 
 
 class LocalBackend(Backend):
@@ -157,14 +181,14 @@ class LocalBackend(Backend):
             max_workers=n,
             mp_context=mp.get_context("spawn"),
             initializer=_local_worker_init,
-            initargs=(os.getpid(), job.setup, job.setup_args),
+            initargs=(os.getpid(), job),
         ) as ex:
             yield from bounded_results(ex, _run_tagged, [(job.task, c) for c in chunks], in_flight)
 
 
 def _run_tagged(arg: tuple) -> tuple[int, list]:
     task, (start, chunk) = arg
-    return start, _run_chunk(task, chunk)
+    return start, _run_chunk(task, _local_context.get("ctx"), chunk)
 
 
 def bounded_results(executor, fn, items: Iterable, in_flight: int):
@@ -194,17 +218,16 @@ def bounded_results(executor, fn, items: Iterable, in_flight: int):
 
 
 # -- Ray ------------------------------------------------------------------------------------
-_ray_state: dict = {"job": None}  # in a Ray worker process: the job last set up here
+_ray_state: dict = {"job": None, "ctx": None}  # in a Ray worker: the job set up last, its context
 _ray_remote = None
 
 
 def _ray_task(job_key: str, job: WorkerJob, setup_args: tuple, start: int, chunk: list):
     """Runs in a Ray worker: set the job up on first sight, then run the chunk."""
     if _ray_state["job"] != job_key:
-        if job.setup is not None:
-            job.setup(*setup_args)
+        _ray_state["ctx"] = WorkerJob(job.task, job.setup, setup_args).context()
         _ray_state["job"] = job_key
-    return start, _run_chunk(job.task, chunk)
+    return start, _run_chunk(job.task, _ray_state["ctx"], chunk)
 
 
 def import_ray():

@@ -13,7 +13,6 @@ from the usable grasps.  Files of an unknown schema version are refused with
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -572,13 +571,13 @@ class SessionData:
         return len(self.grasp_ids)
 
 
-#: files per worker task when a session is read in parallel, and the fewest files worth
-#: starting worker processes for (a spawned worker takes about half a second to start)
+#: files per worker task when a session is read in parallel, and the seconds one file
+#: takes to read here (so a pool of two pays from about 400 files: Backend.for_items)
 READ_CHUNK = 50
-PARALLEL_READ_MIN = 400
+READ_SECONDS = 0.01
 
 
-def _read_task(item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None, str]:
+def _read_task(_, item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None, str]:
     path, images, session_id = item
     return read_usable(path, images=images, session_id=session_id)
 
@@ -586,13 +585,11 @@ def _read_task(item: tuple[Path, bool, str | None]) -> tuple[GraspRecord | None,
 def _read_files(items: list, workers: int) -> Iterator[tuple[GraspRecord | None, str]]:
     """:func:`read_usable` of each ``(path, images, session_id)``, in order; on a pool of
     ``workers`` processes when there are enough files to pay for starting them."""
-    from grasplog.schemas.ground.pool import InProcessBackend, LocalBackend, WorkerJob
+    from grasplog.schemas.ground.pool import Backend, WorkerJob
 
-    n = workers or os.cpu_count() or 1
-    job = WorkerJob(task=_read_task)
-    if n <= 1 or len(items) < PARALLEL_READ_MIN:
-        return InProcessBackend().run(job, items, ordered=True)
-    return LocalBackend(n).run(job, items, chunk=READ_CHUNK, ordered=True)
+    backend = Backend.for_items(len(items), workers, READ_SECONDS)
+    chunk = READ_CHUNK if backend.workers > 1 else 1
+    return backend.run(WorkerJob(task=_read_task), items, chunk=chunk, ordered=True)
 
 
 def read_session(

@@ -107,7 +107,7 @@ def test_killed_ray_worker_loses_nothing_and_its_task_is_retried(
     np.testing.assert_array_equal(remote.n_markers, local.n_markers)
 
 
-def _boom(item: int) -> int:  # sent to the workers by value (tests are not a package)
+def _boom(_, item: int) -> int:  # sent to the workers by value (tests are not a package)
     if item == 2:
         raise ValueError(f"bad item {item}")
     return item * item

@@ -106,7 +106,7 @@ def test_a_session_read_by_worker_processes_is_the_same(tiny_session, tmp_path, 
     victim = copy / "grasps" / "grasp_000004.mcap"
     victim.write_bytes(victim.read_bytes()[:5000])
     one = read_session(copy, workers=1)
-    monkeypatch.setattr(reader, "PARALLEL_READ_MIN", 2)  # a pool even for 6 files
+    monkeypatch.setattr(reader, "READ_SECONDS", 10.0)  # a pool even for 6 files
     monkeypatch.setattr(reader, "READ_CHUNK", 2)
     seen = []
     two = read_session(copy, workers=2, progress=lambda done, total, stage="": seen.append(done))

@@ -90,7 +90,9 @@ def test_other_runs_trials_are_never_overwritten(tmp_path):
 
 
 def test_worker_pool_gives_the_same_outcomes_as_one_process(tmp_path):
+    from grasplog.schemas.ground.pool import LocalBackend
+
     specs = _specs(48, task="place")
     one = record_trials(tmp_path / "one", specs, workers=1)
-    two = record_trials(tmp_path / "two", specs, workers=2)
+    two = record_trials(tmp_path / "two", specs, backend=LocalBackend(2))
     assert one == two

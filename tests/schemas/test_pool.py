@@ -37,6 +37,21 @@ def test_in_process_backend_runs_here():
     assert [r[1] for r in InProcessBackend().run(JOB, [1, 2])] == [os.getpid()] * 2
 
 
+def test_a_pool_is_started_only_when_it_saves_more_than_it_costs_to_start():
+    """Backend.for_items, the one rule: n items of s seconds on w workers save
+    n s (1 - 1/w) seconds, and a pool costs POOL_START_SECONDS to start."""
+    from grasplog.schemas.ground.pool import POOL_START_SECONDS, Backend
+
+    assert isinstance(Backend.for_items(10**6, 1, 1.0), InProcessBackend)  # one worker
+    at = 2 * POOL_START_SECONDS  # items of 1 s on 2 workers save n / 2 s
+    assert isinstance(Backend.for_items(int(at), 2, 1.0), InProcessBackend)
+    pool = Backend.for_items(int(at) + 1, 2, 1.0)
+    assert isinstance(pool, LocalBackend) and pool.workers == 2
+    assert Backend.for_items(10**6, 0, 1.0).workers == (os.cpu_count() or 1)
+    with pytest.raises(GrasplogError, match="^workers must be 0"):
+        Backend.for_items(5, -1)
+
+
 def test_backend_choice_errors_are_one_line(monkeypatch):
     with pytest.raises(GrasplogError, match="^backend must be one of local, ray"):
         make_backend("slurm")
