@@ -406,7 +406,8 @@ def run(
     gives p_i from the signature so far, and the attempt is aborted when p_i < pi_i.
     ``bin``: ``"fresh"`` (every attempt from a settled bin) or ``"sequential"`` (with the
     refill rule ``refill``, :mod:`grasplog.recorder.bin`). Defaults
-    are `RunConfig`'s. ``on_attempt(summary, config)`` is
+    are `RunConfig`'s; with ``resume``, the seed, bin and refill rule left out are the
+    run's own. ``on_attempt(summary, config)`` is
     called after each attempt (the run so far, and the run's config).
     """
     from grasplog.replay.live import attempt_backend, load_run_policy, prepare_run, run_live
@@ -421,6 +422,11 @@ def run(
         stage = stage_for_run(task, task_threshold, postgrasp, chosen.replay)
     given = {"successes": successes, "seed": seed, "bin": bin, "max_attempts": max_attempts}
     given["refill"] = refill
+    if resume:  # what is left out is the run's own (its seed, bin and refill rule)
+        from grasplog.replay.live import resumed_settings
+
+        kept = resumed_settings(Path(out))
+        given.update({k: v for k, v in kept.items() if given.get(k) is None})
     config = RunConfig(
         out=Path(out), scene=chosen.scene, policy=chosen.record,
         task=stage.describe() if stage is not None else None,

@@ -279,6 +279,23 @@ def _new_run(cfg: RunConfig) -> dict:
     }
 
 
+def resumed_settings(out: Path) -> dict:
+    """What resuming the run in ``out`` takes from it when not given again: its seed,
+    bin and refill rule (``{}`` when ``out`` holds no run: :func:`prepare_run` says so)."""
+    from grasplog.schemas.recording.layout import load_session
+
+    if not (Path(out) / SESSION_FILE).is_file():
+        return {}
+    run = load_session(out)
+    live = run.get("live")
+    if run.get("kind") != "run" or not isinstance(live, dict):
+        return {}
+    kept = {"seed": run.get("seed"), "bin": live.get("bin")}
+    if live.get("bin") == "sequential":
+        kept["refill"] = str(run_refill(run))
+    return kept
+
+
 def prepare_run(cfg: RunConfig, resume: bool) -> dict:
     """Create the run directory, or check that ``--resume`` continues the same run."""
     out = Path(cfg.out)
@@ -592,5 +609,6 @@ __all__ = [
     "predicted_tau",
     "prepare_run",
     "resolve_policy",
+    "resumed_settings",
     "run_live",
 ]

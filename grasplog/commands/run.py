@@ -104,7 +104,9 @@ def _refuse_imported(policy_arg: str, out: Path) -> None:
 )
 @abort_points_option("Which n of the policy to run [default: the one it recommends].")
 @config_option("--successes", RunConfig, "successes", "Stop after these.")
-@seed_option("Run seed.", default=default_of(RunConfig, "seed"))
+@seed_option(
+    f"Run seed [default: {default_of(RunConfig, 'seed')}; with --resume, the run's].", default=None
+)
 @out_option("Run directory.", required=True)
 @config_option(
     "--bin", RunConfig, "bin", dest="bin_mode", type=click.Choice(BIN_MODES),
@@ -179,6 +181,7 @@ def command(
         took_over(done.stale_lock)
     notes(done.notes)
     summary, stage, ran = done.summary, done.stage, done.policy
+    seed = done.config.seed  # the run's own when --resume left it out
     replay, n, T = ran.replay, ran.n, done.config.scene.grasp_duration
     R = ABORT_COST / T
     if stage is not None:

@@ -131,9 +131,12 @@ def test_kill_9_and_resume_lose_and_double_nothing(tmp_path):
     wait_for_grasp_files(out, 3, proc)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    res = run_cli("run", "--policy", "never", "--successes", "2", "--seed", CLI_SEED,
-                  "--out", str(out), "--resume")  # fmt: skip
+    # --seed left out: resuming takes the run's own (it is not the default 0)
+    assert json.loads((out / "session.json").read_text())["seed"] == int(CLI_SEED) != 0
+    res = run_cli("run", "--policy", "never", "--successes", "2", "--out", str(out), "--resume")
     assert res.returncode == 0, res.stderr
+    other = run_cli("run", "--policy", "never", "--seed", "0", "--out", str(out), "--resume")
+    assert other.returncode == 1 and "another seed" in other.stderr
     files = sorted((out / "grasps").glob("grasp_*.mcap"))
     ids = [int(p.stem.split("_")[1]) for p in files]
     assert ids == list(range(len(ids)))  # contiguous: nothing lost, nothing twice
