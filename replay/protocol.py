@@ -108,11 +108,13 @@ def split_crossfit(success: np.ndarray, holdout: float, folds: int, seed: int) -
     s_dev = success[dev_idx]
     need = folds * 2
     if s_dev.sum() < need or (~s_dev).sum() < need:
+        fits = int(min(s_dev.sum(), (~s_dev).sum())) // 2  # the most folds these grasps allow
         raise DataError(
             f"too few grasps for {folds}-fold cross-fitting: {int(s_dev.sum())} successes and "
             f"{int((~s_dev).sum())} failures outside the held-out part (needs {need} of each); "
-            f"record more grasps (have {len(success)}, {int(success.sum())} successes) "
-            "or use fewer folds"
+            f"record more grasps (have {len(success)}, {int(success.sum())} successes)"
+            + (" or use fewer folds" if fits >= 2 else ""),
+            use={"folds": fits} if fits >= 2 else None,
         )
     if holdout > 0:
         s_h = success[hold_idx]

@@ -128,7 +128,7 @@ class Backend:
         ordered: bool = False,
         in_flight: int | None = None,
     ) -> Iterator:
-        """``job.task(item)`` for every item: results as they finish, or in item order.
+        """``job.task(ctx, item)`` for every item: results as they finish, or in item order.
 
         ``chunk`` items go to a worker together (less overhead for short tasks);
         ``in_flight`` chunks are submitted at a time (default: two per worker).

@@ -114,6 +114,23 @@ def test_crossfit_split_is_disjoint_stratified_balanced_and_seeded():
     assert not np.array_equal(a.holdout, split_crossfit(success, 0.25, 5, seed=2).holdout)
 
 
+def test_too_few_grasps_for_the_folds_names_the_folds_that_fit():
+    """12 successes in 40 grasps: 5 folds need 10 of each outside the held-out part; the
+    error says how many folds these grasps allow (its CLI form: use --folds N)."""
+    from grasplog.cli import flag_of
+
+    success = np.arange(40) % 10 < 3
+    with pytest.raises(DataError, match="too few grasps for 5-fold") as e:
+        split_crossfit(success, 0.25, 5, seed=1)
+    fits = e.value.use["folds"]
+    assert fits >= 2 and str(e.value).endswith(f"set folds={fits}")
+    assert e.value.remedy(flag_of) == f"; use --folds {fits}"
+    split_crossfit(success, 0.25, fits, seed=1)  # the folds it names do fit
+    with pytest.raises(DataError, match="too few grasps for 5-fold") as e:
+        split_crossfit(np.arange(40) % 20 == 0, 0.25, 5, seed=1)  # 2 successes: no folds fit
+    assert not e.value.use and "fewer folds" not in str(e.value)
+
+
 @pytest.fixture(scope="module")
 def replayed():
     sig, success = synthetic_signatures(K=240)
