@@ -107,12 +107,13 @@ class Backend:
     workers = 1
 
     @staticmethod
-    def for_items(n_items: int, workers: int = 0, item_seconds: float = 1.0) -> Backend:
+    def for_items(n_items: int, workers: int | None = 0, item_seconds: float = 1.0) -> Backend:
         """Where a batch of ``n_items`` runs on this machine: the one rule every command
         uses. ``workers`` processes (0: one per core) save about ``n_items * item_seconds
         * (1 - 1 / workers)`` seconds and cost :data:`POOL_START_SECONDS` to start, so
         a pool is started only when it saves more than that; else this process runs them.
         ``item_seconds`` is what one item takes here (the caller's measured figure)."""
+        workers = workers or 0  # None: one per core, as 0
         if workers < 0:
             raise ConfigError("workers", f"must be 0 (one per core) or more (got {workers})")
         workers = workers or os.cpu_count() or 1
