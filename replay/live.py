@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn, Protocol
+from typing import NoReturn, Protocol, runtime_checkable
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
@@ -92,6 +92,7 @@ class RunPolicy:
 NEVER = RunPolicy(None, {"kind": "never"}, SceneParams(), 1)
 
 
+@runtime_checkable
 class TaskStage(Protocol):
     """What the live loop needs of a post-grasp stage (``grasplog run --task``); the
     implementation is :class:`grasplog.analytics.postgrasp.task_stage.TaskStage`, a layer up."""

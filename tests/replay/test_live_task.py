@@ -15,7 +15,13 @@ from grasplog.analytics.postgrasp.task_stage import (
     predicted_task_tau,
 )
 from grasplog.replay.config import RunConfig
-from grasplog.replay.live import ABORT_COST, _recorded_attempts, measured_tau, run_live
+from grasplog.replay.live import (
+    ABORT_COST,
+    TaskStage,
+    _recorded_attempts,
+    measured_tau,
+    run_live,
+)
 from grasplog.schemas.ground.errors import DataError
 from grasplog.schemas.recording.reader import read_grasp
 from grasplog.schemas.recording.trials import read_trials, trial_path
@@ -60,6 +66,7 @@ def never_abort_run(drop_models, tmp_path_factory):
     """One live run that never aborts the task (threshold 0, seed TINY_SEED, 6 attempts), read by
     the tests below: (stage, run directory, the error run_live raised or None)."""
     stage = load_task_stage(drop_models, "drop", 0.0)  # never abort the task
+    assert isinstance(stage, TaskStage)  # the post-grasp stage is what the loop declares
     out = tmp_path_factory.mktemp("never_abort") / "run"
     try:
         run_live(_cfg(out, stage, max_attempts=6), None, stage=stage)
