@@ -1,10 +1,11 @@
-"""Held-out tau of early abort: this project's policies beside aeon's early classifiers.
+"""Held-out tau of early abort: this project's policies beside aeon's and tslearn's early classifiers.
 
     .venv/bin/python bench/bench_replay_peers.py [SESSION ...] [--abort-points 4,16] [--seed 0]
 
-aeon 1.6 needs numba < 0.64, and numba 0.63 needs numpy < 2.4, older than the lock's: aeon
-gets an environment of its own from the same lock (its ``peers`` fork, numpy 2.3), made by
-``bash scripts/setup.sh peers``; run this file with ``.venv-peers/bin/python``.
+aeon 1.6 and tslearn need numba < 0.64, and numba 0.63 needs numpy < 2.4, older than the
+lock's: the peers get an environment of their own from the same lock (its ``peers`` fork,
+numpy 2.3), made by ``bash scripts/setup.sh peers``; run this file with
+``.venv-peers/bin/python``.
 
 One set of signatures (default ``sessions/s7`` and ``sessions/s11`` read together), one
 held-out split -- the cross-fitted protocol's ``split_crossfit`` (``--seed``, 25% of the
@@ -31,7 +32,11 @@ over the held-out grasps, of:
     classifier per point (``--estimator``, default a 50-tree TimeSeriesForest, the same
     for both); neither looks at tau -- they trade accuracy against earliness.
     ``--peers teaser-prefix`` adds TEASER with its one-class SVMs trained on prefix
-    probabilities (aeon 1.6 trains them on full-series ones; see ``make_peer``).
+    probabilities (aeon 1.6 trains them on full-series ones; see ``make_peer``);
+(d) tslearn's ``NonMyopicEarlyClassifier`` (ECONOMY-K), the cost-aware one: it minimises
+    the expected misclassification plus a delay cost, one row per ``--delay-cost`` c (the
+    cost of waiting the whole grasp; each is shown, none chosen), trained on the same
+    grasps as (c); its series has one time stamp per abort slice (``peer_economy.py``).
 
 Mapping of an early classifier's decisions to rule (1): every held-out grasp is streamed
 through ``update_predict`` with the prefix ``g([0, t_i])`` at t_1, t_2, ...; a grasp the
@@ -65,14 +70,23 @@ from grasplog.replay.chain import improvement
 from grasplog.replay.config import ReplayConfig
 from grasplog.replay.models import prefix_length
 from grasplog.replay.protocol import Evaluation, evaluate_cutoffs, run_protocol
+from peer_economy import (  # noqa: E402
+    channel_scale,
+    economy_aborts,
+    make_economy,
+    slice_series,
+    tslearn_problem,
+)
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
 
-PEERS = ("threshold", "teaser", "teaser-prefix")
-DEFAULT_PEERS = "threshold,teaser"
+PEERS = ("threshold", "teaser", "teaser-prefix", "economy")
+AEON_PEERS = ("threshold", "teaser", "teaser-prefix")
+DEFAULT_PEERS = "threshold,teaser,economy"
 PEER_NAMES = {
     "threshold": "aeon ProbabilityThreshold",
     "teaser": "aeon TEASER",
     "teaser-prefix": "aeon TEASER, prefix fix",
+    "economy": "tslearn ECONOMY-K",
 }
 ESTIMATORS = ("tsf", "drcif", "summary", "default")
 SUCCESS, FAILURE = 1, 0  # aeon's class labels
@@ -193,7 +207,19 @@ def main() -> None:
     ap.add_argument(
         "--peers",
         default=DEFAULT_PEERS,
-        help=f"aeon early classifiers, from {','.join(PEERS)}; or none (default {DEFAULT_PEERS})",
+        help=f"early classifiers, from {','.join(PEERS)}; or none (default {DEFAULT_PEERS})",
+    )
+    ap.add_argument(
+        "--delay-cost",
+        default="0.1,0.3,1",
+        help="tslearn ECONOMY-K: cost of waiting the whole grasp, in misclassifications "
+        "(comma-separated; one row each, default 0.1,0.3,1)",
+    )
+    ap.add_argument(
+        "--economy-clusters",
+        type=int,
+        default=2,
+        help="tslearn ECONOMY-K: K, the clusters of training grasps (tslearn's default 2)",
     )
     ap.add_argument(
         "--estimator",
@@ -223,16 +249,19 @@ def main() -> None:
     for p in peers:
         if p not in PEERS:
             ap.error(f"unknown peer {p!r}; choose from {', '.join(PEERS)} or none")
+    delay_costs = [float(c) for c in args.delay_cost.split(",")]
     missing = ""
-    if peers:
-        problem = aeon_problem()
-        if problem:
+    for library, problem, which in (
+        ("aeon", aeon_problem, AEON_PEERS),
+        ("tslearn", tslearn_problem, ("economy",)),
+    ):
+        if any(p in which for p in peers) and (why := problem()):
             missing = (
-                f"aeon's early classifiers are unavailable ({problem}): "
-                "bash scripts/setup.sh peers and .venv-peers/bin/python add (c); printing (a) and (b) only"
+                f"{library}'s early classifiers are unavailable ({why}): "
+                "bash scripts/setup.sh peers and .venv-peers/bin/python add them; printing the rest"
             )
             print(missing, file=sys.stderr, flush=True)
-            peers = []
+            peers = [p for p in peers if p not in which]
 
     data, K, read_s = read_grasps(args)
     signature, success = data.signature[:K], data.success[:K]
@@ -302,14 +331,14 @@ def main() -> None:
             else f"all {len(dev)} non-held-out grasps"
         )
         print(
-            f"(c) aeon peers trained on {note}; base classifier {args.estimator}"
+            f"(c, d) peers trained on {note}; aeon's base classifier {args.estimator}"
             + (f" ({args.trees} trees)" if args.estimator != "default" else "")
-            + f"; {args.workers} jobs"
+            + f", tslearn's a {args.trees}-tree random forest; {args.workers} jobs"
         )
         X_train = np.ascontiguousarray(signature[train].transpose(0, 2, 1))
         y_train = np.where(success[train], SUCCESS, FAILURE)
         X_hold = np.ascontiguousarray(signature[hold].transpose(0, 2, 1))
-        for name in peers:
+        for name in (p for p in peers if p in AEON_PEERS):
             for n in n_list:
                 points = [prefix_length(i, n, S) for i in range(1, n + 1)]
                 estimator = make_estimator(args.estimator, args.trees, args.seed, args.workers)
@@ -331,10 +360,38 @@ def main() -> None:
                     extra += f"; {clf._consecutive_predictions} consecutive"
                 rows[n, name] = (ev, extra)
                 print(f"  {PEER_NAMES[name]} n = {n}: {time.perf_counter() - t0:.0f} s", flush=True)
+        if "economy" in peers:
+            mean, std = channel_scale(signature[train])
+            for n in n_list:
+                S_train = slice_series(signature[train], n, mean, std)
+                S_hold = slice_series(signature[hold], n, mean, std)
+                for c in delay_costs:
+                    clf = make_economy(
+                        c, n, args.trees, args.seed, args.workers, args.economy_clusters
+                    )
+                    t0 = time.perf_counter()
+                    clf.fit(S_train, y_train)
+                    fit_s = time.perf_counter() - t0
+                    first, committed = economy_aborts(clf, S_hold, n)
+                    key = f"economy c={c:g}"
+                    seconds[f"{key} n={n}"] = time.perf_counter() - t0
+                    ev = evaluate_first(first, success[hold], n, args)
+                    mean_commit = (committed.mean() + 1) / n
+                    rows[n, key] = (
+                        ev,
+                        f"commits at {mean_commit:.2f} T on average; fit {fit_s:.0f} s; "
+                        f"{S_train.shape[2]} features per stamp, K = {args.economy_clusters}",
+                    )
+                    print(
+                        f"  tslearn ECONOMY-K c = {c:g}, n = {n}: {seconds[f'{key} n={n}']:.0f} s",
+                        flush=True,
+                    )
 
     base = cross.baseline_tau_holdout
-    methods = ["crossfit", "paper", *peers]
+    economy = [f"economy c={c:g}" for c in delay_costs] if "economy" in peers else []
+    methods = ["crossfit", "paper", *(p for p in peers if p in AEON_PEERS), *economy]
     label = {"crossfit": "(a) crossfit", "paper": "(b) paper", **PEER_NAMES}
+    label.update({k: f"tslearn ECONOMY-K {k.split()[1]}" for k in economy})
     print(
         f"\n{'n':>3}  {'method':<26} {'held-out tau [95% CI]':<24} {'impr':>6} "
         f"{'abort':>5} {'wrong':>5}  policy / notes"

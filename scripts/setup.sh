@@ -4,7 +4,7 @@
 # and Ray, each at the locked version and hash, whatever newer versions the index serves.
 #
 #   scripts/setup.sh            the main environment (.venv)
-#   scripts/setup.sh peers      also .venv-peers: aeon for bench/bench_replay_peers.py
+#   scripts/setup.sh peers      also .venv-peers: aeon and tslearn for bench/bench_replay_peers.py
 #                               (numba needs numpy < 2.4, so it gets an environment of its own)
 #
 # Refresh the lock after editing the dependencies in pyproject.toml: .tools/bin/uv lock
