@@ -105,7 +105,9 @@ def replay_probability_rows(session: Path, ns, values) -> list[dict]:
 
 
 def write_postgrasp_results(session: Path, tasks=("place", "insert")) -> Path:
-    """Synthetic ``derived/postgrasp`` artifacts on a 4 x 3 x 5 grid (the eval's contract)."""
+    """Synthetic ``derived/postgrasp`` artifacts on a 4 x 3 x 5 grid (the eval's contract),
+    for the readers' edge cases a fit does not promise: trials whose errors cover less than
+    the φ axes, a prior from 20 sensing grasps.  Fitted results: :func:`fit_postgrasp`."""
     rng = np.random.default_rng(1)
     out = session / "derived" / "postgrasp"
     out.mkdir(parents=True, exist_ok=True)

@@ -1,9 +1,10 @@
 """``grasplog view`` and the Rerun logging layer, checked by reading the .rrd back with Rerun.
 
 Everything is read back with Rerun's own tooling (``rerun rrd verify`` and
-``rerun.chunk.RrdReader``), not with the writer's bookkeeping.  Derived results are small
-synthetic files written to the contracts of ``derived/replay``, ``derived/vision`` and
-``derived/postgrasp``.
+``rerun.chunk.RrdReader``), not with the writer's bookkeeping.  Derived results of
+``derived/replay`` and ``derived/vision`` are small synthetic files written to their
+contracts; ``derived/postgrasp`` is fitted and written by the post-grasp framework's own
+writers (``derived_results.fit_postgrasp``).
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ import polars as pl
 import pyarrow as pa
 import pytest
 import rerun as rr
-from derived_results import replay_probability_rows, write_postgrasp_results
-from grasplog.analytics.postgrasp.files import load_postgrasp
+from derived_results import fit_postgrasp, replay_probability_rows
+from grasplog.analytics.postgrasp.files import POSTGRASP_RULES, RULE_LABELS, load_postgrasp
 from grasplog.analytics.view.session import APP_ID, log_session
 from grasplog.analytics.view.shapes import marker_segments_palm, palm_to_world, project
 from grasplog.analytics.view.sources import select_grasp_files
@@ -94,6 +95,21 @@ def session_copy(tiny_session, tmp_path) -> Path:
     dst = tmp_path / "tiny"
     shutil.copytree(tiny_session, dst)
     return dst
+
+
+@pytest.fixture(scope="module")
+def fitted_postgrasp(tmp_path_factory) -> Path:
+    """``derived/postgrasp`` fitted once for the module (place and insert)."""
+    return fit_postgrasp(tmp_path_factory.mktemp("postgrasp"), tasks=("place", "insert"))
+
+
+def with_postgrasp(session: Path, fitted: Path) -> Path:
+    """``fitted`` copied into ``session``'s ``derived/postgrasp``; returns that folder."""
+    out = session / "derived" / "postgrasp"
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(fitted, out)
+    return out
 
 
 def write_replay_results(session: Path, ns=(2, 4)) -> dict[int, bool]:
@@ -296,7 +312,9 @@ POSTGRASP_PER_TASK = (
 )
 
 
-def test_postgrasp_results_add_static_entities_and_a_tab(session_copy, tmp_path, monkeypatch):
+def test_postgrasp_results_add_static_entities_and_a_tab(
+    session_copy, tmp_path, monkeypatch, fitted_postgrasp
+):
     install_vision(monkeypatch, None)
     before = tmp_path / "before.rrd"
     summary = log_to_file(session_copy, before, world=False)
@@ -305,7 +323,7 @@ def test_postgrasp_results_add_static_entities_and_a_tab(session_copy, tmp_path,
     assert not any(o.startswith("postgrasp") for o in blueprint_views(before))
     assert any("no post-grasp results" in n for n in summary.notes)
 
-    write_postgrasp_results(session_copy, tasks=("place", "insert"))
+    post = with_postgrasp(session_copy, fitted_postgrasp)
     out = tmp_path / "postgrasp.rrd"
     log_to_file(session_copy, out, world=False)
     verify(out)
@@ -323,16 +341,23 @@ def test_postgrasp_results_add_static_entities_and_a_tab(session_copy, tmp_path,
     assert views["postgrasp/place/phi/axial_tilt"] == "2D"
     assert views["postgrasp/table"] == "TextDocument"
     table = static_text(out, "/postgrasp/table")
-    assert "| place | belief (Eq. 3) | 0.040 | 0.50 (n=8) | 0.62 (n=6) | 0.75 (n=4) |" in table
-    assert "| insert | most-likely pose |" in table
+    written = json.loads((post / "postgrasp.json").read_text())["tasks"]
+    for task in ("place", "insert"):
+        for rule in POSTGRASP_RULES:
+            r = written[task][rule]  # what the writer wrote, read without the view's reader
+            cells = [f"{c['success_rate']:.2f} (n={c['n_accepted']})" for c in r["rejection"]]
+            row = f"| {task} | {RULE_LABELS[rule]} | {r['ece']:.3f} | " + " | ".join(cells)
+            assert row in table, (row, table)
 
 
-def test_damaged_postgrasp_results_are_a_note_not_an_error(session_copy):
-    out = write_postgrasp_results(session_copy)
+def test_damaged_postgrasp_results_are_a_note_not_an_error(session_copy, fitted_postgrasp):
+    out = with_postgrasp(session_copy, fitted_postgrasp)
+    res, note = load_postgrasp(session_copy)
+    assert res is not None and note == "", note  # the writer's files read back
     (out / "postgrasp_grids.npz").write_bytes(b"not a zip")
     res, note = load_postgrasp(session_copy)
     assert res is None and "postgrasp_grids.npz is unreadable" in note
-    write_postgrasp_results(session_copy, tasks=("place",))
+    with_postgrasp(session_copy, fitted_postgrasp)
     (out / "postgrasp.json").unlink()
     res, note = load_postgrasp(session_copy)
     assert res is None and "postgrasp.json not found" in note
