@@ -1,6 +1,6 @@
 """MuJoCo constraint solvers on the same grasps, side by side (prints only).
 
-The scene simulates Newton (scene version 2).  This measures what another solver would
+The scene simulates Newton (since scene version 2).  This measures what another solver would
 buy and what it would cost in fidelity: the same grasps (same seed, the same bin pool
 settled by Newton) are stepped bare (no recording) with each solver, interleaved so that
 machine noise hits all alike, and the physics is checked for sanity: the share of steps
@@ -23,17 +23,21 @@ from grasplog.recorder.grasp import GraspSimulator, mujoco
 from grasplog.recorder.scene import settle_bin_pool
 
 NEWTON, CG = mujoco.mjtSolver.mjSOL_NEWTON, mujoco.mjtSolver.mjSOL_CG
-#: (label, solver, iteration cap, sleep tolerance or None): the scene's Newton, CG at the
-#: same and a higher cap, and Newton with MuJoCo's sleeping islands (``mjENBL_SLEEP``) at
-#: its default velocity threshold (1e-3) and at 50 and 200 times it (an upper bound of
-#: what sleeping could buy: those put markers to sleep that are still moving)
+#: (label, solver, iteration cap, sleep tolerance or None, elliptic cones): the scene's
+#: Newton, CG at the same and a higher cap, Newton with MuJoCo's sleeping islands
+#: (``mjENBL_SLEEP``) at its default velocity threshold (1e-3) and at 50 and 200 times it
+#: (an upper bound of what sleeping could buy: those put markers to sleep that are still
+#: moving), and elliptic friction cones with impratio 10 (the modelling guide's advice
+#: against slip, issue 22), with and without sleeping
 VARIANTS = (
-    ("newton/30", NEWTON, 30, None),
-    ("cg/30", CG, 30, None),
-    ("cg/100", CG, 100, None),
-    ("newton+sleep", NEWTON, 30, 1e-3),
-    ("sleep 0.05", NEWTON, 30, 0.05),
-    ("sleep 0.2", NEWTON, 30, 0.2),
+    ("newton/30", NEWTON, 30, None, False),
+    ("cg/30", CG, 30, None, False),
+    ("cg/100", CG, 100, None, False),
+    ("newton+sleep", NEWTON, 30, 1e-3, False),
+    ("sleep 0.05", NEWTON, 30, 0.05, False),
+    ("sleep 0.2", NEWTON, 30, 0.2, False),
+    ("elliptic/10", NEWTON, 30, None, True),
+    ("elliptic+sleep", NEWTON, 30, 1e-3, True),
 )
 
 
@@ -76,10 +80,13 @@ def main() -> None:
     params = SceneParams()
     pool = settle_bin_pool(params, args.seed)
     sims, stats = {}, {}
-    for label, solver, cap, sleep in VARIANTS:
+    for label, solver, cap, sleep, elliptic in VARIANTS:
         sim = GraspSimulator(params, args.seed, pool, render=False)
         sim.model.opt.solver = solver
         sim.model.opt.iterations = cap
+        if elliptic:
+            sim.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+            sim.model.opt.impratio = 10.0
         if sleep is not None:
             sim.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
             sim.model.opt.sleep_tolerance = sleep
@@ -102,7 +109,7 @@ def main() -> None:
     for label, st in stats.items():
         held = np.bincount(np.minimum(st["held"], 2), minlength=3).tolist()
         print(
-            f"{label:12s}: {st['s'] / args.grasps * 1e3:7.1f} ms/grasp ({base / st['s']:.2f}x), "
+            f"{label:14s}: {st['s'] / args.grasps * 1e3:7.1f} ms/grasp ({base / st['s']:.2f}x), "
             f"{100 * np.mean(st['cap']):3.0f}% of steps at the iteration cap, deepest "
             f"penetration {st['pen'] * 1e3:6.1f} mm, released bin {st['rest'] * 1e3:7.1f} mm/s, "
             f"{100 * np.mean(st['awake']):3.0f}% of dofs awake, held 0/1/2+ {held}"
