@@ -71,11 +71,12 @@ from grasplog.replay.config import ReplayConfig
 from grasplog.replay.models import prefix_length
 from grasplog.replay.protocol import Evaluation, evaluate_cutoffs, run_protocol
 from peer_economy import (  # noqa: E402
+    FAILURE,
+    SUCCESS,
     channel_scale,
     economy_aborts,
     make_economy,
     slice_series,
-    tslearn_problem,
 )
 from replay_sessions import read_grasps, replay_parser  # noqa: E402
 
@@ -89,16 +90,19 @@ PEER_NAMES = {
     "economy": "tslearn ECONOMY-K",
 }
 ESTIMATORS = ("tsf", "drcif", "summary", "default")
-SUCCESS, FAILURE = 1, 0  # aeon's class labels
+#: library -> (the module of its early classifiers, the peers that need it)
+LIBRARIES = {
+    "aeon": ("aeon.classification.early_classification", AEON_PEERS),
+    "tslearn": ("tslearn.early_classification", ("economy",)),
+}
 
 
-def aeon_problem() -> str:
-    """'' when aeon's early classifiers import, else why not (one line)."""
+def import_problem(module: str) -> str:
+    """'' when ``module`` imports, else why not (one line)."""
+    import importlib
+
     try:
-        from aeon.classification.early_classification import (  # noqa: F401
-            TEASER,
-            ProbabilityThresholdEarlyClassifier,
-        )
+        importlib.import_module(module)
     except Exception as e:  # ImportError, or numba refusing the installed numpy
         return f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
     return ""
@@ -251,11 +255,8 @@ def main() -> None:
             ap.error(f"unknown peer {p!r}; choose from {', '.join(PEERS)} or none")
     delay_costs = [float(c) for c in args.delay_cost.split(",")]
     missing = ""
-    for library, problem, which in (
-        ("aeon", aeon_problem, AEON_PEERS),
-        ("tslearn", tslearn_problem, ("economy",)),
-    ):
-        if any(p in which for p in peers) and (why := problem()):
+    for library, (module, which) in LIBRARIES.items():
+        if any(p in which for p in peers) and (why := import_problem(module)):
             missing = (
                 f"{library}'s early classifiers are unavailable ({why}): "
                 "bash scripts/setup.sh peers and .venv-peers/bin/python add them; printing the rest"

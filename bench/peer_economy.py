@@ -27,17 +27,8 @@ from __future__ import annotations
 import numpy as np
 from grasplog.replay.models import prefix_length
 
-SUCCESS, FAILURE = 1, 0  # the peers' class labels (as in bench_replay_peers.py)
+SUCCESS, FAILURE = 1, 0  # the class labels every peer is given (aeon's and tslearn's)
 TARGET_STAMPS = 64  # about this many sub-bins per grasp, whatever n
-
-
-def tslearn_problem() -> str:
-    """'' when tslearn's early classifier imports, else why not (one line)."""
-    try:
-        from tslearn.early_classification import NonMyopicEarlyClassifier  # noqa: F401
-    except Exception as e:  # ImportError, or numba refusing the installed numpy
-        return f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-    return ""
 
 
 def channel_scale(signature: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     except ConfigError as e:
         _fail(config_message(e))
     except GrasplogError as e:
-        _fail(e.message + e.remedy(flag_of) if getattr(e, "message", "") else str(e))
+        _fail(e.message + e.remedy(flag_of))  # the remedy spelt as flags
     except OSError as e:
         if e.errno not in _WRITE_ERRNOS:
             raise  # not the user's disk or permissions: a bug, keep the traceback

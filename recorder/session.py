@@ -204,9 +204,9 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     params = SceneParams.from_dict(session["scene"])
     path = Path(session_dir) / BIN_POOL_FILE
     own = read_npz(path) or {}  # missing or damaged: settled again
-    if "seed" in own and int(own["seed"]) == session["seed"]:
-        if len(own.get("pool", ())) == params.bin_pool:
-            return own["pool"]
+    seed, kept = own.get("seed"), own.get("pool", ())
+    if seed is not None and int(seed) == session["seed"] and len(kept) == params.bin_pool:
+        return kept
     pool = settled_pool(params, session["seed"], settle_bin_pool)
     atomic_npz(path, pool=pool, seed=session["seed"])
     return pool
@@ -299,10 +299,11 @@ def _record_segment(w: dict, item: tuple[int, list[int]]) -> list[tuple[int, int
     return done
 
 
-def _record_chains(out: Path, session: dict, backend: Backend, pool, on_done) -> None:
-    """The pending grasps of a sequential session: rounds of one segment per chain, the
-    chains of a round in parallel."""
-    todo = chain_todo(out, session)
+def _record_chains(
+    out: Path, session: dict, todo: list[list[int]], backend: Backend, pool, on_done
+) -> None:
+    """The pending grasps of a sequential session (``todo``: :func:`chain_todo`): rounds of
+    one segment per chain, the chains of a round in parallel."""
     job = WorkerJob(_record_segment, _init_worker, (str(out.resolve()), session, pool))
     while any(todo):
         items = [(c, ids[:SEGMENT]) for c, ids in enumerate(todo) if ids]
@@ -341,9 +342,9 @@ def record_session(
     pool = bin_pool_for(out, session)
     t0 = time.perf_counter()
     done = already
-    backend = backend or Backend.for_items(len(todo), cfg.workers, GRASP_SECONDS)
     if session_bin(session) is not None:
-        todo = [g for ids in chain_todo(out, session) for g in ids]
+        chains = chain_todo(out, session)
+        todo = [g for ids in chains for g in ids]
         summary["skipped"] = already = session["grasps"] - len(todo)
         report(progress, already, session["grasps"])
         done = already
@@ -356,9 +357,14 @@ def record_session(
                 on_grasp(grasp_id, n_held)
             report(progress, done, session["grasps"])
 
-        _record_chains(out, session, backend, pool, on_done)
+        # the chains run side by side, each one grasp after another: a chain is the item
+        busy = sum(1 for ids in chains if ids)
+        per_chain = GRASP_SECONDS * len(todo) / busy
+        backend = backend or Backend.for_items(busy, cfg.workers, per_chain)
+        _record_chains(out, session, chains, backend, pool, on_done)
         summary["seconds"] = time.perf_counter() - t0
         return summary
+    backend = backend or Backend.for_items(len(todo), cfg.workers, GRASP_SECONDS)
     job = WorkerJob(_record_one, _init_worker, (str(out.resolve()), session, pool))
     # a task per grasp keeps a kill's loss small; on a big cluster several grasps per
     # task keep the driver's task rate (about a thousand a second) from limiting it

@@ -192,7 +192,7 @@ def attempt_backend(
             refuse_parallel_sequential()
         return None
     if backend == "local" and not address:
-        return Backend.for_items(max(1, attempts), workers or 0, GRASP_SECONDS)
+        return Backend.for_items(max(1, attempts), workers, GRASP_SECONDS)
     return make_backend(backend, workers or 0, address)
 
 
