@@ -223,8 +223,10 @@ def record(
 
     ``backend``: where the grasps are simulated (default: a local pool of
     ``config.workers`` processes; ``make_backend("ray", ...)`` for a Ray cluster).
-    ``on_grasp(grasp_id, n_markers)`` is called after every grasp. A session of another
-    engine or scene version is not continued (``SessionError``).
+    ``on_grasp(grasp_id, n_markers)`` is called after every grasp. ``config.scene_version``
+    picks the simulation (a resumed session keeps its own); a session of another engine,
+    or of a scene version this grasplog does not simulate, is not continued
+    (``SessionError``).
     """
     from grasplog.recorder.session import prepare_session, record_session
     from grasplog.schemas.provenance import check_resume
@@ -428,7 +430,8 @@ def run(
         kept = resumed_settings(Path(out))
         given.update({k: v for k, v in kept.items() if given.get(k) is None})
     config = RunConfig(
-        out=Path(out), scene=chosen.scene, policy=chosen.record,
+        out=Path(out), scene=chosen.scene, scene_version=chosen.scene_version,
+        policy=chosen.record,
         task=stage.describe() if stage is not None else None,
         **{k: v for k, v in given.items() if v is not None},  # else RunConfig's defaults
     )  # fmt: skip

@@ -159,17 +159,24 @@ class SequentialBin:
         self.settle_rules(grasp_id)
 
     def settle_rules(self, grasp_id: int) -> None:
-        """The bin rules alone (the markers already placed): set aside, count, refill."""
+        """The bin rules alone (the markers already placed): set aside, let the bin come
+        to rest (scene versions with a rest criterion), count, refill."""
         sim = self.sim
-        outside = ~sim.markers_in_bin()
-        if outside.any():
-            sim.set_aside(outside)
+        self._set_aside_outside()
+        if sim.physics.rests:  # version 4: the next grasp starts where the last one left them
+            sim.settle_bin()
+            self._set_aside_outside()  # one that slid over a wall while settling
         self.since_refill += 1
         left = int(sim.markers_in_bin().sum())
         if self.rule.due(left, self.since_refill, self.n_markers):
             self._fill(grasp_id)
             self.since_refill = 0
             self.refills += 1
+
+    def _set_aside_outside(self) -> None:
+        outside = ~self.sim.markers_in_bin()
+        if outside.any():
+            self.sim.set_aside(outside)
 
     def resume_from(self, state: BinState, final_marker_poses, grasp_id: int) -> None:
         """Continue after grasp ``grasp_id``, recorded with bin ``state`` at its start and

@@ -42,8 +42,30 @@ def check_task(task: str, setting: str = "task") -> str:
 #: lip guides the released marker in, so that ignoring the jam made the 1.5 mm-clearance
 #: bore accept 4 mm errors (perturbed insertion trials: 0.53 -> 0.79 success; with the
 #: jam counted, 0.49 under both engines).
+#: 5: a pile at rest before the hand arrives (issue 22): stiffer marker contacts (solref
+#: 0.01 s instead of 0.02 s: capsules no longer sink 4-11 mm into each other under the
+#: pile's weight), every settled bin settled until it is at rest by
+#: a rest criterion (not for a fixed 1.5 s), and each grasp starting with the pile asleep
+#: (MuJoCo's sleeping islands), so that it lies still until the hand touches it.  The
+#: friction model is version 4's (recorder/physics.py says why).
 #: Files without the key are version 1 and keep their recorded T.
-SCENE_VERSION = 4
+SCENE_VERSION = 5
+#: the versions this grasplog can simulate, hence record and resume (versions 1 to 3 were
+#: simulated by MuJoCo 4.0.1, which the lock no longer installs; their files still read)
+RECORDABLE_VERSIONS = (4, 5)
+
+
+def check_scene_version(version: int, setting: str = "scene_version") -> int:
+    """``version`` if this grasplog can simulate it, else a :class:`ConfigError`."""
+    if version not in RECORDABLE_VERSIONS:
+        known = " and ".join(str(v) for v in RECORDABLE_VERSIONS)
+        older = " (versions 1-3 were simulated by MuJoCo 4.0.1; their files still read)"
+        raise ConfigError(
+            setting,
+            f"must be a scene version this grasplog simulates, {known} (got {version})"
+            + (older if 1 <= version <= 3 else ""),
+        )
+    return version
 
 
 MAX_GRASPS = 1_000_000  # per session
@@ -147,8 +169,10 @@ class RecordConfig:
     bin: str = "fresh"  # "fresh": every grasp from a settled bin; "sequential": see recorder/bin.py
     refill: str = DEFAULT_REFILL  # sequential: the refill rule (recorder/bin.py)
     chains: int = 4  # sequential: independent bin chains, grasp i in chain i % chains
+    scene_version: int = SCENE_VERSION  # the simulation (recorder/physics.py)
 
     def __post_init__(self) -> None:
+        check_scene_version(self.scene_version)
         if self.bin not in BIN_MODES:
             raise ConfigError("bin", f"must be one of {', '.join(BIN_MODES)}")
         RefillRule.parse(self.refill)  # a ConfigError if it is not a rule

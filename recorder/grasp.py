@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-from grasplog.recorder.config import SceneParams
+from grasplog.recorder.config import SCENE_VERSION, SceneParams
 from grasplog.recorder.exact import (
     QUARTER_TURN_QUATS,
     in_frame,
@@ -26,7 +26,16 @@ from grasplog.recorder.exact import (
     rot_in_frame,
     rotate_xy_quarter_turns,
 )
-from grasplog.recorder.scene import BIN_HALF_INNER, BIN_WALL_TOP, HAND_HOME, ModelIndex, build_model
+from grasplog.recorder.physics import physics_of, settle_to_rest
+from grasplog.recorder.scene import (
+    BIN_HALF_INNER,
+    BIN_WALL_TOP,
+    HAND_HOME,
+    ModelIndex,
+    build_model,
+    marker_centres,
+    park_hand,
+)
 from grasplog.schemas.ground.inhand import in_hold
 from grasplog.schemas.recording.decisions import LiveDecision, LiveTaskDecision
 
@@ -149,12 +158,23 @@ class GraspSimulator:
         Settled bin states from :func:`grasplog.recorder.scene.settle_bin_pool`.
     render : bool
         Render the palm-camera frame (off for pure physics benchmarks).
+    scene_version : int
+        The simulation (:mod:`grasplog.recorder.physics`): a session's own version.
     """
 
-    def __init__(self, params: SceneParams, seed: int, bin_pool: np.ndarray, render: bool = True):
+    def __init__(
+        self,
+        params: SceneParams,
+        seed: int,
+        bin_pool: np.ndarray,
+        render: bool = True,
+        scene_version: int = SCENE_VERSION,
+    ):
         self.params = params
         self.seed = seed
-        self.model = build_model(params)
+        self.scene_version = scene_version
+        self.physics = physics_of(scene_version)
+        self.model = build_model(params, scene_version)
         if bin_pool.shape[1] != self.model.nq:
             raise ValueError("bin pool does not match the scene (different number of markers?)")
         self.bin_pool = bin_pool
@@ -223,15 +243,21 @@ class GraspSimulator:
         """Start from the drawn settled bin with the hand at home, fingers open.
 
         With ``keep_bin`` the markers stay where they are (at rest: velocities are zeroed)
-        and only the hand goes home.
+        and only the hand goes home.  Where the scene version sleeps, the markers start
+        asleep where they lie (MuJoCo's ``sleep="init"`` trees, reset at this pose).
         """
         m, d = self.model, self.data
         markers = d.qpos[self.index.marker_qpos].copy() if keep_bin else None
+        start = None
+        if not keep_bin:
+            start = _symmetry(self.bin_pool[approach["bin"]], self.index, approach["symmetry"])
+        if self.physics.sleep:  # asleep at the start pose: qpos0 is where a reset puts them
+            m.qpos0[self.index.marker_qpos] = markers if keep_bin else start[self.index.marker_qpos]
         mujoco.mj_resetData(m, d)
         if keep_bin:
             d.qpos[self.index.marker_qpos] = markers
         else:
-            d.qpos[:] = _symmetry(self.bin_pool[approach["bin"]], self.index, approach["symmetry"])
+            d.qpos[:] = start
         arm_joints = m.actuator_trnid[self.index.arm_act, 0]
         d.qpos[m.jnt_qposadr[arm_joints]] = [approach["dx"], approach["dy"], 0.0, approach["yaw"]]
         d.ctrl[self.index.arm_act] = d.qpos[m.jnt_qposadr[arm_joints]]
@@ -390,6 +416,23 @@ class GraspSimulator:
         """Put settled bin ``pool_index`` (under ``symmetry``) into the scene."""
         qpos = _symmetry(self.bin_pool[pool_index], self.index, symmetry)
         self.set_markers(qpos[self.index.marker_qpos])
+
+    def settle_bin(self) -> bool:
+        """Let the markers come to rest with the hand parked above the bin, as between two
+        grasps of a bin that is not reset (scene versions with a rest criterion; the
+        others keep the markers where the grasp left them).  Returns whether they did."""
+        if not self.physics.rests:
+            return True
+        m, d, ix = self.model, self.data, self.index
+        arm_joints = m.actuator_trnid[ix.arm_act, 0]
+        d.qvel[:] = 0.0
+        d.qpos[m.jnt_qposadr[arm_joints]] = 0.0
+        d.ctrl[:] = 0.0
+        park_hand(m, d, ix)
+        mujoco.mj_forward(m, d)
+        rested = settle_to_rest(m, d, marker_centres(ix), self.physics, 0.0)
+        self.set_markers(d.qpos[ix.marker_qpos].copy())
+        return rested
 
     def set_markers(self, marker_qpos: np.ndarray) -> None:
         """Place every marker: (n_markers, 7) positions and quaternions (w x y z), at rest."""

@@ -8,7 +8,7 @@ new session of the same scene and seed start from the pool another session alrea
 settled, bit for bit the pool it would have settled itself.
 
 The key is a SHA-256 of everything the pool is a function of: the scene dictionary, the
-seed, the model's MJCF as MuJoCo writes it back, the MuJoCo and numpy versions, and the
+seed, the scene version, the model's MJCF as MuJoCo writes it back, the MuJoCo and numpy versions, and the
 source of the modules that drop and settle the markers. A change to any of them is a new
 key, never a stale pool.
 
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from grasplog.recorder import exact, scene
-from grasplog.recorder.config import SceneParams
+from grasplog.recorder import exact, physics, scene
+from grasplog.recorder.config import SCENE_VERSION, SceneParams
 from grasplog.schemas.ground.files import atomic_npz, read_npz
 
 CACHE_ENV = "GRASPLOG_CACHE_DIR"
@@ -45,30 +45,36 @@ def cache_dir() -> Path | None:
     return Path(base) / "grasplog"
 
 
-def pool_key(params: SceneParams, seed: int) -> str:
-    """The hex SHA-256 of everything the settled pool of ``(params, seed)`` depends on."""
+def pool_key(params: SceneParams, seed: int, version: int = SCENE_VERSION) -> str:
+    """The hex SHA-256 of everything the settled pool of ``(params, seed)`` in scene
+    ``version`` depends on."""
     digest = hashlib.sha256()
     head = {
         "scene": params.to_dict(),
         "seed": int(seed),
+        "scene_version": int(version),
         "mujoco": mujoco.__version__,
         "numpy": np.__version__,
     }
     digest.update(json.dumps(head, sort_keys=True).encode())
-    digest.update(scene.build_spec(params).to_xml().encode())
-    for module in (scene, exact):
+    digest.update(scene.build_spec(params, version).to_xml().encode())
+    for module in (scene, exact, physics):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()
 
 
 def settled_pool(
-    params: SceneParams, seed: int, settle: Callable[[SceneParams, int], np.ndarray]
+    params: SceneParams,
+    seed: int,
+    settle: Callable[[SceneParams, int], np.ndarray],
+    version: int = SCENE_VERSION,
 ) -> np.ndarray:
-    """The pool of ``(params, seed)``: another session's if this machine has it, else
-    ``settle(params, seed)``, kept for the next session (a cache that cannot be written
-    is no error)."""
+    """The pool of ``(params, seed)`` in scene ``version``: another session's if this
+    machine has it, else ``settle(params, seed)``, kept for the next session (a cache that
+    cannot be written is no error)."""
     folder = cache_dir()
-    path = None if folder is None else folder / POOLS / f"{pool_key(params, seed)}.npz"
+    key = pool_key(params, seed, version)
+    path = None if folder is None else folder / POOLS / f"{key}.npz"
     pool = None if path is None else (read_npz(path) or {}).get("pool")
     if pool is not None and pool.ndim == 2 and len(pool) == params.bin_pool:
         return pool

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import mujoco  # recorder/__init__.py has set MUJOCO_GL before this runs
 import numpy as np
-from grasplog.recorder.config import SceneParams
+from grasplog.recorder.config import SCENE_VERSION, SceneParams
 from grasplog.recorder.exact import quat_z
+from grasplog.recorder.physics import apply_physics, physics_of, settle_to_rest
 from grasplog.schemas.ground.errors import SessionError
 from grasplog.schemas.ground.geometry import SCENE_XML, bin_geometry
 
@@ -36,20 +37,22 @@ _MAX_DROPS = 20  # re-drops allowed when a marker spills out of the bin
 HAND_HOME = np.array([0.0, 0.0, 0.30])  # metres, wrist position at zero arm joints
 
 
-def build_spec(params: SceneParams) -> mujoco.MjSpec:
-    """Load ``scene.xml`` (which includes the hand) and add ``params.n_markers`` markers."""
+def build_spec(params: SceneParams, version: int = SCENE_VERSION) -> mujoco.MjSpec:
+    """Load ``scene.xml`` (which includes the hand), add ``params.n_markers`` markers and
+    give them the physics of scene ``version`` (:mod:`grasplog.recorder.physics`)."""
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     marker_class = spec.find_default("marker")
     for i in range(params.n_markers):
         body = spec.worldbody.add_body(name=f"marker_{i}", pos=[0.0, 0.0, 0.5 + 0.03 * i])
         body.add_freejoint(name=f"marker_{i}")
         body.add_geom(marker_class, name=f"marker_{i}")
+    apply_physics(spec, physics_of(version), params.n_markers)
     return spec
 
 
-def build_model(params: SceneParams) -> mujoco.MjModel:
-    """Compile the scene with its markers."""
-    return build_spec(params).compile()
+def build_model(params: SceneParams, version: int = SCENE_VERSION) -> mujoco.MjModel:
+    """Compile the scene of ``version`` with its markers."""
+    return build_spec(params, version).compile()
 
 
 @dataclass(frozen=True)
@@ -140,33 +143,58 @@ def park_hand(model, data, index: ModelIndex, lift: float = 0.25) -> None:
     data.ctrl[index.arm_act[2]] = lift
 
 
+def marker_centres(index: ModelIndex):
+    """``centres(data)``: the (n, 3) marker centres of ``data`` (a free joint's qpos is its
+    world pose)."""
+    return lambda data: data.qpos[index.marker_qpos[:, :3]]
+
+
 def settle_bin_pool(
-    params: SceneParams, seed: int, model: mujoco.MjModel | None = None
+    params: SceneParams,
+    seed: int,
+    model: mujoco.MjModel | None = None,
+    version: int = SCENE_VERSION,
 ) -> np.ndarray:
     """Settle ``params.bin_pool`` bins of markers; return their qpos, shape (pool, nq).
 
-    Each pooled bin is dropped from a seed-derived lattice and simulated for
-    ``params.settle_time`` with the hand parked at home.  Deterministic in ``seed``.
+    Each pooled bin is dropped from a seed-derived lattice and simulated with the hand
+    parked at home: for ``params.settle_time`` (scene version 4), or for at least that
+    and then until it is at rest (version 5, :func:`grasplog.recorder.physics.settle_to_rest`).
+    A bin that spilled a marker, or did not come to rest, is dropped again.
+    Deterministic in ``seed``.
     """
-    model = model or build_model(params)
+    physics = physics_of(version)
+    model = model or build_model(params, version)
     index = ModelIndex.of(model)
     data = mujoco.MjData(model)
     n_steps = int(round(params.settle_time / model.opt.timestep))
+    centres = marker_centres(index)
     pool = np.empty((params.bin_pool, model.nq))
     for b in range(params.bin_pool):
+        restless = 0
         for attempt in range(_MAX_DROPS):
             rng = np.random.default_rng([seed, 0xB1, b, attempt])
             mujoco.mj_resetData(model, data)
             park_hand(model, data, index)
             _drop_markers(model, data, index, rng)
             mujoco.mj_forward(model, data)
-            mujoco.mj_step(model, data, nstep=n_steps)
+            if physics.rests:
+                rested = settle_to_rest(model, data, centres, physics, params.settle_time)
+            else:
+                mujoco.mj_step(model, data, nstep=n_steps)
+                rested = True
+            restless += not rested
             xy = data.qpos[index.marker_qpos[:, :2]]
-            if np.all(np.abs(xy) < BIN_HALF_INNER):
-                break  # every marker stayed in the bin
+            if rested and np.all(np.abs(xy) < BIN_HALF_INNER):
+                break  # every marker stayed in the bin, and the bin is at rest
         else:
+            why = (
+                f"did not come to rest within {physics.settle_cap:g} s in {restless}"
+                if restless
+                else "kept spilling out of the bin in"
+            )
             raise SessionError(
-                f"markers kept spilling out of the bin in {_MAX_DROPS} drops; "
+                f"markers {why} of {_MAX_DROPS} drops; "
                 f"n_markers={params.n_markers} is probably too many for the bin"
             )
         data.qvel[:] = 0.0

@@ -28,7 +28,13 @@ from pathlib import Path
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
-from grasplog.recorder.config import SCENE_VERSION, RecordConfig, SceneParams, session_scene_version
+from grasplog.recorder.config import (
+    RECORDABLE_VERSIONS,
+    SCENE_VERSION,
+    RecordConfig,
+    SceneParams,
+    session_scene_version,
+)
 from grasplog.recorder.pool_cache import settled_pool
 from grasplog.recorder.scene import settle_bin_pool
 from grasplog.schemas import SCHEMA_VERSION
@@ -50,7 +56,9 @@ from grasplog.schemas.recording.layout import (
 _BIN_SETTINGS = ("bin", "refill", "chains")  # what a resumed session keeps of its bin
 
 
-def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
+def session_header(
+    seed: int, grasps: int, scene: SceneParams, scene_version: int = SCENE_VERSION
+) -> dict:
     """What every ``session.json`` begins with (a live run's adds ``kind`` and ``live``)."""
     return {
         "session_id": uuid.uuid4().hex[:16],
@@ -58,7 +66,7 @@ def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
         "grasps": grasps,
         "scene": scene.to_dict(),
         "schema_version": SCHEMA_VERSION,
-        "scene_version": SCENE_VERSION,
+        "scene_version": scene_version,
         "versions": package_versions(),
         "machine": machine(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -67,7 +75,7 @@ def session_header(seed: int, grasps: int, scene: SceneParams) -> dict:
 
 def new_session(cfg: RecordConfig) -> dict:
     """The ``session.json`` of a new recording (a sequential one adds ``bin``)."""
-    session = session_header(cfg.seed, cfg.grasps, cfg.scene)
+    session = session_header(cfg.seed, cfg.grasps, cfg.scene, cfg.scene_version)
     if cfg.bin_record is not None:
         session["bin"] = cfg.bin_record
     return session
@@ -89,16 +97,26 @@ def record_config(
     bin_mode: str | None = None,
     refill: str | None = None,
     chains: int | None = None,
+    scene_version: int | None = None,
 ) -> RecordConfig:
     """The :class:`RecordConfig` of ``grasplog record``: what is given, else (resuming a
     session) what the session was recorded with, else the defaults.
 
-    A resumed session keeps its scene and bin: a different ``n_markers``, bin mode, refill
-    rule or chain count is a :class:`SessionError`.
+    A resumed session keeps its scene, scene version and bin: a different ``n_markers``,
+    scene version, bin mode, refill rule or chain count is a :class:`SessionError`.
     """
     if resume and (Path(out) / SESSION_FILE).exists():
-        session = load_session(out)
+        session = session_to_resume(out)  # one this grasplog can continue, or why not
         scene = SceneParams.from_dict(session["scene"])
+        was_version = session_scene_version(session)
+        if scene_version is not None and scene_version != was_version:
+            raise ResumeError(
+                "scene_version",
+                f"differs from the session being resumed (scene version {was_version}); "
+                "resuming continues it as it was recorded",
+                leave_out=("scene_version",),
+            )
+        scene_version = was_version
         if n_markers is not None and n_markers != scene.n_markers:
             raise ResumeError(
                 "n_markers",
@@ -134,7 +152,8 @@ def record_config(
         bin_mode, refill, chains = (recorded.get(k) for k in ("bin_mode", "refill", "chains"))
     else:
         scene = SceneParams.for_recording(n_markers)
-    given = {"grasps": grasps, "seed": seed, "bin": bin_mode, "refill": refill, "chains": chains}
+    given = {"grasps": grasps, "seed": seed, "bin": bin_mode, "refill": refill, "chains": chains,
+             "scene_version": scene_version}  # fmt: skip
     return RecordConfig(
         out=out,
         workers=workers,
@@ -146,18 +165,23 @@ def record_config(
 def session_to_resume(out: Path) -> dict:
     """The ``session.json`` of ``out`` (a session or a run) that ``--resume`` continues.
 
-    Raises :class:`SessionError` if there is none, or if it was simulated by another scene
-    version or engine (continuing it would mix two simulations; see
-    :func:`grasplog.schemas.provenance.check_resume`, whose notes the caller may show).
+    A session of an earlier scene version that this grasplog still simulates
+    (:data:`grasplog.recorder.config.RECORDABLE_VERSIONS`) resumes as that version.
+
+    Raises :class:`SessionError` if there is none, or if it was simulated by a scene
+    version or engine this grasplog does not simulate (continuing it would mix two
+    simulations; see :func:`grasplog.schemas.provenance.check_resume`, whose notes the
+    caller may show).
     """
     if not (Path(out) / SESSION_FILE).exists():
         raise SessionError(f"{out}: nothing to resume (no {SESSION_FILE})")
     session = load_session(out)
     version = session_scene_version(session)
-    if version != SCENE_VERSION:
+    if version not in RECORDABLE_VERSIONS:
+        known = ", ".join(str(v) for v in RECORDABLE_VERSIONS)
         raise SessionError(
             f"{out} was recorded as scene version {version} and this grasplog simulates "
-            f"scene version {SCENE_VERSION}; continuing it would mix two simulations: "
+            f"scene versions {known}; continuing it would mix two simulations: "
             f"record a new session (its version-{version} files still read)"
         )
     check_resume(out, session)
@@ -184,6 +208,13 @@ def prepare_session(cfg: RecordConfig, resume: bool) -> dict:
             "resuming continues it as it was",
             leave_out=_BIN_SETTINGS,
         )
+    if session_scene_version(session) != cfg.scene_version:
+        raise ResumeError(
+            "scene_version",
+            f"differs: {out} was recorded as scene version {session_scene_version(session)}, "
+            "and resuming continues it as it was",
+            leave_out=("scene_version",),
+        )
     if session["seed"] != cfg.seed or session["scene"] != cfg.scene.to_dict():
         raise ResumeError(
             "seed",
@@ -207,7 +238,10 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     seed, kept = own.get("seed"), own.get("pool", ())
     if seed is not None and int(seed) == session["seed"] and len(kept) == params.bin_pool:
         return kept
-    pool = settled_pool(params, session["seed"], settle_bin_pool)
+    version = session_scene_version(session)
+    pool = settled_pool(
+        params, session["seed"], lambda p, s: settle_bin_pool(p, s, version=version), version
+    )
     atomic_npz(path, pool=pool, seed=session["seed"])
     return pool
 
@@ -217,13 +251,14 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
 GRASP_SECONDS = 0.4
 
 
-def simulator(params: SceneParams, seed: int, pool: np.ndarray):
-    """``(sim, K, calibration_jpeg)``: a :class:`grasplog.recorder.grasp.GraspSimulator`, its palm
-    camera's pinhole matrix and its encoded calibration image -- what writes grasp files."""
+def simulator(params: SceneParams, seed: int, pool: np.ndarray, scene_version: int):
+    """``(sim, K, calibration_jpeg)``: a :class:`grasplog.recorder.grasp.GraspSimulator` of
+    ``scene_version``, its palm camera's pinhole matrix and its encoded calibration image --
+    what writes grasp files."""
     from grasplog.recorder.grasp import GraspSimulator
     from grasplog.schemas.recording.writer import encode_jpeg
 
-    sim = GraspSimulator(params, seed, pool)
+    sim = GraspSimulator(params, seed, pool, scene_version=scene_version)
     return sim, sim.intrinsics(), encode_jpeg(sim.render_calibration(), params.jpeg_quality)
 
 
@@ -231,7 +266,7 @@ def _init_worker(session_dir: str, session: dict, pool: np.ndarray) -> dict:
     """A recording worker's context (any backend): the simulator and the calibration image."""
     check_resume(f"session {session['session_id']}", session)  # a worker of another engine
     params = SceneParams.from_dict(session["scene"])
-    sim, K, calibration = simulator(params, session["seed"], pool)
+    sim, K, calibration = simulator(params, session["seed"], pool, session_scene_version(session))
     return {"dir": Path(session_dir), "session": session, "sim": sim, "K": K,
             "calibration": calibration}  # fmt: skip
 

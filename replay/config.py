@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from grasplog.recorder.bin import BIN_MODES, DEFAULT_REFILL, RefillRule
-from grasplog.recorder.config import SceneParams
+from grasplog.recorder.config import SCENE_VERSION, SceneParams, check_scene_version
 from grasplog.schemas.ground.errors import ConfigError
 from grasplog.schemas.ground.pool import BACKENDS, address_needs_ray
 
@@ -146,8 +146,10 @@ class RunConfig:
     max_attempts: int | None = None  # default: 20 per success + 100
     task: dict | None = None  # what session.json records of the post-grasp stage (--task)
     refill: str = DEFAULT_REFILL  # sequential bin: the refill rule (recorder/bin.py)
+    scene_version: int = SCENE_VERSION  # the simulation: the policy's (recorder/physics.py)
 
     def __post_init__(self) -> None:
+        check_scene_version(self.scene_version)
         if self.successes < 1:
             raise ConfigError("successes", "must be at least 1")
         if self.bin not in BIN_MODES:

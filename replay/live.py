@@ -21,7 +21,12 @@ from typing import NoReturn, Protocol, runtime_checkable
 
 import numpy as np
 from grasplog.recorder.bin import BinState, RefillRule, SequentialBin
-from grasplog.recorder.config import SCENE_VERSION, SceneParams
+from grasplog.recorder.config import (
+    RECORDABLE_VERSIONS,
+    SCENE_VERSION,
+    SceneParams,
+    session_scene_version,
+)
 from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
 from grasplog.recorder.session import (
     bin_pool_for,
@@ -76,6 +81,7 @@ class RunPolicy:
     scene: SceneParams
     n: int  # abort points (1: never abort)
     replay: object | None = None
+    scene_version: int = SCENE_VERSION  # the simulation its models were trained on
 
     @property
     def never(self) -> bool:
@@ -119,15 +125,17 @@ def resolve_policy(replay, abort_points: int | None) -> RunPolicy:
     """The :class:`RunPolicy` of a loaded replay run (:class:`grasplog.replay.artifacts.Policy`)
     with ``abort_points`` (None: the n the replay recommends).
 
-    All-zero cut-offs never abort and get no rule (no model calls). Refuses models of
-    another scene version or T.
+    All-zero cut-offs never abort and get no rule (no model calls). The run simulates the
+    scene version the models were trained on; models of a version this grasplog does not
+    simulate, or of another T, are refused.
     """
     layout = replay.layout
     scene = SceneParams.from_dict(replay.saved.get("scene") or SceneParams().to_dict())
-    if layout.scene_version != SCENE_VERSION:
+    if layout.scene_version not in RECORDABLE_VERSIONS:
+        known = ", ".join(str(v) for v in RECORDABLE_VERSIONS)
         raise DataError(
             f"{replay.path}: its models were trained on grasps of scene version "
-            f"{layout.scene_version}, this grasplog simulates scene version {SCENE_VERSION}; "
+            f"{layout.scene_version}, this grasplog simulates scene versions {known}; "
             "record a session with this grasplog and run 'grasplog replay' on it"
         )
     if abs(layout.grasp_duration - scene.grasp_duration) > 1e-9:
@@ -151,7 +159,7 @@ def resolve_policy(replay, abort_points: int | None) -> RunPolicy:
         "cutoffs": [float(c) for c in cutoffs],
         "name": replay.policies.get(n, ""),
     }
-    return RunPolicy(rule, record, scene, int(n), replay)
+    return RunPolicy(rule, record, scene, int(n), replay, layout.scene_version)
 
 
 def load_run_policy(policy: str | Path, abort_points: int | None) -> RunPolicy:
@@ -267,7 +275,7 @@ class RunSummary:
 
 def _new_run(cfg: RunConfig) -> dict:
     return {
-        **session_header(cfg.seed, 0, cfg.scene),  # "grasps": attempts so far
+        **session_header(cfg.seed, 0, cfg.scene, cfg.scene_version),  # "grasps": attempts so far
         "kind": "run",
         "live": {
             "policy": cfg.policy,
@@ -385,7 +393,7 @@ def _staged(out: Path, a: int) -> Path:
 def _setup_worker(out: str, run: dict, scene, pool, rule, stage) -> dict:
     """An attempt worker's context: the run's simulator, rule and task stage."""
     check_resume(f"run {run['session_id']}", run)  # a worker of another engine
-    sim, K, calibration = simulator(scene, run["seed"], pool)
+    sim, K, calibration = simulator(scene, run["seed"], pool, session_scene_version(run))
     return {"out": Path(out), "run": run, "sim": sim, "K": K, "calibration": calibration,
             "rule": rule, "stage": stage}  # fmt: skip
 
@@ -446,7 +454,7 @@ def _sequential_attempts(loop: _Loop, start: int, last) -> Iterator[Attempt]:
     from grasplog.recorder.grasp_file import write_grasp
 
     cfg, run, out, stage = loop.cfg, loop.run, loop.out, loop.stage
-    sim, K, calibration = simulator(cfg.scene, cfg.seed, loop.pool)
+    sim, K, calibration = simulator(cfg.scene, cfg.seed, loop.pool, session_scene_version(run))
     try:
         bin_ = SequentialBin(sim, run_refill(run), cfg.seed)
         if last is not None:  # a free joint's qpos is its world pose

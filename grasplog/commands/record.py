@@ -57,17 +57,25 @@ from grasplog.recorder.config import RecordConfig, SceneParams
     help="Sequential bin: independent bins the grasps are dealt to (grasp i in bin "
     f"i mod chains), recorded in parallel [default: {default_of(RecordConfig, 'chains')}].",
 )
+@click.option(
+    "--scene-version",
+    type=int,
+    help="The simulation to record: 5 (a pile at rest, woken by the hand) or 4 (the "
+    "earlier scene, to extend its sessions) [default: "
+    f"{default_of(RecordConfig, 'scene_version')}; a resumed session keeps its own].",
+)
 @quiet_option
 def command(
-    grasps, seed, out, workers, backend, address, resume, markers, bin_mode, refill, chains, quiet
-) -> None:
+    grasps, seed, out, workers, backend, address, resume, markers, bin_mode, refill, chains,
+    scene_version, quiet,
+) -> None:  # fmt: skip
     """Record a session of simulated grasps, one MCAP file per grasp."""
     from grasplog.api import record
     from grasplog.recorder.session import record_config
 
     cfg = record_config(
         out, grasps=grasps, seed=seed, workers=workers, n_markers=markers, resume=resume,
-        bin_mode=bin_mode, refill=refill, chains=chains,
+        bin_mode=bin_mode, refill=refill, chains=chains, scene_version=scene_version,
     )  # fmt: skip
     pool = ray_pool(backend, workers, address)  # None: the library's own local pool
     hist = [0, 0, 0]

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from grasplog.recorder import pool_cache, session
+from grasplog.recorder.config import SCENE_VERSION
 from grasplog.recorder.session import bin_pool_for
 from grasplog.schemas.ground.files import read_npz
 from helpers import QUICK_SCENE
@@ -17,8 +18,8 @@ SEED = 3
 ONE_BIN = replace(QUICK_SCENE, bin_pool=1)
 
 
-def _session(seed: int = SEED, params=ONE_BIN) -> dict:
-    return {"seed": seed, "scene": params.to_dict()}
+def _session(seed: int = SEED, params=ONE_BIN, version: int = SCENE_VERSION) -> dict:
+    return {"seed": seed, "scene": params.to_dict(), "scene_version": version}
 
 
 @pytest.fixture
@@ -82,6 +83,7 @@ def test_the_key_follows_the_engine_and_the_model(monkeypatch):
     key = pool_cache.pool_key(ONE_BIN, SEED)
     assert key == pool_cache.pool_key(ONE_BIN, SEED)
     assert key != pool_cache.pool_key(replace(ONE_BIN, n_markers=ONE_BIN.n_markers + 1), SEED)
+    assert key != pool_cache.pool_key(ONE_BIN, SEED, version=4)  # another simulation
     monkeypatch.setattr(pool_cache.mujoco, "__version__", "0.0.0")
     assert key != pool_cache.pool_key(ONE_BIN, SEED)
 

@@ -296,6 +296,7 @@ def test_workers_do_not_outlive_a_killed_recording(tmp_path):
 DATA = Path(__file__).resolve().parents[1] / "data"
 V2_SESSION = DATA / "scene_v2"
 V4_SESSION = DATA / "scene_v4"
+V5_SESSION = DATA / "scene_v5"
 
 
 def _resume_copy(src: Path, tmp_path: Path, edit=None) -> Path:
@@ -312,9 +313,11 @@ def _resume_copy(src: Path, tmp_path: Path, edit=None) -> Path:
     return copy
 
 
-def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
-    """``record --resume`` of the scene-version-4 fixture (tests/data/make_scene_fixture.py)
-    simulates it again exactly: bin settling and grasp alike.
+@pytest.mark.parametrize("fixture", [V5_SESSION, V4_SESSION], ids=lambda p: p.name)
+def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path, fixture):
+    """``record --resume`` of the scene-version-5 fixture, and of the version-4 one that an
+    earlier grasplog recorded (tests/data/make_scene_fixture.py), simulates it again
+    exactly, each as its own version: bin settling (to rest, in version 5) and grasp alike.
 
     Holds under the engine the fixture records (the lock's MuJoCo; another engine is
     refused, as below), on any CPU on which that engine computes the same bits: every
@@ -325,18 +328,20 @@ def test_a_grasp_resimulated_today_is_bit_identical_to_its_file(tmp_path):
     """
     import mujoco
 
-    session = load_session(V4_SESSION)
-    assert session["scene_version"] == 4
+    version = int(fixture.name.removeprefix("scene_v"))
+    session = load_session(fixture)
+    assert session["scene_version"] == version
     assert session["versions"]["mujoco"] == mujoco.__version__, (
         "the fixture was recorded under another engine: regenerate it for the lock's "
         "(tests/data/make_scene_fixture.py)"
     )
-    copy = _resume_copy(V4_SESSION, tmp_path)
+    copy = _resume_copy(fixture, tmp_path)
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet", "--workers", "1")
     assert res.returncode == 0, res.stderr
-    old = read_grasp(V4_SESSION / "grasps" / "grasp_000000.mcap")
+    old = read_grasp(fixture / "grasps" / "grasp_000000.mcap")
     new = read_grasp(copy / "grasps" / "grasp_000000.mcap")
-    assert new.metadata["scene_version"] == "4"
+    assert new.metadata["scene_version"] == str(version)
+    assert load_session(copy)["scene_version"] == version
     assert new.metadata["scene"] == old.metadata["scene"]
     for field in ("encoder_t", "encoder_position", "encoder_effort", "final_marker_poses"):
         np.testing.assert_array_equal(getattr(new, field), getattr(old, field), err_msg=field)
@@ -370,7 +375,7 @@ def test_a_session_of_an_older_scene_version_is_read_but_not_continued(tmp_path)
     copy = _resume_copy(V2_SESSION, tmp_path)
     res = run_cli("record", "--out", str(copy), "--resume", "--quiet")
     assert res.returncode == 1
-    assert "scene version 2" in res.stderr and "scene version 4" in res.stderr
+    assert "scene version 2" in res.stderr and "scene versions 4, 5" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert list((copy / "grasps").glob("*.mcap")) == []
 

@@ -73,7 +73,7 @@ def test_signature_spans_the_whole_motion_and_old_sessions_keep_their_T():
     from grasplog.recorder.grasp_file import grasp_metadata
 
     p = SceneParams()
-    assert SCENE_VERSION == 4
+    assert SCENE_VERSION == 5
     assert p.grasp_duration == p.total_duration == pytest.approx(3.4)
     assert p.signature_duration(1) == pytest.approx(2.5)
     trace = SimpleNamespace(grasp_id=3, approach={}, bin=None)  # a fresh-bin grasp
