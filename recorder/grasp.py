@@ -424,10 +424,9 @@ class GraspSimulator:
         if not self.physics.rests:
             return True
         m, d, ix = self.model, self.data, self.index
-        arm_joints = m.actuator_trnid[ix.arm_act, 0]
-        d.qvel[:] = 0.0
-        d.qpos[m.jnt_qposadr[arm_joints]] = 0.0
-        d.ctrl[:] = 0.0
+        markers = d.qpos[ix.marker_qpos].copy()
+        mujoco.mj_resetData(m, d)  # the hand home and open, nothing moving, no warm start:
+        d.qpos[ix.marker_qpos] = markers  # what follows depends on the markers alone
         park_hand(m, d, ix)
         mujoco.mj_forward(m, d)
         rested = settle_to_rest(m, d, marker_centres(ix), self.physics, 0.0)

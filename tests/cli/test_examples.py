@@ -31,21 +31,23 @@ def _drawn(png: Path) -> None:
 @pytest.fixture(scope="module")
 def example_session(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("examples") / "s"
-    text = _example("record_and_outcomes.py", str(out), "--grasps", "32", "--seed", CLI_SEED)
-    assert "32 grasps recorded now" in text and "success rate f = " in text
+    # 48 grasps of CLI_SEED hold the 10 successes outside the held-out quarter that
+    # 5-fold cross-fitting needs (scene version 5; 32 held only 7)
+    text = _example("record_and_outcomes.py", str(out), "--grasps", "48", "--seed", CLI_SEED)
+    assert "48 grasps recorded now" in text and "success rate f = " in text
     _drawn(out / "signatures.png")
     return out
 
 
 def test_record_and_outcomes_resumes_what_is_there(example_session):
-    text = _example("record_and_outcomes.py", str(example_session), "--grasps", "32")
-    assert "0 grasps recorded now, 32 already there" in text
+    text = _example("record_and_outcomes.py", str(example_session), "--grasps", "48")
+    assert "0 grasps recorded now, 48 already there" in text
 
 
 def test_replay_then_the_policy_on_a_session(example_session):
     text = _example("replay_and_plot.py", str(example_session), "--abort-points", "1,4")
     assert "never aborting, held-out: tau/T = " in text and "n =   4" in text
-    assert "128 probabilities of 32 grasps" in text  # n = 4 abort points of every grasp
+    assert "192 probabilities of 48 grasps" in text  # n = 4 abort points of every grasp
     _drawn(example_session / "p_of_t.png")
     text = _example("policy_on_another_session.py", str(example_session), str(example_session))
     assert "never aborting: tau/T = " in text and "n =   4" in text

@@ -110,11 +110,12 @@ def test_the_wheel_installs_beside_another_top_level_analytics(installed, tmp_pa
 def test_the_installed_cli_and_api_record_tell_and_replay(installed, tmp_path):
     grasplog = installed.parent / "grasplog"
     session = tmp_path / "s"
+    # 24 grasps of seed 7: enough successes outside the held-out part for 2 folds
     _run(
-        [grasplog, "record", "--grasps", "12", "--seed", "7", "--out", session, "-q"], cwd=tmp_path
+        [grasplog, "record", "--grasps", "24", "--seed", "7", "--out", session, "-q"], cwd=tmp_path
     )
     info = _run([grasplog, "info", session, "--json"], cwd=tmp_path).stdout
-    assert json.loads(info)["complete"] == 12
+    assert json.loads(info)["complete"] == 24
     out = _run(
         [
             grasplog,
@@ -136,4 +137,4 @@ def test_the_installed_cli_and_api_record_tell_and_replay(installed, tmp_path):
         "print(len(s), s.outcomes().height, s.engine)\n"
     )
     n, rows, *engine = _run([installed, "-c", code, session], cwd=tmp_path).stdout.split()
-    assert (n, rows) == ("12", "12") and engine[0] == "MuJoCo"
+    assert (n, rows) == ("24", "24") and engine[0] == "MuJoCo"
