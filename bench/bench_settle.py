@@ -16,8 +16,10 @@ per simulated second while settling.
 The settings (``--settings``): ``scene`` (the scene's own: pyramidal cones, impratio 1),
 ``elliptic`` (elliptic cones, impratio 10, as MuJoCo's modelling guide advises against
 slip), ``noslip`` (the scene's plus 10 noslip iterations), ``elliptic+noslip``, and any
-of them with ``+sleep``.  Exploration for the resting pile (issue 22); the scene is not
-changed by it.
+of them with ``+sleep``; ``v5`` is scene version 5 as the recorder settles it (at least
+``--settle`` seconds, then until at rest, recorder/physics.py), restarted awake from
+rest: how the pile creeps once the hand has woken it (a grasp of version 5 starts with
+it asleep, still).  Exploration for the resting pile (issue 22).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 from grasplog.recorder.config import SceneParams
 from grasplog.recorder.scene import ModelIndex, build_model, park_hand, settle_bin_pool
 
-SETTINGS = ("scene", "elliptic", "noslip", "elliptic+noslip")
+SETTINGS = ("scene", "elliptic", "noslip", "elliptic+noslip", "v5")
 MM = 1000.0
 
 
@@ -106,10 +108,11 @@ def main() -> None:
     for setting in settings:
         for settle in settle_times:
             params = dataclasses.replace(base, settle_time=settle, bin_pool=a.bins)
-            model = build_model(params)
+            version = 5 if setting.startswith("v5") else 4
+            model = build_model(params, version)
             configure(model, setting)
             t0 = time.perf_counter()
-            pool = settle_bin_pool(params, a.seed, model)
+            pool = settle_bin_pool(params, a.seed, model, version)
             cost = (time.perf_counter() - t0) / (settle * a.bins)
             r = from_rest(model, pool, a.window)
             print(
