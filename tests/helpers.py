@@ -14,9 +14,10 @@ from grasplog.schemas.ground.errors import RecordingError
 
 #: A quick scene: a small settled-bin pool, otherwise the default world.
 QUICK_SCENE = SceneParams(bin_pool=2)
-#: the seed of the tiny session and of the short live runs: under the lock's engine its
-#: first six grasps hold 0, 1, 6, 1, 0 and 2 markers (QUICK_SCENE), the mix of failures of
-#: both kinds and successes the tests need (conftest.tiny_session checks it still does)
+#: the seed of the tiny session and of the short live runs: under the lock's engine and
+#: scene version 5 its first six grasps hold 0, 4, 2, 0, 1 and 0 markers (QUICK_SCENE), the
+#: mix of failures of both kinds and successes the tests need (conftest.tiny_session checks
+#: it still does)
 TINY_SEED = 6
 #: the seed of the commands the tests run on the default scene: one seed, so that its bins
 #: are settled once a run and every other session reads them from the bin-pool cache
