@@ -8,8 +8,9 @@ import signal
 
 import numpy as np
 import pytest
-from grasplog.recorder.config import SceneParams
+from grasplog.recorder.config import RecordConfig, SceneParams
 from grasplog.recorder.grasp import T_ABORT_BACK, T_ABORT_OPEN
+from grasplog.recorder.session import record_session
 from grasplog.replay.config import RunConfig
 from grasplog.replay.live import ABORT_COST, measured_tau, run_live
 from grasplog.schemas.ground.errors import ConfigError, DataError
@@ -60,6 +61,22 @@ def test_a_policy_that_never_aborts_reproduces_the_recording(tiny_session, tmp_p
         np.testing.assert_array_equal(live.encoder_position, recorded[a].encoder_position)
         assert [d[5] for d in live.decisions] == [False] * 3
     np.testing.assert_array_equal(policy.seen[1][0], recorded[0].signature[:170])
+
+
+def test_a_run_of_a_version_4_policy_simulates_version_4(tmp_path):
+    """A run simulates the scene version its policy was trained on: with version 4, a
+    never-aborting attempt is bit for bit grasp 0 of ``record --scene-version 4``."""
+    cfg = RecordConfig(out=tmp_path / "rec", grasps=1, seed=TINY_SEED, workers=1,
+                       scene=QUICK_SCENE, scene_version=4)  # fmt: skip
+    record_session(cfg)
+    with pytest.raises(DataError):  # one attempt, however it ends: then compare
+        run_live(_cfg(tmp_path / "run", successes=99, max_attempts=1, scene_version=4), None)
+    assert json.loads((tmp_path / "run" / "session.json").read_text())["scene_version"] == 4
+    live = read_grasp(tmp_path / "run" / "grasps" / "grasp_000000.mcap", images=False)
+    rec = read_grasp(tmp_path / "rec" / "grasps" / "grasp_000000.mcap", images=False)
+    assert live.metadata["scene_version"] == rec.metadata["scene_version"] == "4"
+    np.testing.assert_array_equal(live.encoder_position, rec.encoder_position)
+    np.testing.assert_array_equal(live.final_marker_poses, rec.final_marker_poses)
 
 
 def test_cutoff_one_aborts_every_attempt_and_the_loop_gives_up(tmp_path):
