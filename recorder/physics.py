@@ -25,12 +25,14 @@ Version 5 (issue 22) changes three things, each for the real bin's sake:
 
 What version 5 keeps: the friction model (pyramidal cones, impratio 1).  MuJoCo's
 modelling guide advises elliptic cones with a large impratio against slip, and under
-them a settled pile does come to rest (``bench/bench_settle.py``); but the same grasps
-then hold 2 or more markers far more often (26 of 30 against 8 to 12, no empty grasp
-left), which the real hand's mix of both failure kinds contradicts.  Under pyramidal
-cones MuJoCo's soft friction never quite stops a loaded pile creeping (0.2-1.5 mm/s median
-after 10 s), which is why the rest criterion is 2 mm/s and not lower, and why the pile is
-put to sleep once it holds: asleep, it does not creep.
+them a settled pile does come to rest (``bench/bench_settle.py``); but the same 40 grasps
+then hold 2 or more markers in 26 against 5 and come up empty in 5 against 18
+(``bench/bench_solver.py --grasps 40 --seed 1``, version 5's contacts, elliptic cones with
+impratio 10 against pyramidal), which the real hand's mix of both failure kinds
+contradicts.  Under pyramidal cones MuJoCo's soft friction never quite stops a loaded
+pile creeping (restarted awake from rest, a settled version-5 pile creeps at 0.41 mm/s
+median, 1.4 mm/s p90), which is why the rest criterion is 2 mm/s and not lower, and why
+the pile is put to sleep once it holds: asleep, it does not creep.
 """
 
 from __future__ import annotations
