@@ -246,21 +246,22 @@ class GraspSimulator:
         and only the hand goes home.  Where the scene version sleeps, the markers start
         asleep where they lie (MuJoCo's ``sleep="init"`` trees, reset at this pose).
         """
-        m, d = self.model, self.data
-        markers = d.qpos[self.index.marker_qpos].copy() if keep_bin else None
-        start = None
-        if not keep_bin:
-            start = _symmetry(self.bin_pool[approach["bin"]], self.index, approach["symmetry"])
+        m, d, ix = self.model, self.data, self.index
+        if keep_bin:
+            markers = d.qpos[ix.marker_qpos].copy()
+        else:
+            start = _symmetry(self.bin_pool[approach["bin"]], ix, approach["symmetry"])
+            markers = start[ix.marker_qpos]
         if self.physics.sleep:  # asleep at the start pose: qpos0 is where a reset puts them
-            m.qpos0[self.index.marker_qpos] = markers if keep_bin else start[self.index.marker_qpos]
+            m.qpos0[ix.marker_qpos] = markers
         mujoco.mj_resetData(m, d)
         if keep_bin:
-            d.qpos[self.index.marker_qpos] = markers
+            d.qpos[ix.marker_qpos] = markers
         else:
             d.qpos[:] = start
-        arm_joints = m.actuator_trnid[self.index.arm_act, 0]
+        arm_joints = m.actuator_trnid[ix.arm_act, 0]
         d.qpos[m.jnt_qposadr[arm_joints]] = [approach["dx"], approach["dy"], 0.0, approach["yaw"]]
-        d.ctrl[self.index.arm_act] = d.qpos[m.jnt_qposadr[arm_joints]]
+        d.ctrl[ix.arm_act] = d.qpos[m.jnt_qposadr[arm_joints]]
         mujoco.mj_forward(m, d)
 
     @property

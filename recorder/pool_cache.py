@@ -8,8 +8,8 @@ new session of the same scene and seed start from the pool another session alrea
 settled, bit for bit the pool it would have settled itself.
 
 The key is a SHA-256 of everything the pool is a function of: the scene dictionary, the
-seed, the scene version, the model's MJCF as MuJoCo writes it back, the MuJoCo and numpy versions, and the
-source of the modules that drop and settle the markers. A change to any of them is a new
+seed, the scene version, the model's MJCF as MuJoCo writes it back, the MuJoCo and numpy
+versions, and the source of the modules that drop and settle the markers. A change to any of them is a new
 key, never a stale pool.
 
 Where: ``$GRASPLOG_CACHE_DIR/bin_pools``, by default ``$XDG_CACHE_HOME/grasplog`` (else
@@ -66,19 +66,19 @@ def pool_key(params: SceneParams, seed: int, version: int = SCENE_VERSION) -> st
 def settled_pool(
     params: SceneParams,
     seed: int,
-    settle: Callable[[SceneParams, int], np.ndarray],
+    settle: Callable[..., np.ndarray],
     version: int = SCENE_VERSION,
 ) -> np.ndarray:
     """The pool of ``(params, seed)`` in scene ``version``: another session's if this
-    machine has it, else ``settle(params, seed)``, kept for the next session (a cache that
-    cannot be written is no error)."""
+    machine has it, else ``settle(params, seed, version=version)``, kept for the next
+    session (a cache that cannot be written is no error)."""
     folder = cache_dir()
     key = pool_key(params, seed, version)
     path = None if folder is None else folder / POOLS / f"{key}.npz"
     pool = None if path is None else (read_npz(path) or {}).get("pool")
     if pool is not None and pool.ndim == 2 and len(pool) == params.bin_pool:
         return pool
-    pool = settle(params, seed)  # none yet, or a damaged entry: rewritten below
+    pool = settle(params, seed, version=version)  # none yet, or a damaged entry: rewritten below
     if path is not None:
         try:
             atomic_npz(path, pool=pool)

@@ -103,20 +103,15 @@ def record_config(
     session) what the session was recorded with, else the defaults.
 
     A resumed session keeps its scene, scene version and bin: a different ``n_markers``,
-    scene version, bin mode, refill rule or chain count is a :class:`SessionError`.
+    bin mode, refill rule or chain count is a :class:`SessionError` (and a different scene
+    version, from :func:`prepare_session`).
     """
     if resume and (Path(out) / SESSION_FILE).exists():
-        session = session_to_resume(out)  # one this grasplog can continue, or why not
+        session = load_session(out)
         scene = SceneParams.from_dict(session["scene"])
         was_version = session_scene_version(session)
-        if scene_version is not None and scene_version != was_version:
-            raise ResumeError(
-                "scene_version",
-                f"differs from the session being resumed (scene version {was_version}); "
-                "resuming continues it as it was recorded",
-                leave_out=("scene_version",),
-            )
-        scene_version = was_version
+        if scene_version is None and was_version in RECORDABLE_VERSIONS:
+            scene_version = was_version  # else prepare_session says why it cannot go on
         if n_markers is not None and n_markers != scene.n_markers:
             raise ResumeError(
                 "n_markers",
@@ -238,10 +233,7 @@ def bin_pool_for(session_dir: Path, session: dict) -> np.ndarray:
     seed, kept = own.get("seed"), own.get("pool", ())
     if seed is not None and int(seed) == session["seed"] and len(kept) == params.bin_pool:
         return kept
-    version = session_scene_version(session)
-    pool = settled_pool(
-        params, session["seed"], lambda p, s: settle_bin_pool(p, s, version=version), version
-    )
+    pool = settled_pool(params, session["seed"], settle_bin_pool, session_scene_version(session))
     atomic_npz(path, pool=pool, seed=session["seed"])
     return pool
 
